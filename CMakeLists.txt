@@ -1,0 +1,30 @@
+cmake_minimum_required(VERSION 3.22)
+project(facecast VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(FACECAST_WERROR "Treat compiler warnings as errors" OFF)
+option(FACECAST_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(FACECAST_FUZZ "Build libFuzzer targets (requires clang)" OFF)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(FacecastCompileOptions)
+include(FacecastDependencies)
+
+include(CTest)
+
+add_subdirectory(proto)
+add_subdirectory(capture)
+add_subdirectory(codec)
+add_subdirectory(server)
+add_subdirectory(client)
+add_subdirectory(tools)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,17 @@
+# Warnings and sanitizers, applied to facecast's own targets through an interface library.
+add_library(facecast_build_flags INTERFACE)
+add_library(facecast::build_flags ALIAS facecast_build_flags)
+target_compile_options(facecast_build_flags INTERFACE
+  -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wformat=2
+  -Wimplicit-fallthrough $<$<BOOL:${FACECAST_WERROR}>:-Werror>)
+
+if(FACECAST_SANITIZE)
+  target_compile_options(facecast_build_flags INTERFACE
+    -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_link_options(facecast_build_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+# Applies the project's flags to a target of ours (never to generated or third-party code).
+function(facecast_target_defaults target)
+  target_link_libraries(${target} PRIVATE facecast::build_flags)
+endfunction()

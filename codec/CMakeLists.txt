@@ -1,0 +1,20 @@
+# facecast::codec — stream header, encoder, decoder, Matroska archive, live framing,
+# reference mesh triangulation, mesh writers (PLY/OBJ/Draco) and the preview renderer.
+add_library(facecast_codec STATIC
+  src/options.cc
+  src/av_util.cc
+  src/encoder.cc
+  src/decoder.cc
+  src/archive.cc
+  src/framing.cc
+  src/triangulate.cc
+  src/mesh_io.cc
+  src/draco_io.cc
+  src/render.cc)
+add_library(facecast::codec ALIAS facecast_codec)
+target_include_directories(facecast_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(facecast_codec
+  PUBLIC facecast::capture facecast::proto
+  PRIVATE PkgConfig::FFMPEG draco::draco facecast::opencv)
+facecast_target_defaults(facecast_codec)

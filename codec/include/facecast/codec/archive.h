@@ -1,0 +1,72 @@
+// The archive: a Matroska file written and read through libavformat.
+//
+// Track 1 is the displacement video, track 2 the texture video (ffplay plays it), each
+// frame's FrameHeader travels as a BlockAdditional (id 1) of its displacement block, and the
+// StreamHeader is an attachment named facecast-stream-header.pb. Every frame closes a
+// cluster and is flushed, so a writer killed at any moment leaves a file that reads up to
+// its last complete frame.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "facecast/capture/status.h"
+#include "facecast/codec/encoder.h"
+#include "facecast/proto/stream.pb.h"
+
+namespace facecast {
+
+struct ArchiveWriterOptions {
+  /// Close the Matroska cluster and flush to disk after every frame (durability). When
+  /// false, clusters hold up to one GOP and a crash may lose the open one. Default true.
+  bool flush_every_frame = true;
+  Status Validate() const { return Status::Ok(); }
+};
+
+class ArchiveWriter {
+ public:
+  static Result<std::unique_ptr<ArchiveWriter>> Open(const std::string& path,
+                                                     const proto::StreamHeader& header,
+                                                     const ArchiveWriterOptions& options = {});
+  virtual ~ArchiveWriter() = default;
+  virtual Status Write(const EncodedFrame& frame) = 0;
+  /// Writes the index (cues) and closes the file; also done by the destructor.
+  virtual Status Close() = 0;
+};
+
+/// Per-track figures of an archive, gathered while reading.
+struct ArchiveTrackStats {
+  int64_t packets = 0;
+  int64_t bytes = 0;
+  int64_t keyframes = 0;
+};
+
+struct ArchiveReaderOptions {
+  /// Largest packet accepted (bytes); larger ones are treated as corruption. Default 64 MiB.
+  int64_t max_packet_bytes = 64 << 20;
+};
+
+class ArchiveReader {
+ public:
+  /// Opens and validates the stream header; a file that is not a facecast archive, or one
+  /// of an unknown format version, is refused with a clear message.
+  static Result<std::unique_ptr<ArchiveReader>> Open(const std::string& path,
+                                                     const ArchiveReaderOptions& options = {});
+  /// Same, over bytes in memory (used by the fuzz target); `data` must outlive the reader.
+  static Result<std::unique_ptr<ArchiveReader>> OpenMemory(const uint8_t* data, size_t size,
+                                                           const ArchiveReaderOptions& options = {});
+  virtual ~ArchiveReader() = default;
+
+  virtual const proto::StreamHeader& header() const = 0;
+  /// Next complete frame in file order; kEndOfStream at the end or where the file is cut.
+  virtual Status Read(EncodedFrame* out) = 0;
+  /// Positions the reader on the last keyframe at or before frame `pts`.
+  virtual Status SeekToKeyframe(int64_t pts) = 0;
+  virtual ArchiveTrackStats displacement_stats() const = 0;
+  virtual ArchiveTrackStats texture_stats() const = 0;
+  /// Duration of the archive in seconds as far as read (or from the container).
+  virtual double duration_seconds() const = 0;
+};
+
+}  // namespace facecast

@@ -1,0 +1,43 @@
+// The facecast encoder: EllipsoidFrames in, coded frames (a FrameHeader plus one packet per
+// video track) out, with FFmpeg's send/receive pattern.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "facecast/capture/maps.h"
+#include "facecast/capture/status.h"
+#include "facecast/codec/options.h"
+#include "facecast/proto/stream.pb.h"
+
+namespace facecast {
+
+/// One coded frame: the frame header and the coded packets of both video tracks. The same
+/// object is muxed into an archive or sent as a FramePacket on a live stream.
+struct EncodedFrame {
+  proto::FrameHeader header;
+  std::vector<uint8_t> displacement;  ///< one libavcodec packet of the displacement track
+  std::vector<uint8_t> texture;       ///< one libavcodec packet of the texture track
+};
+
+class FrameEncoder {
+ public:
+  /// Opens both video encoders. The returned encoder's header() is complete (extradata
+  /// included) and must be sent before any frame.
+  static Result<std::unique_ptr<FrameEncoder>> Create(const StreamParams& params,
+                                                      const EncoderOptions& options);
+  virtual ~FrameEncoder() = default;
+
+  virtual const proto::StreamHeader& header() const = 0;
+
+  /// Queues a frame; its maps must match the stream's sizes. nullptr starts flushing.
+  virtual Status SendFrame(const EllipsoidFrame* frame) = 0;
+  /// Next coded frame; kNeedMoreInput when the encoders need more frames, kEndOfStream
+  /// after a flush has drained.
+  virtual Status ReceiveFrame(EncodedFrame* out) = 0;
+  /// Makes the next frame sent a keyframe (e.g. on a subscriber's request).
+  virtual void RequestKeyframe() = 0;
+};
+
+}  // namespace facecast
