@@ -1,0 +1,21 @@
+# The facecast command-line program: thin subcommands over the libraries.
+add_library(facecast_tools_common STATIC
+  src/args.cc
+  src/pipeline.cc
+  src/head_options.cc
+  src/encoder_flags.cc)
+target_include_directories(facecast_tools_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(facecast_tools_common PUBLIC facecast::codec facecast::capture)
+facecast_target_defaults(facecast_tools_common)
+
+add_executable(facecast
+  src/main.cc
+  src/cmd_demo.cc
+  src/cmd_synth.cc
+  src/cmd_encode.cc
+  src/cmd_decode.cc
+  src/cmd_inspect.cc
+  src/cmd_conformance.cc
+  src/cmd_bench.cc)
+target_link_libraries(facecast PRIVATE facecast_tools_common)
+facecast_target_defaults(facecast)

@@ -1,0 +1,406 @@
+#include "facecast/codec/archive.h"
+
+extern "C" {
+#include <libavutil/intreadwrite.h>
+#include <libavutil/pixdesc.h>
+#include <libavutil/mem.h>
+}
+
+#include <cstring>
+
+#include "av_util.h"
+#include "facecast/codec/options.h"
+
+namespace facecast {
+namespace {
+
+constexpr const char* kHeaderAttachmentName = "facecast-stream-header.pb";
+constexpr const char* kHeaderMimeType = "application/x-protobuf";
+constexpr size_t kMaxHeaderBytes = 1u << 20;
+constexpr uint64_t kFrameHeaderAdditionId = 1;  // BlockAddID of the FrameHeader
+
+AVCodecID CodecIdOf(proto::Codec codec) {
+  switch (codec) {
+    case proto::CODEC_FFV1: return AV_CODEC_ID_FFV1;
+    case proto::CODEC_H264_RGB:
+    case proto::CODEC_H264: return AV_CODEC_ID_H264;
+    case proto::CODEC_HEVC: return AV_CODEC_ID_HEVC;
+    default: return AV_CODEC_ID_NONE;
+  }
+}
+
+Status SetExtradata(AVCodecParameters* par, const std::string& bytes) {
+  if (bytes.empty()) return Status::Ok();
+  par->extradata = static_cast<uint8_t*>(av_mallocz(bytes.size() + AV_INPUT_BUFFER_PADDING_SIZE));
+  if (!par->extradata) return ResourceExhausted("cannot allocate extradata");
+  std::memcpy(par->extradata, bytes.data(), bytes.size());
+  par->extradata_size = static_cast<int>(bytes.size());
+  return Status::Ok();
+}
+
+struct OutputContextDeleter {
+  void operator()(AVFormatContext* context) const {
+    if (!context) return;
+    if (context->pb && !(context->oformat->flags & AVFMT_NOFILE)) avio_closep(&context->pb);
+    avformat_free_context(context);
+  }
+};
+
+class ArchiveWriterImpl final : public ArchiveWriter {
+ public:
+  ~ArchiveWriterImpl() override { (void)Close(); }
+
+  Status Init(const std::string& path, const proto::StreamHeader& header,
+              const ArchiveWriterOptions& options) {
+    av::QuietLogs();
+    options_ = options;
+    header_ = header;
+    AVFormatContext* raw = nullptr;
+    int error = avformat_alloc_output_context2(&raw, nullptr, "matroska", path.c_str());
+    if (error < 0) return av::ToStatus(error, "creating Matroska muxer");
+    context_.reset(raw);
+    const AVRational frame_time{header.frame_rate().den(), header.frame_rate().num()};
+    frame_time_ = frame_time;
+    for (const proto::VideoTrack* track : {&header.displacement(), &header.texture()}) {
+      AVStream* stream = avformat_new_stream(raw, nullptr);
+      if (!stream) return ResourceExhausted("cannot add stream");
+      AVCodecParameters* par = stream->codecpar;
+      par->codec_type = AVMEDIA_TYPE_VIDEO;
+      par->codec_id = CodecIdOf(track->codec());
+      par->width = static_cast<int>(track->width());
+      par->height = static_cast<int>(track->height());
+      par->format = av_get_pix_fmt(track->pixel_format().c_str());
+      FACECAST_RETURN_IF_ERROR(SetExtradata(par, track->extradata()));
+      stream->time_base = frame_time;
+      stream->avg_frame_rate = AVRational{header.frame_rate().num(), header.frame_rate().den()};
+      av_dict_set(&stream->metadata, "title",
+                  track == &header.displacement() ? "facecast displacement (24-bit packed, mm)"
+                                                  : "facecast texture",
+                  0);
+    }
+    std::string serialized;
+    if (!header.SerializeToString(&serialized)) return Internal("cannot serialise stream header");
+    AVStream* attachment = avformat_new_stream(raw, nullptr);
+    if (!attachment) return ResourceExhausted("cannot add attachment");
+    attachment->codecpar->codec_type = AVMEDIA_TYPE_ATTACHMENT;
+    attachment->codecpar->codec_id = AV_CODEC_ID_BIN_DATA;
+    FACECAST_RETURN_IF_ERROR(SetExtradata(attachment->codecpar, serialized));
+    av_dict_set(&attachment->metadata, "filename", kHeaderAttachmentName, 0);
+    av_dict_set(&attachment->metadata, "mimetype", kHeaderMimeType, 0);
+    av_dict_set(&raw->metadata, "facecast_format_version",
+                std::to_string(header.format_version()).c_str(), 0);
+    av_dict_set(&raw->metadata, "encoder", header.encoder().c_str(), 0);
+
+    error = avio_open(&raw->pb, path.c_str(), AVIO_FLAG_WRITE);
+    if (error < 0) return IoError("cannot create " + path + ": " + av::ErrorString(error));
+    AVDictionary* mux_options = nullptr;
+    if (!options.flush_every_frame) {
+      const std::string limit = std::to_string(
+          static_cast<int64_t>(header.gop_size()) * 1000 * header.frame_rate().den() /
+          header.frame_rate().num());
+      av_dict_set(&mux_options, "cluster_time_limit", limit.c_str(), 0);
+    }
+    error = avformat_write_header(raw, &mux_options);
+    av_dict_free(&mux_options);
+    if (error < 0) return av::ToStatus(error, "writing Matroska header");
+    packet_.reset(av_packet_alloc());
+    if (!packet_) return ResourceExhausted("cannot allocate packet");
+    avio_flush(raw->pb);
+    return Status::Ok();
+  }
+
+  Status Write(const EncodedFrame& frame) override {
+    if (!context_) return InvalidArgument("archive is closed");
+    if (frame.displacement.empty() || frame.texture.empty())
+      return InvalidArgument("frame lacks a packet");
+    std::string serialized;
+    if (!frame.header.SerializeToString(&serialized)) return Internal("cannot serialise frame header");
+    FACECAST_RETURN_IF_ERROR(WritePacket(0, frame, frame.displacement, &serialized));
+    FACECAST_RETURN_IF_ERROR(WritePacket(1, frame, frame.texture, nullptr));
+    if (options_.flush_every_frame) {
+      // A null packet closes the cluster; then everything up to this frame is on disk.
+      const int error = av_write_frame(context_.get(), nullptr);
+      if (error < 0) return av::ToStatus(error, "flushing cluster");
+      avio_flush(context_->pb);
+      if (context_->pb->error < 0) return IoError("write failed: " + av::ErrorString(context_->pb->error));
+    }
+    return Status::Ok();
+  }
+
+  Status Close() override {
+    if (!context_) return Status::Ok();
+    const int error = av_write_trailer(context_.get());
+    context_.reset();
+    if (error < 0) return av::ToStatus(error, "writing Matroska index");
+    return Status::Ok();
+  }
+
+ private:
+  Status WritePacket(int stream_index, const EncodedFrame& frame, const std::vector<uint8_t>& data,
+                     const std::string* additional) {
+    AVPacket* p = packet_.get();
+    if (const int e = av_new_packet(p, static_cast<int>(data.size())); e < 0)
+      return av::ToStatus(e, "packet");
+    std::memcpy(p->data, data.data(), data.size());
+    p->stream_index = stream_index;
+    AVStream* stream = context_->streams[stream_index];
+    p->pts = p->dts = av_rescale_q(frame.header.pts(), frame_time_, stream->time_base);
+    p->duration = av_rescale_q(1, frame_time_, stream->time_base);
+    if (frame.header.keyframe()) p->flags |= AV_PKT_FLAG_KEY;
+    if (additional) {
+      uint8_t* side = av_packet_new_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL,
+                                              8 + additional->size());
+      if (!side) {
+        av_packet_unref(p);
+        return ResourceExhausted("side data");
+      }
+      AV_WB64(side, kFrameHeaderAdditionId);
+      std::memcpy(side + 8, additional->data(), additional->size());
+    }
+    const int error = av_write_frame(context_.get(), p);
+    av_packet_unref(p);
+    if (error < 0) return av::ToStatus(error, "writing packet");
+    return Status::Ok();
+  }
+
+  std::unique_ptr<AVFormatContext, OutputContextDeleter> context_;
+  av::PacketPtr packet_;
+  ArchiveWriterOptions options_;
+  proto::StreamHeader header_;
+  AVRational frame_time_{1, 25};
+};
+
+// Reads from a memory buffer for OpenMemory.
+struct MemorySource {
+  const uint8_t* data;
+  size_t size;
+  size_t position = 0;
+
+  static int Read(void* opaque, uint8_t* buffer, int size) {
+    auto* self = static_cast<MemorySource*>(opaque);
+    const size_t left = self->size - self->position;
+    if (left == 0) return AVERROR_EOF;
+    const size_t n = std::min(left, static_cast<size_t>(size));
+    std::memcpy(buffer, self->data + self->position, n);
+    self->position += n;
+    return static_cast<int>(n);
+  }
+  static int64_t Seek(void* opaque, int64_t offset, int whence) {
+    auto* self = static_cast<MemorySource*>(opaque);
+    if (whence == AVSEEK_SIZE) return static_cast<int64_t>(self->size);
+    int64_t target = offset;
+    if ((whence & ~AVSEEK_FORCE) == SEEK_CUR) target += static_cast<int64_t>(self->position);
+    else if ((whence & ~AVSEEK_FORCE) == SEEK_END) target += static_cast<int64_t>(self->size);
+    if (target < 0 || target > static_cast<int64_t>(self->size)) return AVERROR(EINVAL);
+    self->position = static_cast<size_t>(target);
+    return target;
+  }
+};
+
+struct InputContextDeleter {
+  void operator()(AVFormatContext* context) const { avformat_close_input(&context); }
+};
+struct IoContextDeleter {
+  void operator()(AVIOContext* io) const {
+    if (!io) return;
+    av_freep(&io->buffer);
+    avio_context_free(&io);
+  }
+};
+
+class ArchiveReaderImpl final : public ArchiveReader {
+ public:
+  Status Init(const std::string* path, const uint8_t* data, size_t size,
+              const ArchiveReaderOptions& options) {
+    av::QuietLogs();
+    options_ = options;
+    AVFormatContext* raw = avformat_alloc_context();
+    if (!raw) return ResourceExhausted("cannot allocate demuxer");
+    if (!path) {
+      memory_ = std::make_unique<MemorySource>(MemorySource{data, size});
+      constexpr int kBufferSize = 1 << 16;
+      auto* buffer = static_cast<uint8_t*>(av_malloc(kBufferSize));
+      if (!buffer) {
+        avformat_free_context(raw);
+        return ResourceExhausted("cannot allocate I/O buffer");
+      }
+      io_.reset(avio_alloc_context(buffer, kBufferSize, 0, memory_.get(), &MemorySource::Read,
+                                   nullptr, &MemorySource::Seek));
+      if (!io_) {
+        av_free(buffer);
+        avformat_free_context(raw);
+        return ResourceExhausted("cannot allocate I/O context");
+      }
+      raw->pb = io_.get();
+      raw->flags |= AVFMT_FLAG_CUSTOM_IO;
+    }
+    const AVInputFormat* matroska = av_find_input_format("matroska");
+    const std::string name = path ? *path : "<memory>";
+    // avformat_open_input frees `raw` on failure.
+    int error = avformat_open_input(&raw, path ? path->c_str() : nullptr, matroska, nullptr);
+    if (error < 0)
+      return InvalidData(name + " is not a readable Matroska file: " + av::ErrorString(error));
+    context_.reset(raw);
+    // Locate the facecast stream header attachment and the two video tracks.
+    const AVStream* attachment = nullptr;
+    for (unsigned k = 0; k < raw->nb_streams; ++k) {
+      const AVStream* s = raw->streams[k];
+      if (s->codecpar->codec_type == AVMEDIA_TYPE_ATTACHMENT) {
+        const AVDictionaryEntry* filename = av_dict_get(s->metadata, "filename", nullptr, 0);
+        if (filename && std::strcmp(filename->value, kHeaderAttachmentName) == 0) attachment = s;
+      } else if (s->codecpar->codec_type == AVMEDIA_TYPE_VIDEO) {
+        if (displacement_stream_ < 0) displacement_stream_ = static_cast<int>(k);
+        else if (texture_stream_ < 0) texture_stream_ = static_cast<int>(k);
+      }
+    }
+    if (!attachment)
+      return InvalidData(name + " is not a facecast archive (no " + kHeaderAttachmentName +
+                         " attachment)");
+    if (attachment->codecpar->extradata_size <= 0 ||
+        static_cast<size_t>(attachment->codecpar->extradata_size) > kMaxHeaderBytes)
+      return InvalidData(name + ": stream header attachment is empty or larger than 1 MiB");
+    if (!header_.ParseFromArray(attachment->codecpar->extradata,
+                                attachment->codecpar->extradata_size))
+      return InvalidData(name + ": stream header attachment is not a valid StreamHeader");
+    Status valid = ValidateStreamHeader(header_);
+    if (!valid.ok()) return valid.WithContext(name);
+    if (displacement_stream_ < 0 || texture_stream_ < 0)
+      return InvalidData(name + ": archive lacks the displacement or texture track");
+    for (int index : {displacement_stream_, texture_stream_}) {
+      const AVCodecParameters* par = raw->streams[index]->codecpar;
+      const proto::VideoTrack& track =
+          index == displacement_stream_ ? header_.displacement() : header_.texture();
+      if (par->width != static_cast<int>(track.width()) ||
+          par->height != static_cast<int>(track.height()) ||
+          par->codec_id != CodecIdOf(track.codec()))
+        return InvalidData(name + ": Matroska track parameters contradict the stream header");
+      // The muxer stores H.264/HEVC packets length-prefixed with an avcC/hvcC record; the
+      // decoder must be configured with the container's record, not the encoder's Annex B.
+      proto::VideoTrack* mutable_track = index == displacement_stream_
+                                             ? header_.mutable_displacement()
+                                             : header_.mutable_texture();
+      if (par->extradata_size > 0 && static_cast<size_t>(par->extradata_size) <= kMaxHeaderBytes)
+        mutable_track->set_extradata(par->extradata, static_cast<size_t>(par->extradata_size));
+    }
+    frame_time_ = AVRational{header_.frame_rate().den(), header_.frame_rate().num()};
+    packet_.reset(av_packet_alloc());
+    if (!packet_) return ResourceExhausted("cannot allocate packet");
+    return Status::Ok();
+  }
+
+  const proto::StreamHeader& header() const override { return header_; }
+
+  Status Read(EncodedFrame* out) override {
+    for (;;) {
+      AVPacket* p = packet_.get();
+      const int error = av_read_frame(context_.get(), p);
+      if (error < 0) {
+        // End of file, or a file cut short by an interrupted writer: what was complete has
+        // been returned.
+        if (error == AVERROR_EOF || error == AVERROR_INVALIDDATA || error == AVERROR(EIO))
+          return EndOfStream();
+        return av::ToStatus(error, "reading archive");
+      }
+      struct Unref {
+        AVPacket* p;
+        ~Unref() { av_packet_unref(p); }
+      } unref{p};
+      if (p->stream_index != displacement_stream_ && p->stream_index != texture_stream_) continue;
+      if (p->size <= 0 || p->size > options_.max_packet_bytes)
+        return InvalidData("archive packet of " + std::to_string(p->size) +
+                           " bytes outside the accepted size");
+      const AVStream* stream = context_->streams[p->stream_index];
+      const int64_t pts = p->pts == AV_NOPTS_VALUE
+                              ? -1
+                              : av_rescale_q_rnd(p->pts, stream->time_base, frame_time_,
+                                                 AV_ROUND_NEAR_INF);
+      if (p->stream_index == displacement_stream_) {
+        size_t side_size = 0;
+        const uint8_t* side = av_packet_get_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL,
+                                                      &side_size);
+        if (!side || side_size < 8 || AV_RB64(side) != kFrameHeaderAdditionId)
+          return InvalidData("displacement block without its frame header");
+        pending_ = EncodedFrame{};
+        if (!pending_.header.ParseFromArray(side + 8, static_cast<int>(side_size - 8)))
+          return InvalidData("corrupted frame header");
+        pending_.displacement.assign(p->data, p->data + p->size);
+        pending_pts_ = pts;
+        has_pending_ = true;
+        Count(&displacement_stats_, p);
+      } else {
+        Count(&texture_stats_, p);
+        if (!has_pending_ || pts != pending_pts_) continue;  // orphan texture packet
+        pending_.texture.assign(p->data, p->data + p->size);
+        has_pending_ = false;
+        last_pts_ = pending_.header.pts();
+        *out = std::move(pending_);
+        return Status::Ok();
+      }
+    }
+  }
+
+  Status SeekToKeyframe(int64_t pts) override {
+    const AVStream* stream = context_->streams[displacement_stream_];
+    const int64_t ts = av_rescale_q(pts, frame_time_, stream->time_base);
+    const int error = av_seek_frame(context_.get(), displacement_stream_, ts, AVSEEK_FLAG_BACKWARD);
+    if (error < 0) return av::ToStatus(error, "seeking");
+    has_pending_ = false;
+    return Status::Ok();
+  }
+
+  ArchiveTrackStats displacement_stats() const override { return displacement_stats_; }
+  ArchiveTrackStats texture_stats() const override { return texture_stats_; }
+  double duration_seconds() const override {
+    if (context_->duration > 0) return context_->duration / static_cast<double>(AV_TIME_BASE);
+    return last_pts_ < 0 ? 0 : (last_pts_ + 1) * av_q2d(frame_time_);
+  }
+
+ private:
+  static void Count(ArchiveTrackStats* stats, const AVPacket* p) {
+    ++stats->packets;
+    stats->bytes += p->size;
+    if (p->flags & AV_PKT_FLAG_KEY) ++stats->keyframes;
+  }
+
+  ArchiveReaderOptions options_;
+  std::unique_ptr<MemorySource> memory_;
+  std::unique_ptr<AVIOContext, IoContextDeleter> io_;
+  std::unique_ptr<AVFormatContext, InputContextDeleter> context_;
+  av::PacketPtr packet_;
+  proto::StreamHeader header_;
+  int displacement_stream_ = -1, texture_stream_ = -1;
+  AVRational frame_time_{1, 25};
+  EncodedFrame pending_;
+  int64_t pending_pts_ = -1;
+  bool has_pending_ = false;
+  int64_t last_pts_ = -1;
+  ArchiveTrackStats displacement_stats_, texture_stats_;
+};
+
+}  // namespace
+
+Result<std::unique_ptr<ArchiveWriter>> ArchiveWriter::Open(const std::string& path,
+                                                           const proto::StreamHeader& header,
+                                                           const ArchiveWriterOptions& options) {
+  FACECAST_RETURN_IF_ERROR(ValidateStreamHeader(header));
+  FACECAST_RETURN_IF_ERROR(options.Validate());
+  auto writer = std::make_unique<ArchiveWriterImpl>();
+  FACECAST_RETURN_IF_ERROR(writer->Init(path, header, options));
+  return std::unique_ptr<ArchiveWriter>(std::move(writer));
+}
+
+Result<std::unique_ptr<ArchiveReader>> ArchiveReader::Open(const std::string& path,
+                                                           const ArchiveReaderOptions& options) {
+  auto reader = std::make_unique<ArchiveReaderImpl>();
+  FACECAST_RETURN_IF_ERROR(reader->Init(&path, nullptr, 0, options));
+  return std::unique_ptr<ArchiveReader>(std::move(reader));
+}
+
+Result<std::unique_ptr<ArchiveReader>> ArchiveReader::OpenMemory(
+    const uint8_t* data, size_t size, const ArchiveReaderOptions& options) {
+  auto reader = std::make_unique<ArchiveReaderImpl>();
+  FACECAST_RETURN_IF_ERROR(reader->Init(nullptr, data, size, options));
+  return std::unique_ptr<ArchiveReader>(std::move(reader));
+}
+
+}  // namespace facecast

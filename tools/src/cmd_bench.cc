@@ -1,0 +1,4 @@
+#include "commands.h"
+namespace facecast::tools {
+int RunBench(int, char**) { return 1; }
+}

@@ -1,0 +1,71 @@
+// facecast encode: a sequence folder to a Matroska archive.
+#include <cstdio>
+#include <iostream>
+
+#include "args.h"
+#include "commands.h"
+#include "encoder_flags.h"
+#include "facecast/capture/sequence.h"
+#include "pipeline.h"
+
+namespace facecast::tools {
+
+int RunEncode(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {{"output", "FILE.mkv", "archive to write (also -o)", ""},
+                                 {"json", "", "print the figures as JSON", ""}};
+  AppendEncoderFlags(&flags);
+  Args args("encode", "SEQ -o FILE.mkv [--lossless] [options]",
+            "Encodes a sequence folder (from facecast synth or capture) into a Matroska archive:\n"
+            "a displacement track, a texture track, per-frame ellipsoid and pose.",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  if (args.positionals().size() != 1 || args.Get("output").empty())
+    return Fail("encode", InvalidArgument("expected one sequence folder and -o FILE.mkv"));
+  Result<EncoderOptions> options = EncoderOptionsFromArgs(args);
+  if (!options.ok()) return Fail("encode", options.status());
+  Result<SequenceReader> sequence = SequenceReader::Open(args.positionals()[0]);
+  if (!sequence.ok()) return Fail("encode", sequence.status());
+  const SequenceInfo& info = sequence->info();
+  StreamParams params;
+  params.map = info.map;
+  params.range_mm = info.range_mm;
+  params.texture_width = info.texture_width;
+  params.texture_height = info.texture_height;
+  params.frame_rate_num = info.frame_rate_num;
+  params.frame_rate_den = info.frame_rate_den;
+  if (sequence->frame_count() == 0) return Fail("encode", InvalidData("sequence has no frames"));
+  EncodeStats stats;
+  const double start = NowSeconds();
+  Status status = EncodeToArchive(
+      params, *options, sequence->frame_count(),
+      [&](int k) { return sequence->ReadFrame(k); }, args.Get("output"), &stats);
+  if (!status.ok()) return Fail("encode", status);
+  const double seconds = stats.frames * static_cast<double>(params.frame_rate_den) /
+                         params.frame_rate_num;
+  const double kbps = (stats.displacement_bytes + stats.texture_bytes) * 8 / seconds / 1000;
+  if (args.Has("json")) {
+    std::cout << JsonObject()
+                     .Add("output", args.Get("output"))
+                     .Add("frames", stats.frames)
+                     .Add("keyframes", stats.keyframes)
+                     .Add("displacement_bytes", stats.displacement_bytes)
+                     .Add("texture_bytes", stats.texture_bytes)
+                     .Add("kbit_per_s", kbps)
+                     .Add("encode_fps", stats.frames / std::max(stats.encode_seconds, 1e-9))
+                     .Add("wall_seconds", NowSeconds() - start)
+                     .str()
+              << "\n";
+  } else {
+    std::printf("wrote %s: %d frames, %.0f kbit/s (displacement %.1f KiB/frame, texture %.1f "
+                "KiB/frame), encoder %.1f fps\n",
+                args.Get("output").c_str(), stats.frames, kbps,
+                stats.displacement_bytes / 1024.0 / stats.frames,
+                stats.texture_bytes / 1024.0 / stats.frames,
+                stats.frames / std::max(stats.encode_seconds, 1e-9));
+  }
+  return 0;
+}
+
+}  // namespace facecast::tools

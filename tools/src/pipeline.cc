@@ -1,0 +1,133 @@
+#include "pipeline.h"
+
+#include <cmath>
+#include <cstdio>
+
+#include "args.h"
+
+namespace facecast::tools {
+
+Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options, int count,
+                       const std::function<Result<EllipsoidFrame>(int)>& next,
+                       const std::string& archive_path, EncodeStats* stats) {
+  Result<std::unique_ptr<FrameEncoder>> encoder = FrameEncoder::Create(params, options);
+  if (!encoder.ok()) return encoder.status();
+  Result<std::unique_ptr<ArchiveWriter>> writer =
+      ArchiveWriter::Open(archive_path, (*encoder)->header());
+  if (!writer.ok()) return writer.status();
+  Progress progress("encode", count);
+  auto drain = [&]() -> Status {
+    for (;;) {
+      EncodedFrame coded;
+      const double start = NowSeconds();
+      Status status = (*encoder)->ReceiveFrame(&coded);
+      stats->encode_seconds += NowSeconds() - start;
+      if (status.code() == StatusCode::kNeedMoreInput || status.code() == StatusCode::kEndOfStream)
+        return Status::Ok();
+      FACECAST_RETURN_IF_ERROR(status);
+      ++stats->frames;
+      stats->keyframes += coded.header.keyframe() ? 1 : 0;
+      stats->displacement_bytes += static_cast<int64_t>(coded.displacement.size());
+      stats->texture_bytes += static_cast<int64_t>(coded.texture.size());
+      FACECAST_RETURN_IF_ERROR((*writer)->Write(coded));
+    }
+  };
+  for (int k = 0; k < count; ++k) {
+    Result<EllipsoidFrame> frame = next(k);
+    if (!frame.ok()) return frame.status();
+    const double start = NowSeconds();
+    Status sent = (*encoder)->SendFrame(&*frame);
+    stats->encode_seconds += NowSeconds() - start;
+    FACECAST_RETURN_IF_ERROR(sent.WithContext("frame " + std::to_string(k)));
+    FACECAST_RETURN_IF_ERROR(drain());
+    progress.Update(k + 1);
+  }
+  const double start = NowSeconds();
+  Status flushed = (*encoder)->SendFrame(nullptr);
+  stats->encode_seconds += NowSeconds() - start;
+  FACECAST_RETURN_IF_ERROR(flushed);
+  FACECAST_RETURN_IF_ERROR(drain());
+  progress.Finish();
+  return (*writer)->Close();
+}
+
+Status DecodeArchive(const std::string& archive_path,
+                     const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>&
+                         on_frame,
+                     int* frames, double* decode_seconds) {
+  Result<std::unique_ptr<ArchiveReader>> reader = ArchiveReader::Open(archive_path);
+  if (!reader.ok()) return reader.status();
+  const proto::StreamHeader& header = (*reader)->header();
+  Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create(header);
+  if (!decoder.ok()) return decoder.status();
+  *frames = 0;
+  for (;;) {
+    EncodedFrame coded;
+    Status status = (*reader)->Read(&coded);
+    if (status.code() == StatusCode::kEndOfStream) break;
+    FACECAST_RETURN_IF_ERROR(status);
+    const double start = NowSeconds();
+    Status sent = (*decoder)->SendFrame(coded);
+    EllipsoidFrame frame;
+    Status received = sent.ok() ? (*decoder)->ReceiveFrame(&frame) : sent;
+    if (decode_seconds) *decode_seconds += NowSeconds() - start;
+    if (received.code() == StatusCode::kNeedMoreInput) continue;
+    FACECAST_RETURN_IF_ERROR(received.WithContext("frame " + std::to_string(coded.header.pts())));
+    FACECAST_RETURN_IF_ERROR(on_frame(header, std::move(frame)));
+    ++*frames;
+  }
+  if (*frames == 0) return InvalidData(archive_path + " holds no complete frame");
+  return Status::Ok();
+}
+
+Result<MeshFormat> ParseMeshFormat(const std::string& name) {
+  if (name == "ply") return MeshFormat::kPly;
+  if (name == "obj") return MeshFormat::kObj;
+  if (name == "drc") return MeshFormat::kDrc;
+  return InvalidArgument("unknown mesh format '" + name + "' (expected ply, obj or drc)");
+}
+
+const char* MeshExtension(MeshFormat format) {
+  switch (format) {
+    case MeshFormat::kPly: return "ply";
+    case MeshFormat::kObj: return "obj";
+    case MeshFormat::kDrc: return "drc";
+  }
+  return "";
+}
+
+Status WriteMesh(const std::string& path, MeshFormat format, const Mesh& mesh) {
+  switch (format) {
+    case MeshFormat::kPly: return WritePly(path, mesh);
+    case MeshFormat::kObj: return WriteObj(path, mesh);
+    case MeshFormat::kDrc: return WriteDrc(path, mesh, DracoOptions{});
+  }
+  return InvalidArgument("mesh format");
+}
+
+void MapError::Accumulate(const DisplacementMap& decoded, const DisplacementMap& reference) {
+  for (size_t k = 0; k < decoded.mask.size() && k < reference.mask.size(); ++k) {
+    if (decoded.mask[k] != reference.mask[k]) {
+      ++mask_mismatches;
+      continue;
+    }
+    if (!decoded.mask[k]) continue;
+    const double e = std::abs(decoded.distance_mm[k] - reference.distance_mm[k]);
+    sum_squares_ += e * e;
+    max_mm = std::max(max_mm, e);
+    ++compared;
+  }
+  if (decoded.mask.size() != reference.mask.size())
+    mask_mismatches += static_cast<int64_t>(std::max(decoded.mask.size(), reference.mask.size()) -
+                                            std::min(decoded.mask.size(), reference.mask.size()));
+}
+
+void MapError::Finish() { rms_mm = compared ? std::sqrt(sum_squares_ / compared) : 0; }
+
+std::string FrameFileName(const std::string& prefix, int index, const std::string& extension) {
+  char name[64];
+  std::snprintf(name, sizeof(name), "%s_%05d.%s", prefix.c_str(), index, extension.c_str());
+  return name;
+}
+
+}  // namespace facecast::tools

@@ -1,0 +1,58 @@
+// Building blocks the facecast subcommands share: encoding frames into an archive,
+// decoding an archive into frames and meshes, and round-trip error figures.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include "facecast/capture/maps.h"
+#include "facecast/capture/status.h"
+#include "facecast/codec/archive.h"
+#include "facecast/codec/decoder.h"
+#include "facecast/codec/encoder.h"
+#include "facecast/codec/mesh.h"
+
+namespace facecast::tools {
+
+struct EncodeStats {
+  int frames = 0;
+  int keyframes = 0;
+  int64_t displacement_bytes = 0;
+  int64_t texture_bytes = 0;
+  double encode_seconds = 0;  ///< time spent inside the encoder (excludes frame production)
+};
+
+/// Encodes `count` frames produced by `next(index)` into `archive_path`.
+Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options, int count,
+                       const std::function<Result<EllipsoidFrame>(int)>& next,
+                       const std::string& archive_path, EncodeStats* stats);
+
+/// Calls `on_frame` for every decoded frame of an archive; stops at the first error that
+/// the callback returns.
+Status DecodeArchive(const std::string& archive_path,
+                     const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>&
+                         on_frame,
+                     int* frames, double* decode_seconds);
+
+enum class MeshFormat { kPly, kObj, kDrc };
+Result<MeshFormat> ParseMeshFormat(const std::string& name);
+const char* MeshExtension(MeshFormat format);
+Status WriteMesh(const std::string& path, MeshFormat format, const Mesh& mesh);
+
+/// Displacement error of a decoded map against a reference (mm, over pixels valid in both)
+/// and the count of pixels whose validity differs.
+struct MapError {
+  double rms_mm = 0;
+  double max_mm = 0;
+  int64_t compared = 0;
+  int64_t mask_mismatches = 0;
+  void Accumulate(const DisplacementMap& decoded, const DisplacementMap& reference);
+  void Finish();
+
+ private:
+  double sum_squares_ = 0;
+};
+
+std::string FrameFileName(const std::string& prefix, int index, const std::string& extension);
+
+}  // namespace facecast::tools
