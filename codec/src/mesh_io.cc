@@ -90,8 +90,8 @@ void AppendUint(std::string* out, uint64_t value) {
 
 }  // namespace
 
-Status WritePly(const std::string& path, const Mesh& mesh) {
-  FACECAST_RETURN_IF_ERROR(CheckMesh(mesh).WithContext("cannot write PLY " + path));
+Result<std::string> EncodePly(const Mesh& mesh) {
+  FACECAST_RETURN_IF_ERROR(CheckMesh(mesh));
   std::string header =
       "ply\n"
       "format binary_little_endian 1.0\n"
@@ -126,7 +126,13 @@ Status WritePly(const std::string& path, const Mesh& mesh) {
     AppendU32Le(&bytes, face[1]);
     AppendU32Le(&bytes, face[2]);
   }
-  return WriteWholeFile(path, bytes);
+  return bytes;
+}
+
+Status WritePly(const std::string& path, const Mesh& mesh) {
+  Result<std::string> bytes = EncodePly(mesh);
+  if (!bytes.ok()) return bytes.status().WithContext("cannot write PLY " + path);
+  return WriteWholeFile(path, *bytes);
 }
 
 Status WriteObj(const std::string& path, const Mesh& mesh) {

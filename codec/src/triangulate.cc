@@ -5,29 +5,40 @@
 namespace facecast {
 namespace {
 
-// Ray coefficients (cos(phi) sin(theta), sin(phi), cos(phi) cos(theta)) of every pixel;
-// the ray of a frame is their combination with its ellipsoid's axes.
+// Unit ray directions of every pixel in the ellipsoid's own orthonormal frame
+// (u1, u2, u3) = (v1, v2, v3) normalised: normalize(cos(phi) sin(theta) |v1|,
+// sin(phi) |v2|, cos(phi) cos(theta) |v3|). They depend on the map geometry and the axis
+// lengths only, so a rigidly moving ellipsoid reuses them; the world ray is their
+// combination with the frame's unit axes.
 struct RayTable {
   MapGeometry geometry;
-  std::vector<std::array<double, 3>> coefficients;
+  double lengths[3] = {0, 0, 0};
+  std::vector<std::array<double, 3>> local;
 };
 
-bool SameGeometry(const MapGeometry& a, const MapGeometry& b) {
-  return a.width == b.width && a.height == b.height && a.theta_min == b.theta_min &&
-         a.theta_max == b.theta_max && a.phi_min == b.phi_min && a.phi_max == b.phi_max;
+bool SameTable(const RayTable& t, const MapGeometry& g, const double lengths[3]) {
+  return !t.local.empty() && t.geometry.width == g.width && t.geometry.height == g.height &&
+         t.geometry.theta_min == g.theta_min && t.geometry.theta_max == g.theta_max &&
+         t.geometry.phi_min == g.phi_min && t.geometry.phi_max == g.phi_max &&
+         t.lengths[0] == lengths[0] && t.lengths[1] == lengths[1] && t.lengths[2] == lengths[2];
 }
 
-const RayTable& RaysFor(const MapGeometry& geometry) {
+const RayTable& RaysFor(const MapGeometry& geometry, const double lengths[3]) {
   thread_local RayTable table;
-  if (table.coefficients.empty() || !SameGeometry(table.geometry, geometry)) {
+  if (!SameTable(table, geometry, lengths)) {
     table.geometry = geometry;
-    table.coefficients.resize(static_cast<size_t>(geometry.width) * geometry.height);
+    std::copy(lengths, lengths + 3, table.lengths);
+    table.local.resize(static_cast<size_t>(geometry.width) * geometry.height);
     for (int j = 0; j < geometry.height; ++j) {
       const double phi = geometry.Phi(j);
       for (int i = 0; i < geometry.width; ++i) {
         const double theta = geometry.Theta(i);
-        table.coefficients[static_cast<size_t>(j) * geometry.width + i] = {
-            std::cos(phi) * std::sin(theta), std::sin(phi), std::cos(phi) * std::cos(theta)};
+        const double e[3] = {std::cos(phi) * std::sin(theta) * lengths[0],
+                             std::sin(phi) * lengths[1],
+                             std::cos(phi) * std::cos(theta) * lengths[2]};
+        const double norm = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        table.local[static_cast<size_t>(j) * geometry.width + i] = {e[0] / norm, e[1] / norm,
+                                                                    e[2] / norm};
       }
     }
   }
@@ -50,70 +61,108 @@ Status TriangulationOptions::Validate() const {
 Result<Mesh> TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry,
                               const DisplacementQuantiser& quantiser,
                               const TriangulationOptions& options) {
+  Mesh mesh;
+  FACECAST_RETURN_IF_ERROR(TriangulateFrame(frame, geometry, quantiser, options, &mesh));
+  return mesh;
+}
+
+Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry,
+                        const DisplacementQuantiser& quantiser,
+                        const TriangulationOptions& options, Mesh* mesh) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   FACECAST_RETURN_IF_ERROR(geometry.Validate());
   FACECAST_RETURN_IF_ERROR(frame.ellipsoid.Validate());
   const int w = geometry.width, h = geometry.height;
-  if (frame.displacement.width != w || frame.displacement.height != h)
+  if (frame.displacement.width != w || frame.displacement.height != h ||
+      frame.displacement.pixels.size() != static_cast<size_t>(w) * h * 3)
     return InvalidArgument("displacement map size differs from the map geometry");
-  const RayTable& rays = RaysFor(geometry);
-  const Eigen::Vector3d& c = frame.ellipsoid.centre;
-  const Eigen::Vector3d &v1 = frame.ellipsoid.axis1, &v2 = frame.ellipsoid.axis2,
-                        &v3 = frame.ellipsoid.axis3;
+  const Ellipsoid& e = frame.ellipsoid;
+  const double lengths[3] = {e.axis1.norm(), e.axis2.norm(), e.axis3.norm()};
+  const RayTable& rays = RaysFor(geometry, lengths);
+  const Eigen::Vector3d u1 = e.axis1 / lengths[0], u2 = e.axis2 / lengths[1],
+                        u3 = e.axis3 / lengths[2];
   const double step = quantiser.step_mm();
 
-  Mesh mesh;
   constexpr uint32_t kNone = UINT32_MAX;
-  std::vector<uint32_t> vertex_of(static_cast<size_t>(w) * h, kNone);
-  mesh.positions.reserve(vertex_of.size());
-  mesh.uvs.reserve(vertex_of.size());
+  const size_t pixels = static_cast<size_t>(w) * h;
+  thread_local std::vector<uint32_t> vertex_of;
+  thread_local std::vector<uint8_t> right_ok, down_ok;
+  vertex_of.resize(pixels);
+  // Sized for the worst case, written through pointers, trimmed at the end.
+  mesh->positions.resize(pixels);
+  mesh->uvs.resize(pixels);
+  std::array<float, 3>* positions = mesh->positions.data();
+  std::array<float, 2>* uvs = mesh->uvs.data();
+  uint32_t vertices = 0;
+  const uint8_t* code_bytes = frame.displacement.pixels.data();
+  const float inv_w = 1.0f / w, inv_h = 1.0f / h;
   for (int j = 0; j < h; ++j) {
     for (int i = 0; i < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
-      const uint32_t code = PackedCode(frame.displacement.At(i, j));
-      if (code == 0) continue;
-      const auto& a = rays.coefficients[k];
-      const Eigen::Vector3d direction = (a[0] * v1 + a[1] * v2 + a[2] * v3).normalized();
-      const Eigen::Vector3d x = c + (code * step) * direction;  // eq. 4.9
-      vertex_of[k] = static_cast<uint32_t>(mesh.positions.size());
-      mesh.positions.push_back(
-          {static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z())});
-      mesh.uvs.push_back({(i + 0.5f) / w, (j + 0.5f) / h});
+      const uint32_t code = PackedCode(code_bytes + 3 * k);
+      if (code == 0) {
+        vertex_of[k] = kNone;
+        continue;
+      }
+      const auto& l = rays.local[k];
+      const double d = code * step;  // eq. 4.9: x = c + D(i, j) v(i, j)
+      vertex_of[k] = vertices;
+      positions[vertices] = {
+          static_cast<float>(e.centre.x() + d * (l[0] * u1.x() + l[1] * u2.x() + l[2] * u3.x())),
+          static_cast<float>(e.centre.y() + d * (l[0] * u1.y() + l[1] * u2.y() + l[2] * u3.y())),
+          static_cast<float>(e.centre.z() + d * (l[0] * u1.z() + l[1] * u2.z() + l[2] * u3.z()))};
+      uvs[vertices] = {(i + 0.5f) * inv_w, (j + 0.5f) * inv_h};
+      ++vertices;
     }
   }
+  mesh->positions.resize(vertices);
+  mesh->uvs.resize(vertices);
 
+  // Step-discontinuity constraint on every grid edge, evaluated once per edge.
   const float max_edge2 = static_cast<float>(options.max_edge_mm * options.max_edge_mm);
-  auto add = [&](uint32_t a, uint32_t b, uint32_t d) {
-    if (a == kNone || b == kNone || d == kNone) return;
-    const auto &pa = mesh.positions[a], &pb = mesh.positions[b], &pd = mesh.positions[d];
-    if (SquaredDistance(pa, pb) < max_edge2 && SquaredDistance(pb, pd) < max_edge2 &&
-        SquaredDistance(pd, pa) < max_edge2)
-      mesh.faces.push_back({a, b, d});
+  const std::array<float, 3>* p = positions;
+  auto close = [&](uint32_t a, uint32_t b) {
+    return a != kNone && b != kNone && SquaredDistance(p[a], p[b]) < max_edge2;
   };
-  mesh.faces.reserve(static_cast<size_t>(w) * h * 2);
+  right_ok.resize(pixels);
+  down_ok.resize(pixels);
+  for (int j = 0; j < h; ++j) {
+    for (int i = 0; i < w; ++i) {
+      const size_t k = static_cast<size_t>(j) * w + i;
+      right_ok[k] = i + 1 < w && close(vertex_of[k], vertex_of[k + 1]);
+      down_ok[k] = j + 1 < h && close(vertex_of[k], vertex_of[k + w]);
+    }
+  }
+  mesh->faces.resize(pixels * 2);
+  std::array<uint32_t, 3>* faces = mesh->faces.data();
+  size_t face_count = 0;
   for (int j = 0; j + 1 < h; ++j) {
     for (int i = 0; i + 1 < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
       // a = (i, j), b = (i, j+1), c = (i+1, j), d = (i+1, j+1); counter-clockwise as seen
-      // from outside the head (i to the viewer's right, j downwards).
-      const uint32_t a = vertex_of[k], b = vertex_of[k + w], cc = vertex_of[k + 1],
+      // from outside the head (i to the viewer's right, j downwards). The block is split
+      // along its shorter diagonal; with a corner missing, along the diagonal avoiding it.
+      const uint32_t a = vertex_of[k], b = vertex_of[k + w], c = vertex_of[k + 1],
                      d = vertex_of[k + w + 1];
-      const bool split_bc =
-          a == kNone || d == kNone ||
-          (b != kNone && cc != kNone &&
-           SquaredDistance(mesh.positions[b], mesh.positions[cc]) <=
-               SquaredDistance(mesh.positions[a], mesh.positions[d]));
+      const bool ab = down_ok[k], ac = right_ok[k], bd = right_ok[k + w], cd = down_ok[k + 1];
+      if (!((ab && ac) || (bd && cd) || (ab && bd) || (cd && ac))) continue;
+      const bool split_bc = a == kNone || d == kNone ||
+                            (b != kNone && c != kNone &&
+                             SquaredDistance(p[b], p[c]) <= SquaredDistance(p[a], p[d]));
       if (split_bc) {
-        add(a, b, cc);
-        add(cc, b, d);
+        if (!close(b, c)) continue;
+        if (ab && ac) faces[face_count++] = {a, b, c};
+        if (bd && cd) faces[face_count++] = {c, b, d};
       } else {
-        add(a, b, d);
-        add(a, d, cc);
+        if (!close(a, d)) continue;
+        if (ab && bd) faces[face_count++] = {a, b, d};
+        if (cd && ac) faces[face_count++] = {a, d, c};
       }
     }
   }
-  mesh.texture = frame.texture;
-  return mesh;
+  mesh->faces.resize(face_count);
+  mesh->texture = frame.texture;
+  return Status::Ok();
 }
 
 }  // namespace facecast

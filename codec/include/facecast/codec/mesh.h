@@ -35,8 +35,14 @@ struct TriangulationOptions {
 Result<Mesh> TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry,
                               const DisplacementQuantiser& quantiser,
                               const TriangulationOptions& options);
+/// Same, into `mesh`, reusing its buffers (for decoding loops). The texture is copied.
+Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry,
+                        const DisplacementQuantiser& quantiser,
+                        const TriangulationOptions& options, Mesh* mesh);
 
 /// Binary little-endian PLY with float x y z, float u v (texture_u/texture_v) and faces.
+/// EncodePly returns the file's bytes (used for conformance md5s).
+Result<std::string> EncodePly(const Mesh& mesh);
 Status WritePly(const std::string& path, const Mesh& mesh);
 /// Wavefront OBJ with `stem.mtl` and `stem.png` (the texture) beside it.
 Status WriteObj(const std::string& path, const Mesh& mesh);

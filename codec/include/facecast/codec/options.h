@@ -36,10 +36,11 @@ struct StreamParams {
 };
 
 struct EncoderOptions {
-  /// Codec of the 24-bit packed displacement track. Default FFV1: smallest lossless
-  /// stream of the candidates measured in docs/codec-selection.md.
-  VideoCodec displacement_codec = VideoCodec::kFfv1;
-  /// Codec of the texture track. Default lossless H.264 RGB (see docs/codec-selection.md).
+  /// Codec of the 24-bit packed displacement track. Default lossless H.264 RGB: of the
+  /// candidates measured in docs/codec-selection.md (FFV1, x264rgb, x265) it is within 12% of
+  /// the smallest stream and 3-10x faster.
+  VideoCodec displacement_codec = VideoCodec::kH264Rgb;
+  /// Codec of the texture track. Default lossless H.264 RGB (same measurement).
   VideoCodec texture_codec = VideoCodec::kH264Rgb;
   /// Lossless coding of both tracks; decoded maps are bit-exact. Only mode in format v1.
   bool lossless = true;
