@@ -17,5 +17,5 @@ add_executable(facecast
   src/cmd_inspect.cc
   src/cmd_conformance.cc
   src/cmd_bench.cc)
-target_link_libraries(facecast PRIVATE facecast_tools_common)
+target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto)
 facecast_target_defaults(facecast)

@@ -1,0 +1,78 @@
+#!/usr/bin/env bash
+# End-to-end test of the facecast command line: demo, synth -> encode -> inspect -> decode,
+# ffprobe on the archive, an interrupted (kill -9) encode, and bad input of several kinds.
+set -uo pipefail
+facecast=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+failures=0
+check() {  # check "description" command...
+  local what=$1; shift
+  if "$@"; then echo "ok   - $what"; else echo "FAIL - $what"; failures=$((failures + 1)); fi
+}
+expect_error() {  # expect_error "description" pattern command...
+  local what=$1 pattern=$2; shift 2
+  local output status
+  output=$("$@" 2>&1); status=$?
+  if [ "$status" -ne 0 ] && grep -qiE "$pattern" <<<"$output"; then
+    echo "ok   - $what (exit $status)"
+  else
+    echo "FAIL - $what: exit $status, output: $output"; failures=$((failures + 1))
+  fi
+}
+
+# The main job, short.
+check "demo runs" "$facecast" demo --out "$work/demo" --seconds 1 --map-size 64 --texture-size 128
+check "demo wrote meshes" test -f "$work/demo/meshes/frame_00024.obj" -a -f "$work/demo/meshes/frame_00024.mtl" -a -f "$work/demo/meshes/frame_00024.png"
+check "demo wrote sheet and report" test -s "$work/demo/sheet.png" -a -s "$work/demo/report.json"
+check "demo report says bit-exact" grep -q '"bit_exact": true' "$work/demo/report.json"
+
+# synth -> encode -> inspect -> decode.
+check "synth" "$facecast" synth --frames 12 -o "$work/seq" --map-size 64 --texture-size 128
+check "encode" "$facecast" encode "$work/seq" -o "$work/a.mkv" --lossless --gop 4
+check "inspect --json" bash -c "'$facecast' inspect '$work/a.mkv' --json | grep -q '\"frames\": 12'"
+for format in ply obj drc; do
+  check "decode --format $format" "$facecast" decode "$work/a.mkv" --out "$work/dec_$format" --format $format
+done
+check "decode is deterministic" bash -c "'$facecast' decode '$work/a.mkv' --out '$work/dec_again' >/dev/null && cmp '$work/dec_ply/frame_00005.ply' '$work/dec_again/frame_00005.ply'"
+if command -v draco_decoder >/dev/null; then
+  check "draco_decoder reads .drc" draco_decoder -i "$work/dec_drc/frame_00003.drc" -o "$work/check.ply"
+fi
+if command -v ffprobe >/dev/null; then
+  check "ffprobe lists two video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/a.mkv' | wc -l) -eq 2 ]"
+fi
+
+# Interrupted write: kill -9 an encode halfway; the file must read up to its last frame.
+"$facecast" synth --frames 150 -o "$work/long" --map-size 64 --texture-size 128 >/dev/null
+"$facecast" encode "$work/long" -o "$work/killed.mkv" --gop 10 >/dev/null 2>&1 &
+pid=$!
+for _ in $(seq 1 200); do
+  size=$(stat -c %s "$work/killed.mkv" 2>/dev/null || echo 0)
+  [ "$size" -gt 300000 ] && break
+  sleep 0.02
+done
+kill -9 $pid 2>/dev/null; wait $pid 2>/dev/null
+frames=$("$facecast" inspect "$work/killed.mkv" --json 2>/dev/null | sed -n 's/.*"frames": \([0-9]*\).*/\1/p')
+check "killed archive readable (${frames:-0} frames)" test "${frames:-0}" -gt 0
+check "killed archive decodes" "$facecast" decode "$work/killed.mkv" --out "$work/dec_killed"
+
+# Bad input.
+expect_error "missing file" "cannot|no such|not a readable" "$facecast" decode "$work/nope.mkv" --out "$work/x"
+head -c 100000 /dev/urandom > "$work/garbage.mkv"
+expect_error "garbage file" "not a readable|not a facecast|invalid" "$facecast" inspect "$work/garbage.mkv"
+head -c 3000 "$work/a.mkv" > "$work/short.mkv"
+expect_error "truncated header" "not a|no complete|invalid|attachment" "$facecast" decode "$work/short.mkv" --out "$work/x"
+ffmpeg -v error -f lavfi -i testsrc=size=64x64:rate=25 -frames:v 5 -c:v ffv1 "$work/plain.mkv" 2>/dev/null &&
+  expect_error "a Matroska file that is not facecast" "not a facecast" "$facecast" inspect "$work/plain.mkv"
+expect_error "unknown codec" "unknown codec" "$facecast" encode "$work/seq" -o "$work/b.mkv" --texture-codec mpeg2
+expect_error "lossy x264 refused" "cannot code losslessly|lossy" "$facecast" encode "$work/seq" -o "$work/b.mkv" --displacement-codec x264
+expect_error "bad gop" "gop" "$facecast" encode "$work/seq" -o "$work/b.mkv" --gop 0
+expect_error "unknown option" "unknown option" "$facecast" decode --bogus
+expect_error "unknown command" "unknown command" "$facecast" frobnicate
+expect_error "sequence folder missing" "not a sequence folder" "$facecast" encode "$work/none" -o "$work/b.mkv"
+sed -i 's/format_version: 1/format_version: 99/' "$work/seq/sequence.txt"
+expect_error "sequence of unknown version" "version" "$facecast" encode "$work/seq" -o "$work/b.mkv"
+check "--help exits 0" "$facecast" encode --help
+
+[ "$failures" -eq 0 ] && echo "all CLI checks passed"
+exit $failures
