@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Configures and builds facecast into a build folder (default: build), installing the Debian
+# dependencies first when any is missing. Extra arguments go to cmake's configure step.
+#   scripts/build.sh [BUILD_DIR] [-DOPTION=VALUE ...]
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+build_dir=${1:-$root/build}
+shift || true
+bash "$root/scripts/install-deps.sh"
+jobs=$(nproc 2>/dev/null || echo 2)
+if [ ! -f "$build_dir/build.ninja" ]; then
+  cmake -S "$root" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "$@" >/dev/null
+elif [ $# -gt 0 ]; then
+  cmake "$build_dir" "$@" >/dev/null
+fi
+cmake --build "$build_dir" -j "$jobs"

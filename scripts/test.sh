@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Installs what is missing, builds and runs every test:
+#   1. release build with warnings as errors, all CTest suites;
+#   2. AddressSanitizer + UndefinedBehaviorSanitizer build, all CTest suites again;
+#   3. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 60) from its corpus.
+# FACECAST_TEST_QUICK=1 runs step 1 only.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+jobs=$(nproc 2>/dev/null || echo 2)
+fuzz_seconds=${FACECAST_FUZZ_SECONDS:-60}
+
+step() { printf '\n==== %s ====\n' "$*"; }
+
+step "release build (warnings are errors) and tests"
+bash "$root/scripts/build.sh" "$root/build-test" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON
+ctest --test-dir "$root/build-test" --output-on-failure -j "$jobs"
+
+if [ "${FACECAST_TEST_QUICK:-0}" = 1 ]; then exit 0; fi
+
+step "ASan + UBSan build and tests"
+bash "$root/scripts/build.sh" "$root/build-asan" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON \
+  -DFACECAST_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  ctest --test-dir "$root/build-asan" --output-on-failure -j "$jobs"
+
+if [ -f "$root/tests/fuzz/CMakeLists.txt" ] && [ "$fuzz_seconds" -gt 0 ]; then
+  step "libFuzzer, ${fuzz_seconds}s per target"
+  if [ ! -f "$root/build-fuzz/build.ninja" ]; then
+    CC=clang CXX=clang++ cmake -S "$root" -B "$root/build-fuzz" -G Ninja \
+      -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBUILD_TESTING=ON -DFACECAST_FUZZ=ON \
+      -DFACECAST_NETWORK=OFF >/dev/null
+  fi
+  for target in fuzz_archive fuzz_framing; do
+    cmake --build "$root/build-fuzz" -j "$jobs" --target "$target"
+    corpus=$(mktemp -d)
+    cp "$root/tests/fuzz/corpus/${target#fuzz_}"/* "$corpus"/
+    binary=$(find "$root/build-fuzz" -name "$target" -type f -perm -u+x | head -n 1)
+    "$binary" -max_total_time="$fuzz_seconds" -rss_limit_mb=2048 -timeout=10 \
+      -print_final_stats=1 "$corpus"
+    rm -rf "$corpus"
+  done
+fi
+step "all tests passed"
