@@ -12,3 +12,12 @@ target_link_libraries(facecast_capture
   PUBLIC facecast::proto Eigen3::Eigen
   PRIVATE facecast::opencv)
 facecast_target_defaults(facecast_capture)
+
+# The stereo reconstruction core (thesis ch. 3-4: rig simulator, calibration, NCC stereo,
+# triangulation, ellipsoidal mapping, fusion) and the spatio-temporal analysis (ch. 5:
+# registration, filtering, alignment) each list their sources in their own folder.
+foreach(part reconstruction analysis)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/${part}/sources.cmake)
+    include(${CMAKE_CURRENT_SOURCE_DIR}/src/${part}/sources.cmake)
+  endif()
+endforeach()

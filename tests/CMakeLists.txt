@@ -18,7 +18,7 @@ function(facecast_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
-foreach(suite capture codec server client integration conformance fuzz)
+foreach(suite capture codec reconstruction analysis server client integration conformance fuzz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${suite}/CMakeLists.txt)
     add_subdirectory(${suite})
   endif()

@@ -1,6 +1,7 @@
 // facecast bench codec: speed and size of the lossless codec against Draco, measured side by
 // side on the procedural head (256x256 displacement + 512x512 texture at 25 fps).
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 
@@ -102,11 +103,16 @@ int RunBench(int argc, char** argv) {
             "with Draco compressing the same meshes frame by frame (qp 11 and 14). One thread,\n"
             "so figures are per core. Prints a table; --out writes JSON.",
             flags);
+  // Other benchmarks live beside the code they measure.
+  if (argc >= 2 && (!std::strcmp(argv[1], "rig") || !std::strcmp(argv[1], "stereo")))
+    return RunBenchCapture(argc - 1, argv + 1);
+  if (argc >= 2 && !std::strcmp(argv[1], "registration")) return RunBenchAnalysis(argc - 1, argv + 1);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
   if (args.positionals().size() != 1 || args.positionals()[0] != "codec")
-    return Fail("bench", InvalidArgument("expected the benchmark name: codec"));
+    return Fail("bench", InvalidArgument("expected the benchmark name: codec, rig, stereo or "
+                                         "registration"));
   Result<int> count = args.GetInt("frames", 2, 10000);
   if (!count.ok()) return Fail("bench", count.status());
   Result<int> draco_count = args.GetInt("draco-frames", 1, 10000);

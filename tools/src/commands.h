@@ -10,4 +10,12 @@ int RunDecode(int argc, char** argv);
 int RunInspect(int argc, char** argv);
 int RunConformance(int argc, char** argv);
 int RunBench(int argc, char** argv);
+// Reconstruction core (thesis ch. 3-4), tools/src/cmd_capture.cc.
+int RunCapture(int argc, char** argv);
+int RunCalibrate(int argc, char** argv);
+int RunStereo(int argc, char** argv);
+int RunBenchCapture(int argc, char** argv);  ///< `facecast bench rig|stereo ...`
+// Spatio-temporal analysis (thesis ch. 5), tools/src/cmd_eval.cc.
+int RunEval(int argc, char** argv);
+int RunBenchAnalysis(int argc, char** argv);  ///< `facecast bench registration ...`
 }  // namespace facecast::tools

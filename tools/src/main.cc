@@ -20,6 +20,10 @@ const Command kCommands[] = {
     {"decode", facecast::tools::RunDecode, "reference decoder: archive to meshes"},
     {"inspect", facecast::tools::RunInspect, "stream header and per-track statistics"},
     {"conformance", facecast::tools::RunConformance, "check this decoder against test vectors"},
+    {"capture", facecast::tools::RunCapture, "reconstruct EllipsoidFrames from rig images"},
+    {"calibrate", facecast::tools::RunCalibrate, "chessboard calibration of a stereo pair"},
+    {"stereo", facecast::tools::RunStereo, "NCC stereo matching of a rectified pair"},
+    {"eval", facecast::tools::RunEval, "thesis evaluations (registration, filter, alignment)"},
     {"bench", facecast::tools::RunBench, "benchmarks (bench codec --out FILE.json)"},
 };
 
