@@ -4,6 +4,7 @@ add_library(facecast_codec STATIC
   src/options.cc
   src/av_util.cc
   src/video_track.cc
+  src/pictures.cc
   src/encoder.cc
   src/decoder.cc
   src/archive.cc

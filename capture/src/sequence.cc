@@ -95,6 +95,8 @@ Result<std::vector<float>> ReadPfm(const std::string& path, int* width, int* hei
 Result<SequenceWriter> SequenceWriter::Create(const std::string& folder, const SequenceInfo& info) {
   FACECAST_RETURN_IF_ERROR(info.map.Validate());
   std::error_code error;
+  if (std::filesystem::exists(folder + "/" + kManifestName, error))
+    return InvalidArgument(folder + " already holds a sequence; choose a new folder");
   std::filesystem::create_directories(folder, error);
   if (error) return IoError("cannot create folder " + folder + ": " + error.message());
   SequenceWriter writer;

@@ -61,7 +61,9 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     context_.reset(raw);
     const AVRational frame_time{header.frame_rate().den(), header.frame_rate().num()};
     frame_time_ = frame_time;
-    for (const proto::VideoTrack* track : {&header.displacement(), &header.texture()}) {
+    std::vector<const proto::VideoTrack*> tracks = {&header.displacement(), &header.texture()};
+    if (header.has_mask()) tracks.push_back(&header.mask());
+    for (const proto::VideoTrack* track : tracks) {
       AVStream* stream = avformat_new_stream(raw, nullptr);
       if (!stream) return ResourceExhausted("cannot add stream");
       AVCodecParameters* par = stream->codecpar;
@@ -73,10 +75,11 @@ class ArchiveWriterImpl final : public ArchiveWriter {
       FACECAST_RETURN_IF_ERROR(SetExtradata(par, track->extradata()));
       stream->time_base = frame_time;
       stream->avg_frame_rate = AVRational{header.frame_rate().num(), header.frame_rate().den()};
-      av_dict_set(&stream->metadata, "title",
-                  track == &header.displacement() ? "facecast displacement (24-bit packed, mm)"
-                                                  : "facecast texture",
-                  0);
+      const char* title = track == &header.texture() ? "facecast texture"
+                          : track == &header.mask() ? "facecast mask (255 = measured)"
+                          : header.has_mask() ? "facecast displacement (windowed, mm)"
+                                              : "facecast displacement (24-bit packed, mm)";
+      av_dict_set(&stream->metadata, "title", title, 0);
     }
     std::string serialized;
     if (!header.SerializeToString(&serialized)) return Internal("cannot serialise stream header");
@@ -103,6 +106,7 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     error = avformat_write_header(raw, &mux_options);
     av_dict_free(&mux_options);
     if (error < 0) return av::ToStatus(error, "writing Matroska header");
+    header_written_ = true;
     packet_.reset(av_packet_alloc());
     if (!packet_) return ResourceExhausted("cannot allocate packet");
     avio_flush(raw->pb);
@@ -111,12 +115,14 @@ class ArchiveWriterImpl final : public ArchiveWriter {
 
   Status Write(const EncodedFrame& frame) override {
     if (!context_) return InvalidArgument("archive is closed");
-    if (frame.displacement.empty() || frame.texture.empty())
-      return InvalidArgument("frame lacks a packet");
+    if (frame.displacement.empty() || frame.texture.empty() ||
+        header_.has_mask() != !frame.mask.empty())
+      return InvalidArgument("frame lacks a packet of one of the stream's tracks");
     std::string serialized;
     if (!frame.header.SerializeToString(&serialized)) return Internal("cannot serialise frame header");
     FACECAST_RETURN_IF_ERROR(WritePacket(0, frame, frame.displacement, &serialized));
     FACECAST_RETURN_IF_ERROR(WritePacket(1, frame, frame.texture, nullptr));
+    if (header_.has_mask()) FACECAST_RETURN_IF_ERROR(WritePacket(2, frame, frame.mask, nullptr));
     if (options_.flush_every_frame) {
       // A null packet closes the cluster; then everything up to this frame is on disk.
       const int error = av_write_frame(context_.get(), nullptr);
@@ -129,6 +135,10 @@ class ArchiveWriterImpl final : public ArchiveWriter {
 
   Status Close() override {
     if (!context_) return Status::Ok();
+    if (!header_written_) {  // Open failed part-way: nothing to finish
+      context_.reset();
+      return Status::Ok();
+    }
     const int error = av_write_trailer(context_.get());
     context_.reset();
     if (error < 0) return av::ToStatus(error, "writing Matroska index");
@@ -168,6 +178,7 @@ class ArchiveWriterImpl final : public ArchiveWriter {
   ArchiveWriterOptions options_;
   proto::StreamHeader header_;
   AVRational frame_time_{1, 25};
+  bool header_written_ = false;
 };
 
 // Reads from a memory buffer for OpenMemory.
@@ -251,6 +262,7 @@ class ArchiveReaderImpl final : public ArchiveReader {
       } else if (s->codecpar->codec_type == AVMEDIA_TYPE_VIDEO) {
         if (displacement_stream_ < 0) displacement_stream_ = static_cast<int>(k);
         else if (texture_stream_ < 0) texture_stream_ = static_cast<int>(k);
+        else if (mask_stream_ < 0) mask_stream_ = static_cast<int>(k);
       }
     }
     if (!attachment)
@@ -264,21 +276,24 @@ class ArchiveReaderImpl final : public ArchiveReader {
       return InvalidData(name + ": stream header attachment is not a valid StreamHeader");
     Status valid = ValidateStreamHeader(header_);
     if (!valid.ok()) return valid.WithContext(name);
-    if (displacement_stream_ < 0 || texture_stream_ < 0)
-      return InvalidData(name + ": archive lacks the displacement or texture track");
-    for (int index : {displacement_stream_, texture_stream_}) {
+    if (displacement_stream_ < 0 || texture_stream_ < 0 || (header_.has_mask() && mask_stream_ < 0))
+      return InvalidData(name + ": archive lacks one of the tracks its stream header announces");
+    if (!header_.has_mask()) mask_stream_ = -1;
+    for (int index : {displacement_stream_, texture_stream_, mask_stream_}) {
+      if (index < 0) continue;
       const AVCodecParameters* par = raw->streams[index]->codecpar;
-      const proto::VideoTrack& track =
-          index == displacement_stream_ ? header_.displacement() : header_.texture();
+      const proto::VideoTrack& track = index == displacement_stream_ ? header_.displacement()
+                                       : index == texture_stream_    ? header_.texture()
+                                                                     : header_.mask();
       if (par->width != static_cast<int>(track.width()) ||
           par->height != static_cast<int>(track.height()) ||
           par->codec_id != CodecIdOf(track.codec()))
         return InvalidData(name + ": Matroska track parameters contradict the stream header");
       // The muxer stores H.264/HEVC packets length-prefixed with an avcC/hvcC record; the
       // decoder must be configured with the container's record, not the encoder's Annex B.
-      proto::VideoTrack* mutable_track = index == displacement_stream_
-                                             ? header_.mutable_displacement()
-                                             : header_.mutable_texture();
+      proto::VideoTrack* mutable_track = index == displacement_stream_ ? header_.mutable_displacement()
+                                         : index == texture_stream_ ? header_.mutable_texture()
+                                                                    : header_.mutable_mask();
       if (par->extradata_size > 0 && static_cast<size_t>(par->extradata_size) <= kMaxHeaderBytes)
         mutable_track->set_extradata(par->extradata, static_cast<size_t>(par->extradata_size));
     }
@@ -305,7 +320,9 @@ class ArchiveReaderImpl final : public ArchiveReader {
         AVPacket* p;
         ~Unref() { av_packet_unref(p); }
       } unref{p};
-      if (p->stream_index != displacement_stream_ && p->stream_index != texture_stream_) continue;
+      if (p->stream_index != displacement_stream_ && p->stream_index != texture_stream_ &&
+          p->stream_index != mask_stream_)
+        continue;
       if (p->size <= 0 || p->size > options_.max_packet_bytes)
         return InvalidData("archive packet of " + std::to_string(p->size) +
                            " bytes outside the accepted size");
@@ -323,14 +340,21 @@ class ArchiveReaderImpl final : public ArchiveReader {
         pending_ = EncodedFrame{};
         if (!pending_.header.ParseFromArray(side + 8, static_cast<int>(side_size - 8)))
           return InvalidData("corrupted frame header");
+        if (pending_.header.pts() != pts)
+          return InvalidData("frame header pts " + std::to_string(pending_.header.pts()) +
+                             " contradicts the block timestamp");
         pending_.displacement.assign(p->data, p->data + p->size);
         pending_pts_ = pts;
         has_pending_ = true;
         Count(&displacement_stats_, p);
       } else {
-        Count(&texture_stats_, p);
-        if (!has_pending_ || pts != pending_pts_) continue;  // orphan texture packet
-        pending_.texture.assign(p->data, p->data + p->size);
+        const bool texture = p->stream_index == texture_stream_;
+        Count(texture ? &texture_stats_ : &mask_stats_, p);
+        if (!has_pending_ || pts != pending_pts_) continue;  // orphan packet
+        (texture ? pending_.texture : pending_.mask).assign(p->data, p->data + p->size);
+      }
+      if (has_pending_ && !pending_.texture.empty() &&
+          (mask_stream_ < 0 || !pending_.mask.empty())) {
         has_pending_ = false;
         last_pts_ = pending_.header.pts();
         *out = std::move(pending_);
@@ -350,6 +374,7 @@ class ArchiveReaderImpl final : public ArchiveReader {
 
   ArchiveTrackStats displacement_stats() const override { return displacement_stats_; }
   ArchiveTrackStats texture_stats() const override { return texture_stats_; }
+  ArchiveTrackStats mask_stats() const override { return mask_stats_; }
   double duration_seconds() const override {
     if (context_->duration > 0) return context_->duration / static_cast<double>(AV_TIME_BASE);
     return last_pts_ < 0 ? 0 : (last_pts_ + 1) * av_q2d(frame_time_);
@@ -368,13 +393,13 @@ class ArchiveReaderImpl final : public ArchiveReader {
   std::unique_ptr<AVFormatContext, InputContextDeleter> context_;
   av::PacketPtr packet_;
   proto::StreamHeader header_;
-  int displacement_stream_ = -1, texture_stream_ = -1;
+  int displacement_stream_ = -1, texture_stream_ = -1, mask_stream_ = -1;
   AVRational frame_time_{1, 25};
   EncodedFrame pending_;
   int64_t pending_pts_ = -1;
   bool has_pending_ = false;
   int64_t last_pts_ = -1;
-  ArchiveTrackStats displacement_stats_, texture_stats_;
+  ArchiveTrackStats displacement_stats_, texture_stats_, mask_stats_;
 };
 
 }  // namespace

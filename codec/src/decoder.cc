@@ -2,9 +2,11 @@
 
 #include <deque>
 #include <map>
+#include <optional>
 
 #include "facecast/capture/proto_convert.h"
 #include "facecast/codec/options.h"
+#include "pictures.h"
 #include "video_track.h"
 
 namespace facecast {
@@ -14,10 +16,32 @@ namespace {
 // one in flight; a hostile stream cannot make the decoder hoard pictures.
 constexpr size_t kMaxQueuedFrames = 16;
 
+struct Picture {
+  int64_t pts = 0;
+  ImageRgb8 image;            // RGB tracks
+  std::vector<uint8_t> plane; // windowed displacement (16-bit LE or 8-bit) or mask samples
+  int width = 0, height = 0, format = 0;
+};
+
 class FrameDecoderImpl final : public FrameDecoder {
  public:
-  FrameDecoderImpl(av::TrackDecoder displacement, av::TrackDecoder texture)
-      : displacement_(std::move(displacement)), texture_(std::move(texture)) {}
+  Status Init(const proto::StreamHeader& header) {
+    windowed_ = header.quantisation().packing() == proto::DISPLACEMENT_PACKING_WINDOWED;
+    quantiser_ = DisplacementQuantiser(header.quantisation().range_mm());
+    window_ = {header.quantisation().window_min_mm(), header.quantisation().window_max_mm(),
+               static_cast<int>(header.quantisation().bits())};
+    auto open = [](const proto::VideoTrack& track, const char* name,
+                   std::optional<av::TrackDecoder>* out) -> Status {
+      Result<av::TrackDecoder> decoder = av::TrackDecoder::Open(track);
+      if (!decoder.ok()) return decoder.status().WithContext(std::string(name) + " track");
+      *out = std::move(*decoder);
+      return Status::Ok();
+    };
+    FACECAST_RETURN_IF_ERROR(open(header.displacement(), "displacement", &displacement_));
+    FACECAST_RETURN_IF_ERROR(open(header.texture(), "texture", &texture_));
+    if (windowed_) FACECAST_RETURN_IF_ERROR(open(header.mask(), "mask", &mask_));
+    return Status::Ok();
+  }
 
   Status SendFrame(const EncodedFrame& frame) override {
     EllipsoidFrame meta;
@@ -25,76 +49,132 @@ class FrameDecoderImpl final : public FrameDecoder {
     const int64_t pts = frame.header.pts();
     if (headers_.size() >= kMaxQueuedFrames) headers_.erase(headers_.begin());
     headers_[pts] = std::move(meta);
-    Status d = displacement_.Send(frame.displacement, pts, frame.header.keyframe());
-    Status t = texture_.Send(frame.texture, pts, frame.header.keyframe());
+    const bool key = frame.header.keyframe();
+    Status d = displacement_->Send(frame.displacement, pts, key);
+    Status t = texture_->Send(frame.texture, pts, key);
+    Status m = mask_ ? mask_->Send(frame.mask, pts, key) : Status::Ok();
     Status collected = Collect();
     if (!d.ok()) return d.WithContext("displacement track");
     if (!t.ok()) return t.WithContext("texture track");
+    if (!m.ok()) return m.WithContext("mask track");
     return collected;
   }
 
   Status ReceiveFrame(EllipsoidFrame* out) override {
-    while (!displacement_images_.empty() && !texture_images_.empty()) {
-      auto& [dpts, dimage] = displacement_images_.front();
-      auto& [tpts, timage] = texture_images_.front();
-      // A picture lost to corruption on one track leaves its partner unmatched: drop the
-      // older one.
-      if (dpts != tpts) {
-        if (dpts < tpts) displacement_images_.pop_front(); else texture_images_.pop_front();
+    while (!displacements_.empty() && !textures_.empty() && (!mask_ || !masks_.empty())) {
+      const int64_t dpts = displacements_.front().pts, tpts = textures_.front().pts;
+      const int64_t mpts = mask_ ? masks_.front().pts : dpts;
+      // A picture lost to corruption on one track leaves its partners unmatched: drop the
+      // oldest until the fronts agree.
+      const int64_t newest = std::max({dpts, tpts, mpts});
+      if (dpts != newest || tpts != newest || mpts != newest) {
+        if (dpts < newest) displacements_.pop_front();
+        if (tpts < newest) textures_.pop_front();
+        if (mask_ && mpts < newest) masks_.pop_front();
         continue;
       }
       auto header = headers_.find(dpts);
-      if (header == headers_.end()) {
-        displacement_images_.pop_front();
-        texture_images_.pop_front();
-        continue;
+      Picture d = std::move(displacements_.front());
+      Picture t = std::move(textures_.front());
+      displacements_.pop_front();
+      textures_.pop_front();
+      std::optional<Picture> m;
+      if (mask_) {
+        m = std::move(masks_.front());
+        masks_.pop_front();
       }
+      if (header == headers_.end()) continue;
       *out = std::move(header->second);
-      out->displacement = std::move(dimage);
-      out->texture = std::move(timage);
       headers_.erase(headers_.begin(), std::next(header));
-      displacement_images_.pop_front();
-      texture_images_.pop_front();
+      out->texture = std::move(t.image);
+      if (!windowed_) {
+        out->displacement = std::move(d.image);
+      } else {
+        FACECAST_RETURN_IF_ERROR(Repack(d, *m, &out->displacement));
+      }
       return Status::Ok();
     }
     return {StatusCode::kNeedMoreInput, "decoder needs more input"};
   }
 
  private:
-  static Status CollectTrack(av::TrackDecoder* decoder,
-                             std::deque<std::pair<int64_t, ImageRgb8>>* images) {
+  // Keeps a decoded picture: RGB tracks become images, gray ones keep their samples.
+  Status Keep(const AVFrame* frame, int64_t pts, bool rgb, std::deque<Picture>* queue) {
+    Picture picture;
+    picture.pts = pts;
+    picture.width = frame->width;
+    picture.height = frame->height;
+    picture.format = frame->format;
+    if (rgb) {
+      FACECAST_RETURN_IF_ERROR(colour_.FrameToRgb(frame, &picture.image));
+    } else {
+      const int bits = av::LumaBits(frame->format);
+      if (bits == 0) return InvalidData("decoded picture has an unexpected pixel format");
+      const int bytes = bits == 8 ? 1 : 2;
+      const size_t row = static_cast<size_t>(frame->width) * bytes;
+      picture.plane.resize(row * frame->height);
+      for (int y = 0; y < frame->height; ++y)
+        std::copy(frame->data[0] + static_cast<ptrdiff_t>(y) * frame->linesize[0],
+                  frame->data[0] + static_cast<ptrdiff_t>(y) * frame->linesize[0] + row,
+                  picture.plane.begin() + static_cast<ptrdiff_t>(y * row));
+    }
+    if (queue->size() >= kMaxQueuedFrames) queue->pop_front();
+    queue->push_back(std::move(picture));
+    return Status::Ok();
+  }
+
+  Status Repack(const Picture& d, const Picture& m, ImageRgb8* packed) {
+    // Wrap the kept planes as frames for the converter.
+    AVFrame df{}, mf{};
+    df.width = d.width;
+    df.height = d.height;
+    df.format = d.format;
+    df.data[0] = const_cast<uint8_t*>(d.plane.data());
+    df.linesize[0] = d.width * (av::LumaBits(d.format) == 8 ? 1 : 2);
+    mf.width = m.width;
+    mf.height = m.height;
+    mf.format = m.format;
+    mf.data[0] = const_cast<uint8_t*>(m.plane.data());
+    mf.linesize[0] = m.width;
+    return av::PackWindowedDisplacement(&df, &mf, quantiser_, window_, packed);
+  }
+
+  static Status CollectTrack(FrameDecoderImpl* self, av::TrackDecoder* decoder, bool rgb,
+                             std::deque<Picture>* queue) {
     for (;;) {
-      ImageRgb8 image;
+      const AVFrame* frame = nullptr;
       int64_t pts = 0;
-      Status status = decoder->Receive(&image, &pts);
+      Status status = decoder->Receive(&frame, &pts);
       if (status.code() == StatusCode::kNeedMoreInput) return Status::Ok();
       if (!status.ok()) return status;
-      if (images->size() >= kMaxQueuedFrames) images->pop_front();
-      images->emplace_back(pts, std::move(image));
+      FACECAST_RETURN_IF_ERROR(self->Keep(frame, pts, rgb, queue));
     }
   }
   Status Collect() {
-    Status d = CollectTrack(&displacement_, &displacement_images_);
-    Status t = CollectTrack(&texture_, &texture_images_);
+    Status d = CollectTrack(this, &*displacement_, !windowed_, &displacements_);
+    Status t = CollectTrack(this, &*texture_, true, &textures_);
+    Status m = mask_ ? CollectTrack(this, &*mask_, false, &masks_) : Status::Ok();
     if (!d.ok()) return d.WithContext("displacement track");
-    return t.WithContext("texture track");
+    if (!t.ok()) return t.WithContext("texture track");
+    return m.WithContext("mask track");
   }
 
-  av::TrackDecoder displacement_, texture_;
+  bool windowed_ = false;
+  DisplacementQuantiser quantiser_;
+  av::DisplacementWindow window_;
+  std::optional<av::TrackDecoder> displacement_, texture_, mask_;
+  av::ColourConverter colour_;
   std::map<int64_t, EllipsoidFrame> headers_;
-  std::deque<std::pair<int64_t, ImageRgb8>> displacement_images_, texture_images_;
+  std::deque<Picture> displacements_, textures_, masks_;
 };
 
 }  // namespace
 
 Result<std::unique_ptr<FrameDecoder>> FrameDecoder::Create(const proto::StreamHeader& header) {
   FACECAST_RETURN_IF_ERROR(ValidateStreamHeader(header));
-  Result<av::TrackDecoder> displacement = av::TrackDecoder::Open(header.displacement());
-  if (!displacement.ok()) return displacement.status().WithContext("displacement track");
-  Result<av::TrackDecoder> texture = av::TrackDecoder::Open(header.texture());
-  if (!texture.ok()) return texture.status().WithContext("texture track");
-  return std::unique_ptr<FrameDecoder>(
-      new FrameDecoderImpl(std::move(*displacement), std::move(*texture)));
+  auto decoder = std::make_unique<FrameDecoderImpl>();
+  FACECAST_RETURN_IF_ERROR(decoder->Init(header));
+  return std::unique_ptr<FrameDecoder>(std::move(decoder));
 }
 
 }  // namespace facecast

@@ -65,6 +65,7 @@ proto::Envelope MakeFrameEnvelope(const EncodedFrame& frame) {
   *packet->mutable_header() = frame.header;
   packet->set_displacement(frame.displacement.data(), frame.displacement.size());
   packet->set_texture(frame.texture.data(), frame.texture.size());
+  if (!frame.mask.empty()) packet->set_mask(frame.mask.data(), frame.mask.size());
   return envelope;
 }
 
@@ -81,6 +82,7 @@ EncodedFrame TakeEncodedFrame(proto::FramePacket* packet) {
   const std::string& t = packet->texture();
   frame.displacement.assign(d.begin(), d.end());
   frame.texture.assign(t.begin(), t.end());
+  frame.mask.assign(packet->mask().begin(), packet->mask().end());
   return frame;
 }
 

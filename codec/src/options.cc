@@ -9,29 +9,16 @@ namespace facecast {
 namespace {
 constexpr size_t kMaxExtradataBytes = 1u << 20;
 
-const char* PixelFormatOf(VideoCodec codec) {
-  switch (codec) {
-    case VideoCodec::kFfv1:
-      return "bgr0";  // FFV1's 8-bit RGB mode (coded with its reversible colour transform)
-    case VideoCodec::kHevc:
-      return "gbrp";
-    case VideoCodec::kH264Rgb:
-      return "rgb24";
-    case VideoCodec::kH264:
-      return "yuv444p";
-  }
-  return "";
-}
-
-void FillTrack(VideoCodec codec, int width, int height, bool lossless, proto::VideoTrack* track) {
+void FillTrack(VideoCodec codec, TrackKind kind, int width, int height, bool lossless, int bits,
+               proto::VideoTrack* track) {
   track->set_codec(ToProtoCodec(codec));
   track->set_width(static_cast<uint32_t>(width));
   track->set_height(static_cast<uint32_t>(height));
   track->set_lossless(lossless);
-  track->set_pixel_format(PixelFormatOf(codec));
+  track->set_pixel_format(TrackPixelFormat(codec, kind, lossless, bits));
 }
 
-Status ValidateTrack(const proto::VideoTrack& track, const char* name) {
+Status ValidateTrack(const proto::VideoTrack& track, TrackKind kind, int bits, const char* name) {
   Result<VideoCodec> codec = FromProtoCodec(track.codec());
   if (!codec.ok()) return codec.status().WithContext(name);
   if (track.width() < 2 || track.height() < 2 ||
@@ -40,17 +27,34 @@ Status ValidateTrack(const proto::VideoTrack& track, const char* name) {
     return InvalidData(std::string(name) + " track size " + std::to_string(track.width()) + "x" +
                        std::to_string(track.height()) + " outside 2.." +
                        std::to_string(MapGeometry::kMaxDimension));
-  if (track.pixel_format() != PixelFormatOf(*codec))
+  const char* expected = TrackPixelFormat(*codec, kind, track.lossless(), bits);
+  if (track.pixel_format() != expected)
     return Unsupported(std::string(name) + " track pixel format '" + track.pixel_format() +
-                       "' is not supported with codec " + VideoCodecName(*codec));
-  if (!track.lossless())
-    return Unsupported(std::string(name) + " track is lossy; format version 1 decoders of "
-                       "this build support lossless tracks only");
+                       "' is not supported with codec " + VideoCodecName(*codec) +
+                       (track.lossless() ? " (lossless)" : " (lossy)"));
   if (track.extradata().size() > kMaxExtradataBytes)
     return InvalidData(std::string(name) + " track extradata larger than 1 MiB");
   return Status::Ok();
 }
 }  // namespace
+
+const char* TrackPixelFormat(VideoCodec codec, TrackKind kind, bool lossless, int bits) {
+  if (kind == TrackKind::kMask) return codec == VideoCodec::kH264 && lossless ? "gray" : "";
+  if (lossless) {
+    switch (codec) {
+      case VideoCodec::kFfv1: return "bgr0";  // FFV1's 8-bit RGB mode (reversible colour transform)
+      case VideoCodec::kH264Rgb: return "rgb24";
+      case VideoCodec::kHevc: return "gbrp";
+      case VideoCodec::kH264: return "";  // 4:2:0/4:4:4 YUV cannot hold RGB losslessly
+    }
+    return "";
+  }
+  if (codec != VideoCodec::kH264 && codec != VideoCodec::kHevc) return "";
+  if (kind == TrackKind::kTexture) return "yuv420p";
+  if (bits == 8) return "gray";
+  if (bits <= 10) return "gray10le";
+  return codec == VideoCodec::kHevc && bits <= 12 ? "gray12le" : "";
+}
 
 Result<VideoCodec> ParseVideoCodec(const std::string& name) {
   if (name == "ffv1") return VideoCodec::kFfv1;
@@ -103,11 +107,49 @@ Status StreamParams::Validate() const {
 }
 
 Status EncoderOptions::Validate() const {
-  if (!lossless)
-    return Unsupported("lossy coding is not available in this build; use --lossless");
-  if (displacement_codec == VideoCodec::kH264 || texture_codec == VideoCodec::kH264)
-    return InvalidArgument("codec x264 (YUV) cannot code losslessly in RGB; use ffv1, x264rgb "
-                           "or x265");
+  if (lossless) {
+    if (displacement_codec == VideoCodec::kH264 || texture_codec == VideoCodec::kH264)
+      return InvalidArgument("codec x264 (YUV) cannot code losslessly in RGB; use ffv1, x264rgb "
+                             "or x265, or lossy mode");
+  } else {
+    for (VideoCodec codec : {displacement_codec, texture_codec})
+      if (codec != VideoCodec::kH264 && codec != VideoCodec::kHevc)
+        return InvalidArgument(std::string("lossy mode codes with x264 or x265, not ") +
+                               VideoCodecName(codec));
+    if (displacement_bits < 8 || displacement_bits > 12)
+      return InvalidArgument("displacement bits must be in 8..12");
+    if (displacement_codec == VideoCodec::kH264 && displacement_bits > 10)
+      return Unsupported("x264 codes at most 10 bits per sample; use x265 for " +
+                         std::to_string(displacement_bits) + " bits");
+    if (bitrate_bps < 0) return InvalidArgument("bit rate must not be negative");
+    if (bitrate_bps > 0 && bitrate_bps < 20000)
+      return InvalidArgument("bit rate " + std::to_string(bitrate_bps) +
+                             " bit/s is below the 20 kbit/s floor of a textured 3D stream");
+    if (bitrate_bps > 2000000000) return InvalidArgument("bit rate above 2 Gbit/s");
+    if (!(displacement_share > 0 && displacement_share < 1))
+      return InvalidArgument("displacement share must be in (0, 1)");
+    if (max_error_mm < 0 || !std::isfinite(max_error_mm))
+      return InvalidArgument("the error bound must be a non-negative number of mm");
+    if (max_error_mm > 0 && max_error_mm < 0.005)
+      return InvalidArgument("an error bound below 0.005 mm is not reachable by lossy coding; "
+                             "use lossless mode");
+    const bool automatic = window_min_mm == 0 && window_max_mm == 0;
+    if (!automatic && !(window_min_mm >= 0 && window_max_mm > window_min_mm &&
+                        std::isfinite(window_max_mm)))
+      return InvalidArgument("displacement window must satisfy 0 <= min < max");
+    if (max_error_mm > 0 && !automatic) {
+      // The window's own quantisation (uniform, RMS step / sqrt(12)) is a floor.
+      const double floor_mm = (window_max_mm - window_min_mm) / ((1 << displacement_bits) - 1) /
+                              std::sqrt(12.0);
+      if (max_error_mm < floor_mm)
+        return InvalidArgument("error bound " + std::to_string(max_error_mm) +
+                               " mm is below the quantisation floor " + std::to_string(floor_mm) +
+                               " mm of a " + std::to_string(displacement_bits) + "-bit window");
+    }
+    if (!(displacement_crf >= 0 && displacement_crf <= 51 && texture_crf >= 0 &&
+          texture_crf <= 51))
+      return InvalidArgument("CRF values must be in 0..51");
+  }
   if (gop_size < 1 || gop_size > 10000) return InvalidArgument("GOP size outside 1..10000");
   if (threads < 1 || threads > 64) return InvalidArgument("threads outside 1..64");
   static const char* kPresets[] = {"ultrafast", "superfast", "veryfast", "faster", "fast",
@@ -120,17 +162,32 @@ Status EncoderOptions::Validate() const {
   return Status::Ok();
 }
 
-proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOptions& options) {
+proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOptions& options,
+                                     double window_min_mm, double window_max_mm) {
   proto::StreamHeader header;
   header.set_format_version(proto::FORMAT_VERSION_CURRENT);
   header.set_units("mm");
   ToProto(params.map, header.mutable_map());
   header.mutable_quantisation()->set_packing(proto::DISPLACEMENT_PACKING_RGB24);
   header.mutable_quantisation()->set_range_mm(params.range_mm);
-  FillTrack(options.displacement_codec, params.map.width, params.map.height, options.lossless,
-            header.mutable_displacement());
-  FillTrack(options.texture_codec, params.texture_width, params.texture_height, options.lossless,
-            header.mutable_texture());
+  const int bits = options.lossless ? 24 : options.displacement_bits;
+  FillTrack(options.displacement_codec, TrackKind::kDisplacement, params.map.width,
+            params.map.height, options.lossless, bits, header.mutable_displacement());
+  FillTrack(options.texture_codec, TrackKind::kTexture, params.texture_width,
+            params.texture_height, options.lossless, bits, header.mutable_texture());
+  if (!options.lossless) {
+    proto::Quantisation* q = header.mutable_quantisation();
+    q->set_packing(proto::DISPLACEMENT_PACKING_WINDOWED);
+    q->set_bits(static_cast<uint32_t>(options.displacement_bits));
+    q->set_window_min_mm(window_min_mm);
+    q->set_window_max_mm(window_max_mm);
+    FillTrack(VideoCodec::kH264, TrackKind::kMask, params.map.width, params.map.height, true, 8,
+              header.mutable_mask());
+    header.mutable_displacement()->set_bit_rate(
+        static_cast<uint32_t>(options.bitrate_bps * options.displacement_share));
+    header.mutable_texture()->set_bit_rate(
+        static_cast<uint32_t>(options.bitrate_bps * (1 - options.displacement_share)));
+  }
   header.mutable_frame_rate()->set_num(params.frame_rate_num);
   header.mutable_frame_rate()->set_den(params.frame_rate_den);
   header.set_gop_size(static_cast<uint32_t>(options.gop_size));
@@ -147,12 +204,34 @@ Status ValidateStreamHeader(const proto::StreamHeader& header) {
   if (header.units() != "mm") return InvalidData("stream units must be \"mm\"");
   Result<MapGeometry> map = FromProto(header.map());
   if (!map.ok()) return map.status().WithContext("stream header map");
-  if (header.quantisation().packing() != proto::DISPLACEMENT_PACKING_RGB24)
-    return Unsupported("unknown displacement packing");
-  Status range = DisplacementQuantiser(header.quantisation().range_mm()).Validate();
+  const proto::Quantisation& q = header.quantisation();
+  Status range = DisplacementQuantiser(q.range_mm()).Validate();
   if (!range.ok()) return InvalidData(range.message());
-  FACECAST_RETURN_IF_ERROR(ValidateTrack(header.displacement(), "displacement"));
-  FACECAST_RETURN_IF_ERROR(ValidateTrack(header.texture(), "texture"));
+  if (q.packing() == proto::DISPLACEMENT_PACKING_RGB24) {
+    if (!header.displacement().lossless() || !header.texture().lossless())
+      return InvalidData("RGB24 packing requires lossless tracks");
+    if (header.has_mask()) return InvalidData("RGB24 packing has no mask track");
+    FACECAST_RETURN_IF_ERROR(
+        ValidateTrack(header.displacement(), TrackKind::kDisplacement, 24, "displacement"));
+  } else if (q.packing() == proto::DISPLACEMENT_PACKING_WINDOWED) {
+    if (q.bits() < 8 || q.bits() > 12) return InvalidData("windowed packing needs 8..12 bits");
+    if (!(q.window_min_mm() >= 0 && q.window_max_mm() > q.window_min_mm() &&
+          q.window_max_mm() <= q.range_mm()))
+      return InvalidData("displacement window must satisfy 0 <= min < max <= range");
+    if (header.displacement().lossless())
+      return InvalidData("windowed packing codes the displacement lossy");
+    FACECAST_RETURN_IF_ERROR(ValidateTrack(header.displacement(), TrackKind::kDisplacement,
+                                           static_cast<int>(q.bits()), "displacement"));
+    if (!header.has_mask()) return InvalidData("windowed packing requires the mask track");
+    FACECAST_RETURN_IF_ERROR(ValidateTrack(header.mask(), TrackKind::kMask, 8, "mask"));
+    if (header.mask().width() != header.map().width() ||
+        header.mask().height() != header.map().height())
+      return InvalidData("mask track size differs from the map geometry");
+  } else {
+    return Unsupported("unknown displacement packing " + std::to_string(q.packing()));
+  }
+  FACECAST_RETURN_IF_ERROR(ValidateTrack(header.texture(), TrackKind::kTexture,
+                                         static_cast<int>(q.bits()), "texture"));
   if (header.displacement().width() != header.map().width() ||
       header.displacement().height() != header.map().height())
     return InvalidData("displacement track size differs from the map geometry");

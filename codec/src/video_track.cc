@@ -1,10 +1,13 @@
 #include "video_track.h"
 
+#include "pictures.h"
+
 extern "C" {
 #include <libavutil/opt.h>
 #include <libavutil/pixdesc.h>
 }
 
+#include <algorithm>
 #include <cstring>
 
 namespace facecast::av {
@@ -32,9 +35,10 @@ AVCodecID CodecId(VideoCodec codec) {
 
 }  // namespace
 
-Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, int width, int height,
-                                        const EncoderOptions& options, int fps_num, int fps_den,
+Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, const EncoderOptions& options,
+                                        const TrackRate& rate, int fps_num, int fps_den,
                                         proto::VideoTrack* track) {
+  const int width = static_cast<int>(track->width()), height = static_cast<int>(track->height());
   QuietLogs();
   const AVCodec* encoder = avcodec_find_encoder_by_name(EncoderName(codec));
   if (!encoder)
@@ -58,6 +62,15 @@ Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, int width, int height,
   c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;  // extradata travels in the stream header
   AVDictionary* raw = nullptr;
   const std::string keyint = std::to_string(options.gop_size);
+  // No B-frames and no lookahead: every picture leaves the encoder before the next one
+  // enters (low latency for live use), and GOPs of all tracks stay aligned.
+  const std::string gop_params = "scenecut=0:bframes=0:rc-lookahead=0:keyint=" + keyint +
+                                 ":min-keyint=" + keyint;
+  if (rate.bitrate_bps > 0) {
+    c->bit_rate = rate.bitrate_bps;
+    c->rc_max_rate = rate.bitrate_bps * 3 / 2;
+    c->rc_buffer_size = static_cast<int>(std::min<int64_t>(rate.bitrate_bps, INT32_MAX));
+  }
   switch (codec) {
     case VideoCodec::kFfv1:
       c->level = 3;
@@ -67,22 +80,27 @@ Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, int width, int height,
       av_dict_set(&raw, "slices", "4", 0);
       break;
     case VideoCodec::kH264Rgb:
-      av_dict_set(&raw, "preset", options.preset.c_str(), 0);
-      av_dict_set(&raw, "qp", "0", 0);
-      av_dict_set(&raw, "forced-idr", "1", 0);
-      av_dict_set(&raw, "x264-params",
-                  ("scenecut=0:bframes=0:rc-lookahead=0:sync-lookahead=0:keyint=" + keyint +
-                   ":min-keyint=" + keyint).c_str(), 0);
-      break;
-    case VideoCodec::kHevc:
-      av_dict_set(&raw, "preset", options.preset.c_str(), 0);
-      av_dict_set(&raw, "forced-idr", "1", 0);
-      av_dict_set(&raw, "x265-params",
-                  ("lossless=1:log-level=error:scenecut=0:bframes=0:rc-lookahead=0:frame-threads=1"
-                   ":pools=none:keyint=" + keyint + ":min-keyint=" + keyint).c_str(), 0);
-      break;
     case VideoCodec::kH264:
+      av_dict_set(&raw, "preset", options.preset.c_str(), 0);
+      av_dict_set(&raw, "forced-idr", "1", 0);
+      if (rate.lossless) {
+        av_dict_set(&raw, "qp", "0", 0);
+      } else {
+        av_dict_set(&raw, "tune", "psnr", 0);
+        if (rate.bitrate_bps == 0) av_dict_set(&raw, "crf", std::to_string(rate.crf).c_str(), 0);
+      }
+      av_dict_set(&raw, "x264-params", ("sync-lookahead=0:" + gop_params).c_str(), 0);
       break;
+    case VideoCodec::kHevc: {
+      av_dict_set(&raw, "preset", options.preset.c_str(), 0);
+      av_dict_set(&raw, "forced-idr", "1", 0);
+      std::string params = "log-level=error:frame-threads=1:pools=none:" + gop_params;
+      if (rate.lossless) params += ":lossless=1";
+      else if (rate.bitrate_bps == 0) params += ":crf=" + std::to_string(rate.crf);
+      if (!rate.lossless) av_dict_set(&raw, "tune", "psnr", 0);
+      av_dict_set(&raw, "x265-params", params.c_str(), 0);
+      break;
+    }
   }
   std::unique_ptr<AVDictionary, DictionaryDeleter> dictionary(raw);
   AVDictionary* opened = dictionary.release();
@@ -99,12 +117,22 @@ Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, int width, int height,
   return result;
 }
 
-Status TrackEncoder::Send(const ImageRgb8* image, int64_t pts, bool force_keyframe) {
-  if (!image) return ToStatus(avcodec_send_frame(context_.get(), nullptr), "flushing encoder");
+Status TrackEncoder::Flush() {
+  return ToStatus(avcodec_send_frame(context_.get(), nullptr), "flushing encoder");
+}
+
+Status TrackEncoder::SetCrf(double crf) {
+  if (std::string(context_->codec->name) != "libx264")
+    return Unsupported("changing the quality of a running encoder needs x264");
+  const int error = av_opt_set_double(context_->priv_data, "crf", crf, 0);
+  return ToStatus(error, "setting CRF");
+}
+
+Status TrackEncoder::Send(const PictureFill& fill, int64_t pts, bool force_keyframe) {
   // The encoder may still reference the previous frame's buffer.
   if (const int e = av_frame_make_writable(frame_.get()); e < 0)
     return ToStatus(e, "frame buffer");
-  FACECAST_RETURN_IF_ERROR(FillFrameFromRgb(*image, frame_.get()));
+  FACECAST_RETURN_IF_ERROR(fill(frame_.get()));
   frame_->pts = pts;
   frame_->pict_type = force_keyframe ? AV_PICTURE_TYPE_I : AV_PICTURE_TYPE_NONE;
   frame_->key_frame = force_keyframe ? 1 : 0;
@@ -173,16 +201,25 @@ Status TrackDecoder::Send(const std::vector<uint8_t>& data, int64_t pts, bool ke
   return Status::Ok();
 }
 
-Status TrackDecoder::Receive(ImageRgb8* image, int64_t* pts) {
+Status TrackDecoder::Receive(const AVFrame** picture, int64_t* pts) {
+  av_frame_unref(frame_.get());
   const int error = avcodec_receive_frame(context_.get(), frame_.get());
   if (error == AVERROR(EAGAIN) || error == AVERROR_EOF)
     return {StatusCode::kNeedMoreInput, "decoder needs more input"};
   if (error < 0) return InvalidData("corrupted video packet: " + ErrorString(error));
-  // The coded pixel format may come back as another exact channel permutation (x264rgb
-  // codes rgb24 and decodes to gbrp); CopyFrameToRgb accepts only such formats.
+  // An RGB track may come back as another exact channel permutation (x264rgb codes rgb24
+  // and decodes to gbrp); the converters accept only the announced family of formats.
+  const bool rgb_family = [](int f) {
+    return f == AV_PIX_FMT_GBRP || f == AV_PIX_FMT_RGB24 || f == AV_PIX_FMT_BGR0;
+  }(format_);
+  const bool gray_family = format_ == AV_PIX_FMT_GRAY8 || format_ == AV_PIX_FMT_GRAY10LE ||
+                           format_ == AV_PIX_FMT_GRAY12LE;
   const bool matches = frame_->width == width_ && frame_->height == height_ &&
-                       (frame_->format == format_ || frame_->format == AV_PIX_FMT_GBRP ||
-                        frame_->format == AV_PIX_FMT_RGB24 || frame_->format == AV_PIX_FMT_BGR0);
+                       (frame_->format == format_ ||
+                        (gray_family && LumaBits(frame_->format) == LumaBits(format_)) ||
+                        (rgb_family && (frame_->format == AV_PIX_FMT_GBRP ||
+                                        frame_->format == AV_PIX_FMT_RGB24 ||
+                                        frame_->format == AV_PIX_FMT_BGR0)));
   if (!matches || (frame_->decode_error_flags != 0) ||
       (frame_->flags & AV_FRAME_FLAG_CORRUPT)) {
     av_frame_unref(frame_.get());
@@ -191,9 +228,8 @@ Status TrackDecoder::Receive(ImageRgb8* image, int64_t* pts) {
                                  "pixel format");
   }
   *pts = frame_->pts != AV_NOPTS_VALUE ? frame_->pts : frame_->best_effort_timestamp;
-  Status status = CopyFrameToRgb(frame_.get(), image);
-  av_frame_unref(frame_.get());
-  return status;
+  *picture = frame_.get();
+  return Status::Ok();
 }
 
 }  // namespace facecast::av

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <deque>
+#include <functional>
 #include <string>
 
 #include "av_util.h"
@@ -17,16 +18,30 @@ struct TrackPacket {
   std::vector<uint8_t> data;
 };
 
+/// How a track encoder controls its rate.
+struct TrackRate {
+  bool lossless = true;
+  int64_t bitrate_bps = 0;  ///< > 0: average bit rate with a one-second VBV buffer
+  double crf = 23;          ///< used when bitrate_bps == 0 and not lossless
+};
+
+/// Fills an allocated AVFrame of the track's pixel format from a source picture.
+using PictureFill = std::function<Status(AVFrame*)>;
+
 class TrackEncoder {
  public:
-  /// Opens the encoder for `codec` at `width` x `height`; fills `track->extradata`.
-  static Result<TrackEncoder> Open(VideoCodec codec, int width, int height,
-                                   const EncoderOptions& options, int fps_num, int fps_den,
+  /// Opens the encoder for a track already described in `track` (codec, size, pixel
+  /// format); fills `track->extradata`.
+  static Result<TrackEncoder> Open(VideoCodec codec, const EncoderOptions& options,
+                                   const TrackRate& rate, int fps_num, int fps_den,
                                    proto::VideoTrack* track);
-  /// Sends one image (pts in frames); nullptr flushes.
-  Status Send(const ImageRgb8* image, int64_t pts, bool force_keyframe);
+  /// Sends one picture (pts in frames); `fill` writes it into the encoder's frame.
+  Status Send(const PictureFill& fill, int64_t pts, bool force_keyframe);
+  Status Flush();
   /// Moves every packet the encoder has ready into `out`.
   Status Drain(std::deque<TrackPacket>* out);
+  /// Changes the constant-quality factor from the next frame on (x264 only).
+  Status SetCrf(double crf);
 
  private:
   CodecContextPtr context_;
@@ -40,8 +55,9 @@ class TrackDecoder {
   static Result<TrackDecoder> Open(const proto::VideoTrack& track);
   /// Decodes one packet; kInvalidData for corrupted input.
   Status Send(const std::vector<uint8_t>& data, int64_t pts, bool keyframe);
-  /// Next decoded image with its pts, or kNeedMoreInput.
-  Status Receive(ImageRgb8* image, int64_t* pts);
+  /// Next decoded picture (owned by the decoder, valid until the next call) and its pts,
+  /// or kNeedMoreInput.
+  Status Receive(const AVFrame** picture, int64_t* pts);
 
  private:
   CodecContextPtr context_;

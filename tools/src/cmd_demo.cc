@@ -1,5 +1,6 @@
 // facecast demo: the main job. Synthesises a talking head, encodes it to an archive,
 // decodes the archive, writes a textured mesh per frame, a contact sheet and a report.
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -100,7 +101,9 @@ int RunDemo(int argc, char** argv) {
 
   // 3. Decode, check, triangulate, write meshes.
   const DisplacementQuantiser quantiser(params.range_mm);
-  MapError error_vs_truth;
+  MapError error_vs_truth, error_vs_input;
+  double texture_squared_error = 0;
+  int64_t texture_samples = 0;
   int64_t bit_mismatches = 0, vertices = 0, faces = 0;
   double triangulate_seconds = 0, decode_seconds = 0;
   int decoded = 0, written = 0;
@@ -114,7 +117,14 @@ int RunDemo(int argc, char** argv) {
         if (k < 0 || k >= count) return InvalidData("decoded frame index out of range");
         bit_mismatches += frame.displacement.pixels != frames[k].displacement.pixels;
         bit_mismatches += frame.texture.pixels != frames[k].texture.pixels;
-        error_vs_truth.Accumulate(quantiser.Unpack(frame.displacement), truth[k]);
+        const DisplacementMap decoded_map = quantiser.Unpack(frame.displacement);
+        error_vs_truth.Accumulate(decoded_map, truth[k]);
+        error_vs_input.Accumulate(decoded_map, quantiser.Unpack(frames[k].displacement));
+        for (size_t n = 0; n < frame.texture.pixels.size(); ++n) {
+          const double e = static_cast<double>(frame.texture.pixels[n]) - frames[k].texture.pixels[n];
+          texture_squared_error += e * e;
+        }
+        texture_samples += static_cast<int64_t>(frame.texture.pixels.size());
         TriangulationOptions options;
         options.max_edge_mm = header.mesh().max_edge_mm();
         const double start = NowSeconds();
@@ -133,13 +143,17 @@ int RunDemo(int argc, char** argv) {
   decode_progress.Finish();
   if (!status.ok()) return Fail("demo", status);
   error_vs_truth.Finish();
+  error_vs_input.Finish();
+  const double texture_mse = texture_squared_error / std::max<int64_t>(texture_samples, 1);
+  const double texture_psnr = texture_mse > 0 ? 10 * std::log10(255.0 * 255.0 / texture_mse) : 999;
 
   // 4. Contact sheet and report.
   const std::string sheet_path = out + "/sheet.png";
   status = WritePng(sheet_path, ContactSheet(sheet_meshes, 320));
   if (!status.ok()) return Fail("demo", status);
   const double duration = count / head_options->frame_rate;
-  const double kbps = (encode.displacement_bytes + encode.texture_bytes) * 8 / duration / 1000;
+  const double kbps = (encode.displacement_bytes + encode.texture_bytes + encode.mask_bytes +
+                       encode.metadata_bytes) * 8 / duration / 1000;
   const double encode_fps = encode.frames / std::max(encode.encode_seconds, 1e-9);
   const double decode_fps = decoded / std::max(decode_seconds + triangulate_seconds, 1e-9);
   const std::string json =
@@ -154,9 +168,15 @@ int RunDemo(int argc, char** argv) {
           .Add("kbit_per_s", kbps)
           .Add("displacement_kbit_per_s", encode.displacement_bytes * 8 / duration / 1000)
           .Add("texture_kbit_per_s", encode.texture_bytes * 8 / duration / 1000)
+          .Add("mask_kbit_per_s", encode.mask_bytes * 8 / duration / 1000)
+          .Add("metadata_kbit_per_s", encode.metadata_bytes * 8 / duration / 1000)
           .Add("encode_fps", encode_fps)
           .Add("decode_triangulate_fps", decode_fps)
+          .Add("lossless", encoder_options->lossless)
           .Add("bit_exact", bit_mismatches == 0)
+          .Add("rms_error_vs_input_mm", error_vs_input.rms_mm)
+          .Add("max_error_vs_input_mm", error_vs_input.max_mm)
+          .Add("texture_psnr_db", texture_psnr)
           .Add("rms_error_mm", error_vs_truth.rms_mm)
           .Add("max_error_mm", error_vs_truth.max_mm)
           .Add("quantisation_step_mm", quantiser.step_mm())
@@ -173,23 +193,27 @@ int RunDemo(int argc, char** argv) {
       text, sizeof(text),
       "facecast demo report\n"
       "  frames              %d (%.2f s at %.0f fps), map %dx%d, texture %dx%d\n"
-      "  codecs              displacement %s, texture %s (lossless)\n"
-      "  bit rate            %.0f kbit/s (displacement %.0f, texture %.0f)\n"
+      "  codecs              displacement %s, texture %s (%s)\n"
+      "  bit rate            %.0f kbit/s (displacement %.0f, texture %.0f, mask %.1f, headers %.1f)\n"
       "  encode              %.1f fps\n"
       "  decode+triangulate  %.1f fps\n"
       "  round trip          %s; error vs exact geometry RMS %.2e mm, max %.2e mm "
-      "(quantisation step %.2e mm), %lld mask mismatches\n"
+      "(24-bit step %.2e mm), %lld mask mismatches\n"
+      "                      vs encoder input RMS %.3g mm, max %.3g mm; texture PSNR %.1f dB\n"
       "  meshes              %.0f vertices, %.0f triangles per frame\n"
       "files:\n  archive  %s\n  meshes   %s/ (%d %s files)\n  sheet    %s\n  report   %s/report.txt, "
       "%s/report.json\n",
       decoded, duration, head_options->frame_rate, params.map.width, params.map.height,
       params.texture_width, params.texture_height,
       VideoCodecName(encoder_options->displacement_codec),
-      VideoCodecName(encoder_options->texture_codec), kbps,
+      VideoCodecName(encoder_options->texture_codec),
+      encoder_options->lossless ? "lossless" : "lossy", kbps,
       encode.displacement_bytes * 8 / duration / 1000, encode.texture_bytes * 8 / duration / 1000,
+      encode.mask_bytes * 8 / duration / 1000, encode.metadata_bytes * 8 / duration / 1000,
       encode_fps, decode_fps, bit_mismatches == 0 ? "bit-exact" : "NOT bit-exact",
       error_vs_truth.rms_mm, error_vs_truth.max_mm, quantiser.step_mm(),
-      static_cast<long long>(error_vs_truth.mask_mismatches),
+      static_cast<long long>(error_vs_truth.mask_mismatches), error_vs_input.rms_mm,
+      error_vs_input.max_mm, texture_psnr,
       static_cast<double>(vertices) / decoded, static_cast<double>(faces) / decoded,
       archive.c_str(), mesh_dir.c_str(), decoded, MeshExtension(*format), sheet_path.c_str(),
       out.c_str(), out.c_str());
@@ -197,7 +221,10 @@ int RunDemo(int argc, char** argv) {
   std::ofstream(out + "/report.json") << json << "\n";
   if (args.Has("json")) std::cout << json << "\n";
   else std::cout << text;
-  return bit_mismatches == 0 && error_vs_truth.mask_mismatches == 0 ? 0 : 1;
+  // Lossless must be bit-exact; every mode must keep the mask exact.
+  const bool ok = error_vs_truth.mask_mismatches == 0 &&
+                  (!encoder_options->lossless || bit_mismatches == 0);
+  return ok ? 0 : 1;
 }
 
 }  // namespace facecast::tools

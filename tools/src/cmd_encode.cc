@@ -44,7 +44,8 @@ int RunEncode(int argc, char** argv) {
   if (!status.ok()) return Fail("encode", status);
   const double seconds = stats.frames * static_cast<double>(params.frame_rate_den) /
                          params.frame_rate_num;
-  const double kbps = (stats.displacement_bytes + stats.texture_bytes) * 8 / seconds / 1000;
+  const double kbps = (stats.displacement_bytes + stats.texture_bytes + stats.mask_bytes +
+                       stats.metadata_bytes) * 8 / seconds / 1000;
   if (args.Has("json")) {
     std::cout << JsonObject()
                      .Add("output", args.Get("output"))
@@ -52,6 +53,8 @@ int RunEncode(int argc, char** argv) {
                      .Add("keyframes", stats.keyframes)
                      .Add("displacement_bytes", stats.displacement_bytes)
                      .Add("texture_bytes", stats.texture_bytes)
+                     .Add("mask_bytes", stats.mask_bytes)
+                     .Add("metadata_bytes", stats.metadata_bytes)
                      .Add("kbit_per_s", kbps)
                      .Add("encode_fps", stats.frames / std::max(stats.encode_seconds, 1e-9))
                      .Add("wall_seconds", NowSeconds() - start)

@@ -55,6 +55,7 @@ int RunInspect(int argc, char** argv) {
   const double seconds = frames * static_cast<double>(header.frame_rate().den()) /
                          header.frame_rate().num();
   const ArchiveTrackStats d = (*reader)->displacement_stats(), t = (*reader)->texture_stats();
+  const ArchiveTrackStats m = (*reader)->mask_stats();
   if (args.Has("json")) {
     const proto::MapGeometry& map = header.map();
     std::cout << JsonObject()
@@ -77,7 +78,8 @@ int RunInspect(int argc, char** argv) {
                      .Add("range_mm", header.quantisation().range_mm())
                      .AddRaw("displacement", TrackJson(header.displacement(), d, seconds))
                      .AddRaw("texture", TrackJson(header.texture(), t, seconds))
-                     .Add("kbit_per_s", seconds > 0 ? (d.bytes + t.bytes) * 8 / seconds / 1000 : 0)
+                     .Add("kbit_per_s",
+                          seconds > 0 ? (d.bytes + t.bytes + m.bytes) * 8 / seconds / 1000 : 0)
                      .str()
               << "\n";
     return 0;
@@ -96,7 +98,9 @@ int RunInspect(int argc, char** argv) {
   };
   line("displacement", d);
   line("texture", t);
-  std::printf("total         %.1f kbit/s\n", seconds > 0 ? (d.bytes + t.bytes) * 8 / seconds / 1000 : 0);
+  if (header.has_mask()) line("mask", (*reader)->mask_stats());
+  std::printf("total         %.1f kbit/s (container overhead excluded)\n",
+              seconds > 0 ? (d.bytes + t.bytes + m.bytes) * 8 / seconds / 1000 : 0);
   return 0;
 }
 

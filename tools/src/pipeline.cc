@@ -12,9 +12,8 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
                        const std::string& archive_path, EncodeStats* stats) {
   Result<std::unique_ptr<FrameEncoder>> encoder = FrameEncoder::Create(params, options);
   if (!encoder.ok()) return encoder.status();
-  Result<std::unique_ptr<ArchiveWriter>> writer =
-      ArchiveWriter::Open(archive_path, (*encoder)->header());
-  if (!writer.ok()) return writer.status();
+  // Opened with the first coded frame: a lossy stream's header is complete only then.
+  std::unique_ptr<ArchiveWriter> writer;
   Progress progress("encode", count);
   auto drain = [&]() -> Status {
     for (;;) {
@@ -29,7 +28,15 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
       stats->keyframes += coded.header.keyframe() ? 1 : 0;
       stats->displacement_bytes += static_cast<int64_t>(coded.displacement.size());
       stats->texture_bytes += static_cast<int64_t>(coded.texture.size());
-      FACECAST_RETURN_IF_ERROR((*writer)->Write(coded));
+      stats->mask_bytes += static_cast<int64_t>(coded.mask.size());
+      stats->metadata_bytes += static_cast<int64_t>(coded.header.ByteSizeLong());
+      if (!writer) {
+        Result<std::unique_ptr<ArchiveWriter>> opened =
+            ArchiveWriter::Open(archive_path, (*encoder)->header());
+        if (!opened.ok()) return opened.status();
+        writer = std::move(*opened);
+      }
+      FACECAST_RETURN_IF_ERROR(writer->Write(coded));
     }
   };
   for (int k = 0; k < count; ++k) {
@@ -48,7 +55,9 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
   FACECAST_RETURN_IF_ERROR(flushed);
   FACECAST_RETURN_IF_ERROR(drain());
   progress.Finish();
-  return (*writer)->Close();
+  if (!writer) return InvalidData("no frame was encoded");
+  stats->final = (*encoder)->stats();
+  return writer->Close();
 }
 
 Status DecodeArchive(const std::string& archive_path,

@@ -19,6 +19,9 @@ struct EncodeStats {
   int keyframes = 0;
   int64_t displacement_bytes = 0;
   int64_t texture_bytes = 0;
+  int64_t mask_bytes = 0;      ///< lossy mode: the lossless mask track
+  int64_t metadata_bytes = 0;  ///< serialised frame headers
+  EncoderStats final;          ///< the encoder's own figures at the end
   double encode_seconds = 0;  ///< time spent inside the encoder (excludes frame production)
 };
 

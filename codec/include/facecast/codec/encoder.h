@@ -19,12 +19,21 @@ struct EncodedFrame {
   proto::FrameHeader header;
   std::vector<uint8_t> displacement;  ///< one libavcodec packet of the displacement track
   std::vector<uint8_t> texture;       ///< one libavcodec packet of the texture track
+  std::vector<uint8_t> mask;          ///< lossy mode: one packet of the lossless mask track
+};
+
+/// Figures an encoder reports about itself.
+struct EncoderStats {
+  double last_displacement_rms_mm = 0;  ///< error-bound mode: RMS of the last frame (mm)
+  double displacement_crf = 0;          ///< error-bound mode: current quality setting
+  int frames_over_bound = 0;            ///< error-bound mode: frames whose RMS exceeded it
 };
 
 class FrameEncoder {
  public:
-  /// Opens both video encoders. The returned encoder's header() is complete (extradata
-  /// included) and must be sent before any frame.
+  /// Opens the track encoders. The stream header (extradata included) is complete on
+  /// return, except in lossy mode with an automatic displacement window, where the first
+  /// SendFrame sets the window and completes it; send header() before any coded frame.
   static Result<std::unique_ptr<FrameEncoder>> Create(const StreamParams& params,
                                                       const EncoderOptions& options);
   virtual ~FrameEncoder() = default;
@@ -38,6 +47,7 @@ class FrameEncoder {
   virtual Status ReceiveFrame(EncodedFrame* out) = 0;
   /// Makes the next frame sent a keyframe (e.g. on a subscriber's request).
   virtual void RequestKeyframe() = 0;
+  virtual EncoderStats stats() const = 0;
 };
 
 }  // namespace facecast

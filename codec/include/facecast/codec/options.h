@@ -35,16 +35,23 @@ struct StreamParams {
   Status Validate() const;
 };
 
+/// Which track a picture belongs to (the mask track exists in lossy mode only).
+enum class TrackKind { kDisplacement, kTexture, kMask };
+
 struct EncoderOptions {
-  /// Codec of the 24-bit packed displacement track. Default lossless H.264 RGB: of the
-  /// candidates measured in docs/codec-selection.md (FFV1, x264rgb, x265) it is within 12% of
-  /// the smallest stream and 3-10x faster.
+  /// Codec of the displacement track. Lossless: ffv1, x264rgb or x265 on the 24-bit packed
+  /// map; default x264rgb, which of the candidates measured in docs/codec-selection.md is
+  /// within 12% of the smallest stream and 3-10x faster. Lossy: x264 (10-bit monochrome) or
+  /// x265 (10- or 12-bit monochrome) on the windowed map.
   VideoCodec displacement_codec = VideoCodec::kH264Rgb;
-  /// Codec of the texture track. Default lossless H.264 RGB (same measurement).
+  /// Codec of the texture track. Lossless: ffv1, x264rgb or x265 (default x264rgb). Lossy:
+  /// x264 or x265 in 4:2:0.
   VideoCodec texture_codec = VideoCodec::kH264Rgb;
-  /// Lossless coding of both tracks; decoded maps are bit-exact. Only mode in format v1.
+  /// Lossless coding of every track; decoded maps are bit-exact. Default true. When false,
+  /// the displacement is re-quantised to `displacement_bits` over a window and coded lossy,
+  /// the mask travels exact in its own lossless track, and the texture is coded lossy.
   bool lossless = true;
-  /// Frames from one keyframe to the next (both tracks keyframe together). Default 25.
+  /// Frames from one keyframe to the next (all tracks keyframe together). Default 25.
   int gop_size = 25;
   /// Encoder threads per track; 1 keeps output deterministic and measures one core.
   int threads = 1;
@@ -53,11 +60,36 @@ struct EncoderOptions {
   /// Step-discontinuity threshold written to the stream header for decoders (mm).
   double mesh_max_edge_mm = 10.0;
 
+  // ---- lossy mode only ----
+  /// Total target bit rate (displacement + texture + mask + metadata) in bit/s; 0 selects
+  /// constant-quality coding with the CRFs below. Default 0.
+  int64_t bitrate_bps = 0;
+  /// Share of the video bit rate given to the displacement track, (0, 1). Default 0.25
+  /// (chosen by the rate-distortion benchmark, docs/results.md).
+  double displacement_share = 0.25;
+  /// When > 0, the displacement track's quality is steered frame by frame so that the RMS
+  /// displacement error over valid pixels stays at or below this bound (mm). Default 0.
+  double max_error_mm = 0;
+  /// Bits per sample of the windowed displacement (8..12; x264 supports at most 10).
+  /// Default 10.
+  int displacement_bits = 10;
+  /// Displacement window in mm; both 0 = automatic: the first frame's valid range widened by
+  /// 20% on either side. Values outside the window are clamped.
+  double window_min_mm = 0;
+  double window_max_mm = 0;
+  /// Constant-quality settings when bitrate_bps == 0 (x264/x265 CRF, 0..51).
+  double displacement_crf = 18;
+  double texture_crf = 24;
+
   Status Validate() const;
 };
 
 /// Builds the stream header for `params` coded with `options` (extradata not yet filled).
-proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOptions& options);
+/// `window_min_mm`/`window_max_mm` are the resolved lossy window (ignored when lossless).
+proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOptions& options,
+                                     double window_min_mm = 0, double window_max_mm = 0);
+/// FFmpeg pixel format name a track of `kind` uses with `codec`.
+const char* TrackPixelFormat(VideoCodec codec, TrackKind kind, bool lossless, int bits);
 /// Checks a header read from untrusted bytes: version, units, geometry, sizes, codecs.
 Status ValidateStreamHeader(const proto::StreamHeader& header);
 /// Reads StreamParams back from a validated header.

@@ -1,0 +1,154 @@
+// From rectified disparities to EllipsoidFrames (thesis §3.3.8 and §4.1-4.3): triangulation
+// from the two projection matrices (eq. 3.11-3.13), step-discontinuity meshing (fig. 3.13),
+// ellipsoidal mapping per view (eq. 4.3-4.7, Appendix D), correlation-weighted fusion
+// (eq. 4.8), moving-least-squares hole filling (§4.2.1, eq. 4.10-4.12) and texture blending
+// with gain/offset correction (§4.3, eq. 4.13-4.16).
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "facecast/capture/calibration.h"
+#include "facecast/capture/geometry.h"
+#include "facecast/capture/maps.h"
+#include "facecast/capture/mesh_types.h"
+#include "facecast/capture/rig.h"
+#include "facecast/capture/status.h"
+#include "facecast/capture/stereo.h"
+
+namespace facecast {
+
+/// 3D points per rectified-left pixel (world frame, mm) with their NCC scores.
+struct RangeImage {
+  int width = 0, height = 0;
+  std::vector<Eigen::Vector3f> points;
+  std::vector<float> score;    ///< 0 where invalid
+  std::vector<uint8_t> valid;
+};
+
+/// Eq. 3.11-3.13: with M = [P; 0 0 0 1], solves M_l^-1 (a u_l, a v_l, a, 1) =
+/// M_r^-1 (b u_r, b v_r, b, 1) for a, b in the least-squares sense and returns the mean of
+/// the two resulting world points.
+Eigen::Vector3d TriangulatePoint(const Eigen::Matrix<double, 3, 4>& left_projection,
+                                 const Eigen::Matrix<double, 3, 4>& right_projection,
+                                 const Eigen::Vector2d& left_px, const Eigen::Vector2d& right_px);
+
+/// Triangulates every non-zero disparity (right pixel = (u - d, v)).
+Result<RangeImage> TriangulateDisparity(const FloatImage& disparity, const FloatImage& score,
+                                        const Rectification& rectification);
+
+struct MeshingOptions {
+  /// Step-discontinuity constraint (§3.3.8): triangles only where every edge is shorter
+  /// than this, mm.
+  double max_edge_mm = 4.0;
+  Status Validate() const;
+};
+/// Fig. 3.13: each 2x2 group of range pixels gives two triangles (4 valid, split along the
+/// shorter diagonal) or one (3 valid); vertex confidence = NCC score.
+TriangleMesh MeshRangeImage(const RangeImage& range, const MeshingOptions& options);
+
+/// Eq. 4.3-4.4: centre (mean x, mean y, min z) of the points, axes along the world axes,
+/// |v1| = |v2| = radius, |v3| = alpha * radius.
+Ellipsoid EllipsoidFromPoints(const std::vector<Eigen::Vector3f>& points, double alpha,
+                              double radius_mm = 100.0);
+
+/// One view's displacement map with its per-pixel fusion weight.
+struct ViewMap {
+  DisplacementMap map;
+  std::vector<float> weight;        ///< interpolated NCC confidence, 0 where invalid
+  std::vector<uint8_t> multiple;    ///< 1 where the ray met surfaces > 2 mm apart (non-injective)
+  int64_t non_injective = 0;
+};
+/// Projects every triangle into the (theta, phi) domain, tests pixel centres with the
+/// barycentric point-in-triangle test of Appendix D and intersects the ray of eq. 4.5 with
+/// the triangle's plane; where several triangles cover a pixel the closest is kept (§4.4).
+ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid,
+                           const MapGeometry& geometry);
+
+/// Eq. 4.8: D = sum_p w_p D_p with w_p proportional to the correlation score, sum w_p = 1.
+DisplacementMap FuseViews(const std::vector<ViewMap>& views);
+
+struct HoleFillingOptions {
+  int closing_size = 9;       ///< px; holes are what a closing of the mask adds (fig. 4.6)
+  int neighbourhood_size = 5; ///< px; dilation of the hole mask giving its support M_n
+  double beta = 0.05;         ///< 1/px^2, the vicinity parameter of eq. 4.11
+  int max_radius = 12;        ///< px; support samples considered around each hole pixel
+  Status Validate() const;
+};
+/// §4.2.1: fills the identified holes with a moving-least-squares quadratic (eq. 4.10-4.12)
+/// per hole pixel, over the valid samples of the hole neighbourhood. Returns pixels filled.
+int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options);
+
+struct TextureOptions {
+  int width = 512;                      ///< texture map px
+  int height = 512;
+  double zone_rad = 3.14159265358979323846 / 8;  ///< theta of the blending bands (eq. 4.15)
+  int band_pixels = 9;                  ///< m of theta_width = m pi / n_i
+  bool gain_correction = true;          ///< eq. 4.13 per side camera and channel
+  Status Validate() const;
+};
+/// §4.3: the texture map over the same angular domain. Each texel's surface point (the
+/// fused map, bilinear) is projected into the colour cameras; camera p is used only where
+/// its own view measured the surface (its view map is valid). Side cameras are gain/offset
+/// corrected to the centre one and blended with half-sine weights in bands at +-zone_rad.
+TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>& views,
+                        const Ellipsoid& ellipsoid, const MapGeometry& geometry,
+                        const std::vector<CameraModel>& colour_cameras,
+                        const std::vector<ImageRgb8>& colour_images, int centre_view,
+                        const TextureOptions& options);
+
+struct ReconstructionOptions {
+  StereoOptions stereo;         ///< disparity range is set from near/far per unit
+  double near_mm = 450.0;       ///< capture volume, distance from each unit (fig. 3.16)
+  double far_mm = 950.0;
+  MeshingOptions meshing;
+  MapGeometry map;              ///< 256x256, alpha 1.5 by default
+  HoleFillingOptions holes;
+  TextureOptions texture;
+  double range_mm = DisplacementQuantiser::kDefaultRangeMm;
+  int threads = 2;              ///< units reconstructed in parallel
+  Status Validate() const;
+};
+
+struct ReconstructionStats {
+  double rectify_ms = 0, stereo_ms = 0, triangulate_ms = 0, map_ms = 0, fuse_ms = 0,
+         holes_ms = 0, texture_ms = 0, total_ms = 0;
+  std::vector<StereoStats> stereo;
+  int64_t mapped = 0, filled = 0, non_injective = 0;
+};
+
+/// Everything one frame's reconstruction produced (the frame plus intermediates).
+struct Reconstruction {
+  EllipsoidFrame frame;
+  DisplacementMap fused;                ///< after hole filling, unquantised
+  std::vector<ViewMap> views;
+  std::vector<TriangleMesh> meshes;     ///< per unit, world frame
+  std::vector<StereoResult> disparities;
+  ReconstructionStats stats;
+};
+
+/// The per-frame pipeline for a calibrated rig.
+class Reconstructor {
+ public:
+  /// `pairs[k]` calibrates unit k's IR pair, `colour[k]` its colour camera.
+  static Result<std::unique_ptr<Reconstructor>> Create(const std::vector<StereoCalibration>& pairs,
+                                                       const std::vector<CameraModel>& colour,
+                                                       const ReconstructionOptions& options);
+  const std::vector<Rectification>& rectifications() const { return rectifications_; }
+  const ReconstructionOptions& options() const { return options_; }
+
+  /// Reconstructs one frame. `ellipsoid` null: the frame's own (eq. 4.3, for frame 0).
+  Result<Reconstruction> Reconstruct(const RigFrame& images, const Ellipsoid* ellipsoid,
+                                     uint32_t index, int64_t timestamp_us) const;
+
+ private:
+  std::vector<StereoCalibration> pairs_;
+  std::vector<CameraModel> colour_;
+  std::vector<Rectification> rectifications_;
+  std::vector<std::pair<int, int>> ranges_;
+  ReconstructionOptions options_;
+};
+
+}  // namespace facecast

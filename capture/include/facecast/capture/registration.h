@@ -1,0 +1,150 @@
+// Rigid registration of displacement maps (thesis §5.1): ICP whose closest points come from a
+// lookup in the maps (Algorithm 2, fig. 5.2), recursive registration of sequences with a final
+// direct refinement (Algorithm 3), and the registered per-frame ellipsoids.
+//
+// Convention: a registration T_{p,q} maps world points of map q onto map p, x_p ≈ T x_q (mm).
+// A map's world points are x(i, j) = c + D(i, j) * Ray(theta_i, phi_j) of its ellipsoid.
+#pragma once
+
+#include <cstddef>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "facecast/capture/geometry.h"
+#include "facecast/capture/maps.h"
+#include "facecast/capture/status.h"
+
+namespace facecast {
+
+/// Options of the displacement-map ICP (Algorithm 2).
+struct RegistrationOptions {
+  /// The rigid part of the map used for correspondences: rows [0, rigid_fraction * height)
+  /// of both maps, i.e. the upper half by default (thesis §5.1.1: from the nose tip up).
+  double rigid_fraction = 0.5;
+  /// Iteration cap per resolution level; hitting it ends with converged = false.
+  int max_iterations = 200;
+  /// Extra coarse levels run before the full point set: level l uses every 2^l-th pixel of
+  /// q in both directions (the p surface is always the full-resolution one). 0 = thesis
+  /// (all points in every iteration); 2 (strides 4, 2, 1) by default, for speed.
+  int coarse_levels = 2;
+  /// Anderson acceleration of the ICP fixed-point iteration (AA-ICP, Pavlov et al. 2018) on
+  /// the six pose parameters, with an energy safeguard: an extrapolated pose whose mean
+  /// squared closest-point distance is higher than the last accepted one is replaced by the
+  /// plain Procrustes step. Off = plain Algorithm 2 (the same fixed point, more iterations).
+  bool accelerate = true;
+  int acceleration_depth = 5;  ///< Anderson history length, 1..20
+  /// Pairs farther apart than this are left out of the Procrustes fit; 0 keeps every pair as
+  /// the thesis does (mm).
+  double max_pair_distance_mm = 0;
+  /// Convergence (thesis: the correspondence set C stays the same for two consecutive
+  /// iterations). C is the set of (q pixel, p pixel, fan triangle) triples. With sub-pixel
+  /// closest points a few q points that sit on a pixel or triangle boundary flip between
+  /// neighbours forever, so C counts as unchanged when at most this fraction of its entries
+  /// changed; the Procrustes step must also be below the two bounds below (the pose still
+  /// slides inside unchanged triangles). 0 = exactly the same set.
+  double max_changed_fraction = 0.001;
+  double min_rotation_step_rad = 2e-6;    ///< rad (0.0001 deg)
+  double min_translation_step_mm = 2e-4;  ///< mm
+  /// Coarse levels stop at these bounds times this factor (the next level refines).
+  double coarse_tolerance_factor = 20;
+  /// Fewer correspondences than this in the rigid part is a failure, not a pose.
+  int min_correspondences = 200;
+  /// The pose must be observable: the smallest eigenvalue of the normalised point-to-plane
+  /// constraint matrix over the largest must exceed this (planes and spheres fail it).
+  double min_observability = 1e-4;
+
+  Status Validate() const;
+};
+
+/// Outcome of one registration.
+struct Registration {
+  Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  ///< T_{p,q}, mm
+  int iterations = 0;            ///< all levels together
+  size_t correspondences = 0;    ///< pairs in the final iteration
+  double rms_mm = 0;             ///< RMS closest-point distance of those pairs, mm
+  double observability = 0;      ///< see RegistrationOptions::min_observability
+  bool converged = false;        ///< C stopped changing before max_iterations
+};
+
+/// Displacement-map ICP with reusable ray tables and buffers (one per thread).
+class MapRegistrar {
+ public:
+  MapRegistrar(const MapGeometry& geometry, const RegistrationOptions& options);
+  ~MapRegistrar();
+  MapRegistrar(MapRegistrar&&) noexcept;
+  MapRegistrar& operator=(MapRegistrar&&) noexcept;
+
+  const MapGeometry& geometry() const;
+  const RegistrationOptions& options() const;
+
+  /// Algorithm 2: ICP(D_p, D_q) -> T_{p,q}, starting from `initial`. Each iteration moves the
+  /// ellipsoid of p into q's frame by the inverse of the current estimate (fig. 5.1b) and looks
+  /// every rigid-part point of q up in p through it; the pair is the sub-pixel closest point on
+  /// the 8 triangles around the pixel hit (fig. 5.2), the fit Procrustes (appendix A).
+  /// Fails on mismatched sizes, invalid ellipsoids, too few measurements and unobservable
+  /// (planar, spherical) surfaces.
+  [[nodiscard]] Result<Registration> Register(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,
+                                              const DisplacementMap& q, const Ellipsoid& ellipsoid_q,
+                                              const Eigen::Isometry3d& initial =
+                                                  Eigen::Isometry3d::Identity());
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// One-shot Algorithm 2 (builds a MapRegistrar).
+[[nodiscard]] Result<Registration> RegisterMaps(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,
+                                                const DisplacementMap& q, const Ellipsoid& ellipsoid_q,
+                                                const MapGeometry& geometry,
+                                                const RegistrationOptions& options = {},
+                                                const Eigen::Isometry3d& initial =
+                                                    Eigen::Isometry3d::Identity());
+
+/// Options of the recursive registration (Algorithm 3).
+struct SequenceRegistrationOptions {
+  RegistrationOptions icp;
+  /// Final direct ICP(D_0, T_{0,t}(D_t)) after the recursive product (Algorithm 3 line 5).
+  bool direct_refinement = true;
+  Status Validate() const { return icp.Validate(); }
+};
+
+/// Registration of a whole sequence to its first frame.
+struct SequenceRegistration {
+  std::vector<Eigen::Isometry3d> to_first;  ///< T_{0,t}; to_first[0] = identity
+  std::vector<Registration> steps;          ///< ICP(D_{t-1}, D_t); steps[0] is empty
+  std::vector<Registration> refinements;    ///< the direct refinements (or the steps' copies)
+  /// Registered ellipsoids: the capture ellipsoid of frame t carried with the head,
+  /// E_t = T_{0,t}^{-1}(E_0) so that D_t remapped onto E_t lines up with D_0 pixel by pixel.
+  std::vector<Ellipsoid> ellipsoids;
+};
+
+/// Algorithm 3 over `maps[t]` measured on `ellipsoids[t]` (world frame). At least two frames.
+[[nodiscard]] Result<SequenceRegistration> RegisterSequence(
+    const std::vector<DisplacementMap>& maps, const std::vector<Ellipsoid>& ellipsoids,
+    const MapGeometry& geometry, const SequenceRegistrationOptions& options = {});
+
+/// Resamples the surface of `source` (measured on `from`) along the rays of `to`: the
+/// registered displacement image of §5.1.1. Each ray is intersected with the bilinear surface
+/// of the source map by a secant search; rays that miss it are left without a measurement.
+[[nodiscard]] Result<DisplacementMap> RemapDisplacementMap(const DisplacementMap& source,
+                                                           const Ellipsoid& from,
+                                                           const Ellipsoid& to,
+                                                           const MapGeometry& geometry);
+
+/// RMS over the pixels valid in both maps (and with row < rows, all rows when rows <= 0) of
+/// the 3D distance between the points of a and b (fig. 5.11), mm. Fails with no common pixel.
+[[nodiscard]] Result<double> MapRmsDistance(const DisplacementMap& a, const Ellipsoid& ellipsoid_a,
+                                            const DisplacementMap& b, const Ellipsoid& ellipsoid_b,
+                                            const MapGeometry& geometry, int rows = 0);
+
+/// Geodesic angle of R_a R_b^T (rad) and distance the point `centre` is moved apart by the two
+/// transforms, |a(centre) - b(centre)| (mm): the rotational and translational pose errors.
+double RotationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
+double TranslationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b,
+                        const Eigen::Vector3d& centre);
+
+}  // namespace facecast

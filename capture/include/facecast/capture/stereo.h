@@ -1,0 +1,98 @@
+// Correlation stereo of thesis §3.3.4-3.3.7 on a rectified pair: normalised cross-correlation
+// (eq. 3.5) along the epipolar line (image row), the mutual (left-right), ordering,
+// neighbourhood-consistency (t1 = mean + sigma, t2 = mean - sigma of the best scores,
+// resolved iteratively) and window-similarity constraints, the two-pass adaptive window of
+// Table 3.1 (w = 2..6 from the coarse disparity gradient, eq. 3.6-3.9), sub-pixel parabola
+// fit, silhouette filter (closing then erosion, eq. 3.10) and largest-component segmentation.
+// Also OpenCV's StereoBM / StereoSGBM on the same input, for the benchmark.
+#pragma once
+
+#include "facecast/capture/mesh_types.h"
+#include "facecast/capture/status.h"
+
+namespace facecast {
+
+struct StereoOptions {
+  /// Disparity search range D = u - u' (eq. 3.6), px, inclusive. A disparity of exactly 0
+  /// marks "unknown" in the output, so keep min_disparity >= 1 for scenes where 0 is real.
+  int min_disparity = 1;
+  int max_disparity = 64;
+  /// Window half-sizes w (window (2w+1)^2), Table 3.1: w = 2 at high disparity gradient
+  /// up to 6 at low gradient, in (max - min + 1) equal steps of g.
+  int min_window = 2;
+  int max_window = 6;
+  bool adaptive_window = true;  ///< false: every pixel uses fixed_window
+  int fixed_window = 5;         ///< w when adaptive_window is false
+  /// Coarse pass (§3.3.6): disparity at every coarse_step-th pixel with a fixed window of
+  /// half-size coarse_window, computed on the 2x box-downsampled pair (so coarse_window is
+  /// in half-resolution pixels and the window spans 2 * (2 * coarse_window + 1) px).
+  int coarse_step = 4;    ///< px, even
+  int coarse_window = 3;  ///< half-resolution px
+  /// g_max of eq. 3.8-3.9 in px of disparity per coarse step; 0 = sqrt(2) * (max - min),
+  /// the thesis's sqrt(2) * max{D} with max{D} the disparity range of the capture volume.
+  double gradient_max = 0;
+  /// Dense pass search: 0 = the full [min, max] range for every pixel (thesis); r > 0 =
+  /// only the disparities of the pixel's 3x3 coarse neighbourhood +- r (faster).
+  int guided_radius = 0;
+  /// Neighbourhood consistency: t1 = mean + t1_sigmas * sigma, t2 = mean - t2_sigmas * sigma
+  /// of the best NCC scores over the scene (§3.4.2).
+  bool neighbourhood_consistency = true;
+  double t1_sigmas = 1.0;
+  double t2_sigmas = 1.0;
+  /// A resolved match must lie within this many px of its reliable neighbours' mean.
+  double consistency_max_jump = 2.0;
+  /// Mutual constraint: the right-to-left best match must come back within this many px;
+  /// negative disables.
+  int mutual_tolerance = 1;
+  bool ordering = true;          ///< drop matches whose right positions cross on a row
+  double min_texture = 1.5;      ///< windows with grey-level std-dev below this are unmatched
+  /// Sub-pixel fit of the correlation peak: 3 = parabola through the peak and its two
+  /// neighbours, 5 = least-squares parabola over the 5-sample neighbourhood (§3.3.7), 0 = off.
+  int subpixel_samples = 3;
+  /// Silhouette filter (eq. 3.10): square closing then erosion of the valid mask, sizes px
+  /// (0 skips a step).
+  int closing_size = 5;
+  int erosion_size = 3;
+  /// Keep only the largest 4-connected component; neighbours join when their disparities
+  /// differ by at most component_max_step px.
+  bool largest_component = true;
+  double component_max_step = 2.0;
+  int threads = 1;  ///< worker threads for the correlation sweeps
+
+  Status Validate() const;
+};
+
+struct StereoStats {
+  double coarse_ms = 0, dense_ms = 0, consistency_ms = 0, post_ms = 0, total_ms = 0;
+  double mean_best = 0, sigma_best = 0, t1 = 0, t2 = 0;  ///< NCC statistics (Table 3.2)
+  int64_t candidates = 0;    ///< pixels with a textured window
+  int64_t seeds = 0;         ///< single peak above t1 (first iteration)
+  int64_t resolved = 0;      ///< added by the neighbourhood iterations
+  int iterations = 0;
+  int64_t valid = 0;         ///< non-zero disparities in the output
+  int window_histogram[16] = {};  ///< pixels per window half-size
+};
+
+struct StereoResult {
+  FloatImage disparity;  ///< px; 0 = unknown
+  FloatImage score;      ///< NCC of the chosen match (0 where unknown), the fusion weight
+  StereoStats stats;
+};
+
+/// Matches a rectified pair (same size, epipolar lines = rows, disparity u_left - u_right).
+Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right,
+                                 const StereoOptions& options);
+
+enum class OpenCvStereo { kBlockMatching, kSgbm };
+/// OpenCV's StereoBM or StereoSGBM (full dynamic programming over 8 paths for kSgbm) with
+/// the same range; returns px, 0 = unknown. block_size odd.
+Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& right,
+                                     int min_disparity, int max_disparity, OpenCvStereo kind,
+                                     int block_size);
+
+/// Binary-mask helpers shared with the ellipsoidal hole filling: square structuring
+/// elements of side `size` (odd) on a 0/1 mask.
+std::vector<uint8_t> Dilate(const std::vector<uint8_t>& mask, int width, int height, int size);
+std::vector<uint8_t> Erode(const std::vector<uint8_t>& mask, int width, int height, int size);
+
+}  // namespace facecast

@@ -1,0 +1,602 @@
+// Displacement-map ICP (thesis Algorithm 2 and 3, fig. 5.1-5.2, appendix A).
+//
+// Frames used below. Map p's points are kept in p's ellipsoid frame ("p-local": origin at the
+// centre, axes the unit ellipsoid axes). The estimate is held as S, the rigid map from q's
+// world frame into p-local; S^-1 is p's ellipsoid placed in q's frame, i.e. p's ellipsoid
+// moved by T^-1 (fig. 5.1b). Looking a q point up through it gives the pixel of p whose ray
+// passes through it: no vertex of either map is ever transformed or resampled.
+// T = [Frame(p) | c_p] * S at the end.
+#include "facecast/capture/registration.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+
+#include "map_rays.h"
+
+namespace facecast {
+namespace {
+
+using analysis::AxisLengths;
+using analysis::Frame;
+using analysis::PixelLocator;
+using analysis::RayTable;
+
+// The 8-neighbour ring of fig. 5.2 in order around the centre; triangle k of the fan is
+// (centre, ring[k], ring[k + 1]).
+constexpr int kRing[8][2] = {{-1, -1}, {0, -1}, {1, -1}, {1, 0}, {1, 1}, {0, 1}, {-1, 1}, {-1, 0}};
+
+// Sums for Procrustes, accumulated in one pass (points relative to fixed references).
+struct PairSums {
+  double n = 0;
+  Eigen::Vector3d sx = Eigen::Vector3d::Zero(), sy = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sxy = Eigen::Matrix3d::Zero();
+  double sxx = 0, syy = 0, residual = 0;
+};
+
+// Registration parameters: rotation vector (rad) and translation (mm) of S about the q
+// centroid.
+struct State {
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+};
+
+using Vector6 = Eigen::Matrix<double, 6, 1>;
+
+// Parameters of s relative to a reference state: rotation vector of R R_ref^T times `scale`
+// (so that both halves are in mm) and the translation change.
+Vector6 Parameters(const State& s, const State& reference, double scale) {
+  Vector6 v;
+  const Eigen::AngleAxisd aa(s.rotation * reference.rotation.transpose());
+  v.head<3>() = aa.axis() * aa.angle() * scale;
+  v.tail<3>() = s.translation - reference.translation;
+  return v;
+}
+
+State FromParameters(const Vector6& v, const State& reference, double scale) {
+  State s;
+  const Eigen::Vector3d r = v.head<3>() / scale;
+  const double angle = r.norm();
+  s.rotation = (angle > 0 ? Eigen::AngleAxisd(angle, r / angle).toRotationMatrix()
+                          : Eigen::Matrix3d::Identity()) *
+               reference.rotation;
+  s.translation = reference.translation + v.tail<3>();
+  return s;
+}
+
+// Anderson acceleration (type II, Walker & Ni 2011) of the fixed-point iteration
+// theta <- G(theta) that one ICP iteration is; AA-ICP (Pavlov et al. 2018).
+class Anderson {
+ public:
+  explicit Anderson(int depth) : depth_(depth) {}
+  void Reset() {
+    g_.clear();
+    f_.clear();
+  }
+  Vector6 Step(const Vector6& theta, const Vector6& g) {
+    g_.push_back(g);
+    f_.push_back(g - theta);
+    if (static_cast<int>(g_.size()) > depth_ + 1) {
+      g_.erase(g_.begin());
+      f_.erase(f_.begin());
+    }
+    const int n = static_cast<int>(g_.size()) - 1;
+    if (n < 1) return g;
+    Eigen::Matrix<double, 6, Eigen::Dynamic> df(6, n), dg(6, n);
+    for (int k = 0; k < n; ++k) {
+      df.col(k) = f_[k + 1] - f_[k];
+      dg.col(k) = g_[k + 1] - g_[k];
+    }
+    const Eigen::VectorXd gamma = df.colPivHouseholderQr().solve(f_.back());
+    if (!gamma.allFinite()) return g;
+    return g - dg * gamma;
+  }
+
+ private:
+  int depth_;
+  std::vector<Vector6> g_, f_;
+};
+
+// Appendix A: the rotation and translation minimising sum |R x + t - y|^2, with the reflection
+// guard (det = +1) the appendix leaves implicit. Also returns the mean squared residual.
+State Procrustes(const PairSums& s, double* mse) {
+  const Eigen::Vector3d mx = s.sx / s.n, my = s.sy / s.n;
+  const Eigen::Matrix3d h = s.sxy - s.n * mx * my.transpose();  // sum (x - mx)(y - my)^T
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  const double sign = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
+  d(2, 2) = sign;
+  State out;
+  out.rotation = svd.matrixV() * d * svd.matrixU().transpose();
+  out.translation = my - out.rotation * mx;
+  const Eigen::Vector3d sv = svd.singularValues();
+  const double cx = s.sxx - s.n * mx.squaredNorm(), cy = s.syy - s.n * my.squaredNorm();
+  *mse = std::max(0.0, (cx + cy - 2 * (sv(0) + sv(1) + sign * sv(2))) / s.n);
+  return out;
+}
+
+}  // namespace
+
+Status RegistrationOptions::Validate() const {
+  if (!(rigid_fraction > 0 && rigid_fraction <= 1))
+    return InvalidArgument("rigid fraction must be in (0, 1]");
+  if (max_iterations < 1 || max_iterations > 100000)
+    return InvalidArgument("max iterations must be in 1..100000");
+  if (acceleration_depth < 1 || acceleration_depth > 20)
+    return InvalidArgument("acceleration depth must be in 1..20");
+  if (coarse_levels < 0 || coarse_levels > 4) return InvalidArgument("coarse levels must be 0..4");
+  if (!(max_pair_distance_mm >= 0)) return InvalidArgument("max pair distance must be >= 0 mm");
+  if (!(max_changed_fraction >= 0 && max_changed_fraction < 1))
+    return InvalidArgument("max changed fraction must be in [0, 1)");
+  if (!(min_rotation_step_rad > 0) || !(min_translation_step_mm > 0) ||
+      !(coarse_tolerance_factor >= 1))
+    return InvalidArgument("convergence steps must be positive");
+  if (min_correspondences < 6) return InvalidArgument("min correspondences must be >= 6");
+  if (!(min_observability >= 0 && min_observability < 1))
+    return InvalidArgument("min observability must be in [0, 1)");
+  return Status::Ok();
+}
+
+struct MapRegistrar::Impl {
+  MapGeometry geometry;
+  RegistrationOptions options;
+  RayTable rays_p, rays_q;
+  std::vector<Eigen::Vector3d> zp;    // p-local points, every pixel (zero where invalid)
+  std::vector<uint8_t> valid_p;
+  // Bit t set: fan triangle t of fig. 5.2 around the pixel has all three vertices measured.
+  std::vector<uint8_t> ring_valid;
+  int ring_offset[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  std::vector<Eigen::Vector3d> xq;    // q world points of the rigid part, minus their centroid
+  std::vector<int> q_pixel;
+  std::vector<int32_t> keys, previous_keys;
+  std::vector<int> level_points;
+
+  // One lookup-and-closest-point pass (Algorithm 2 line 5) over `points` at state s.
+  // keys[k] = p pixel * 8 + fan triangle, or -1 when q point k has no partner.
+  void Correspond(const State& s, const std::vector<int>& points, PairSums* sums,
+                  Eigen::Matrix<double, 6, 6>* constraints, double scale) {
+    const int w = geometry.width;
+    const int rigid_rows = std::max(1, static_cast<int>(options.rigid_fraction * geometry.height));
+    const PixelLocator locate(geometry, rays_p.lengths);
+    const double max_d2 = options.max_pair_distance_mm > 0
+                              ? options.max_pair_distance_mm * options.max_pair_distance_mm
+                              : std::numeric_limits<double>::infinity();
+    keys.assign(points.size(), -1);
+    for (size_t k = 0; k < points.size(); ++k) {
+      const Eigen::Vector3d& x = xq[points[k]];
+      const Eigen::Vector3d z = s.rotation * x + s.translation;
+      double column, row;
+      if (!locate.Locate(z, &column, &row)) continue;
+      const long ci = static_cast<long>(std::floor(column + 0.5));
+      const long cj = static_cast<long>(std::floor(row + 0.5));
+      if (ci < 0 || ci >= w || cj < 0 || cj >= rigid_rows) continue;
+      const int centre = static_cast<int>(cj) * w + static_cast<int>(ci);
+      if (!valid_p[centre]) continue;
+      const uint8_t ring_mask = ring_valid[centre];
+      if (!ring_mask) continue;
+      // The fan of fig. 5.2 shares the centre vertex a: with e_r = ring_r - a and
+      // ap = z - a every dot product Ericson's closest-point test needs is one of
+      // e_r . ap, |e_r|^2 and e_r . e_{r+1}, computed once per point.
+      const Eigen::Vector3d& a = zp[centre];
+      const Eigen::Vector3d ap = z - a;
+      const double ap2 = ap.squaredNorm();
+      Eigen::Vector3d e[8];
+      double dot[8], norm2[8];
+      for (int r = 0; r < 8; ++r) {
+        if (!((ring_mask | (ring_mask << 1) | (ring_mask >> 7)) & (1u << r))) continue;
+        e[r] = zp[centre + ring_offset[r]] - a;
+        dot[r] = e[r].dot(ap);
+        norm2[r] = e[r].squaredNorm();
+      }
+      double best = std::numeric_limits<double>::infinity(), best_v = 0, best_w = 0;
+      int best_triangle = -1;
+      for (int t = 0; t < 8; ++t) {
+        if (!(ring_mask & (1u << t))) continue;  // triangle t needs ring t and t + 1
+        const int c = (t + 1) & 7;
+        const double d1 = dot[t], d2 = dot[c], nb = norm2[t], nc = norm2[c];
+        const double bc = e[t].dot(e[c]);
+        double v, wt;
+        const double d3 = d1 - nb, d4 = d2 - bc, d5 = d1 - bc, d6 = d2 - nc;
+        const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+        if (d1 <= 0 && d2 <= 0) {
+          v = 0, wt = 0;
+        } else if (d3 >= 0 && d4 <= d3) {
+          v = 1, wt = 0;
+        } else if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+          v = d1 / (d1 - d3), wt = 0;
+        } else if (d6 >= 0 && d5 <= d6) {
+          v = 0, wt = 1;
+        } else if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+          v = 0, wt = d2 / (d2 - d6);
+        } else if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+          wt = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+          v = 1 - wt;
+        } else {
+          const double denom = 1.0 / (va + vb + vc);
+          v = vb * denom, wt = vc * denom;
+        }
+        const double d2sum = ap2 - 2 * (v * d1 + wt * d2) + v * v * nb + 2 * v * wt * bc +
+                             wt * wt * nc;
+        if (d2sum < best) {
+          best = d2sum;
+          best_v = v;
+          best_w = wt;
+          best_triangle = t;
+        }
+      }
+      best = std::max(best, 0.0);
+      if (best_triangle < 0) continue;
+      const Eigen::Vector3d closest =
+          a + best_v * e[best_triangle] + best_w * e[(best_triangle + 1) & 7];
+      if (best_triangle < 0 || best > max_d2) continue;
+      keys[k] = centre * 8 + best_triangle;
+      sums->n += 1;
+      sums->sx += x;
+      sums->sy += closest;
+      sums->sxy.noalias() += x * closest.transpose();
+      sums->sxx += x.squaredNorm();
+      sums->syy += closest.squaredNorm();
+      sums->residual += best;
+      if (constraints) {
+        const Eigen::Vector3d normal =
+            e[best_triangle].cross(e[(best_triangle + 1) & 7]).normalized();
+        Eigen::Matrix<double, 6, 1> row6;
+        row6.head<3>() = (closest / scale).cross(normal);
+        row6.tail<3>() = normal;
+        constraints->noalias() += row6 * row6.transpose();
+      }
+    }
+  }
+};
+
+MapRegistrar::MapRegistrar(const MapGeometry& geometry, const RegistrationOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->geometry = geometry;
+  impl_->options = options;
+}
+MapRegistrar::~MapRegistrar() = default;
+MapRegistrar::MapRegistrar(MapRegistrar&&) noexcept = default;
+MapRegistrar& MapRegistrar::operator=(MapRegistrar&&) noexcept = default;
+const MapGeometry& MapRegistrar::geometry() const { return impl_->geometry; }
+const RegistrationOptions& MapRegistrar::options() const { return impl_->options; }
+
+Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,
+                                            const DisplacementMap& q, const Ellipsoid& ellipsoid_q,
+                                            const Eigen::Isometry3d& initial) {
+  Impl& m = *impl_;
+  const RegistrationOptions& o = m.options;
+  FACECAST_RETURN_IF_ERROR(o.Validate());
+  FACECAST_RETURN_IF_ERROR(m.geometry.Validate());
+  FACECAST_RETURN_IF_ERROR(ellipsoid_p.Validate().WithContext("ellipsoid of p"));
+  FACECAST_RETURN_IF_ERROR(ellipsoid_q.Validate().WithContext("ellipsoid of q"));
+  const int w = m.geometry.width, h = m.geometry.height;
+  const size_t pixels = static_cast<size_t>(w) * h;
+  for (const DisplacementMap* map : {&p, &q})
+    if (map->width != w || map->height != h || map->distance_mm.size() != pixels ||
+        map->mask.size() != pixels)
+      return InvalidArgument("displacement map size differs from the map geometry");
+  if (!initial.matrix().allFinite()) return InvalidArgument("initial transform is not finite");
+
+  // Map p in its own ellipsoid frame.
+  m.rays_p.Build(m.geometry, AxisLengths(ellipsoid_p));
+  m.rays_q.Build(m.geometry, AxisLengths(ellipsoid_q));
+  m.zp.resize(pixels);
+  m.valid_p.resize(pixels);
+  for (size_t k = 0; k < pixels; ++k) {
+    const bool valid = p.mask[k] && std::isfinite(p.distance_mm[k]) && p.distance_mm[k] > 0;
+    m.valid_p[k] = valid;
+    m.zp[k] = valid ? Eigen::Vector3d(m.rays_p.local[k] * p.distance_mm[k])
+                    : Eigen::Vector3d::Zero();
+  }
+  m.ring_valid.assign(pixels, 0);
+  for (int r = 0; r < 8; ++r) m.ring_offset[r] = kRing[r][1] * w + kRing[r][0];
+  for (int j = 0; j < h; ++j)
+    for (int i = 0; i < w; ++i) {
+      const size_t k = static_cast<size_t>(j) * w + i;
+      if (!m.valid_p[k]) continue;
+      bool ring[8];
+      for (int r = 0; r < 8; ++r) {
+        const int ni = i + kRing[r][0], nj = j + kRing[r][1];
+        ring[r] = ni >= 0 && ni < w && nj >= 0 && nj < h &&
+                  m.valid_p[static_cast<size_t>(nj) * w + ni];
+      }
+      uint8_t bits = 0;
+      for (int t = 0; t < 8; ++t)
+        if (ring[t] && ring[(t + 1) & 7]) bits |= static_cast<uint8_t>(1u << t);
+      m.ring_valid[k] = bits;
+    }
+  // The rigid part of q in world coordinates, relative to its centroid.
+  const int rigid_rows = std::max(1, static_cast<int>(o.rigid_fraction * h));
+  const Eigen::Matrix3d frame_q = Frame(ellipsoid_q);
+  m.xq.clear();
+  m.q_pixel.clear();
+  for (int j = 0; j < rigid_rows; ++j)
+    for (int i = 0; i < w; ++i) {
+      const size_t k = static_cast<size_t>(j) * w + i;
+      if (!q.mask[k] || !std::isfinite(q.distance_mm[k]) || !(q.distance_mm[k] > 0)) continue;
+      m.xq.push_back(ellipsoid_q.centre + frame_q * (m.rays_q.local[k] * q.distance_mm[k]));
+      m.q_pixel.push_back(static_cast<int>(k));
+    }
+  if (m.xq.size() < static_cast<size_t>(o.min_correspondences))
+    return InvalidData("too few measurements in the rigid part of q (" +
+                       std::to_string(m.xq.size()) + ")");
+  size_t valid_p_rigid = 0;
+  for (size_t k = 0; k < static_cast<size_t>(rigid_rows) * w; ++k) valid_p_rigid += m.valid_p[k];
+  if (valid_p_rigid < static_cast<size_t>(o.min_correspondences))
+    return InvalidData("too few measurements in the rigid part of p (" +
+                       std::to_string(valid_p_rigid) + ")");
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& x : m.xq) centroid += x;
+  centroid /= static_cast<double>(m.xq.size());
+  double scale = 0;
+  for (Eigen::Vector3d& x : m.xq) {
+    x -= centroid;
+    scale += x.squaredNorm();
+  }
+  scale = std::max(1.0, std::sqrt(scale / m.xq.size()));
+
+  // S = p-local <- q world, held about the q centroid: z = R (x - centroid) + t.
+  const Eigen::Matrix3d frame_p = Frame(ellipsoid_p);
+  State state;
+  state.rotation = frame_p.transpose() * initial.linear();
+  state.translation =
+      frame_p.transpose() * (initial * centroid - ellipsoid_p.centre);
+
+  Registration out;
+  for (int level = o.coarse_levels; level >= 0; --level) {
+    const int stride = 1 << level;
+    m.level_points.clear();
+    for (size_t k = 0; k < m.xq.size(); ++k) {
+      const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
+      if (i % stride == 0 && j % stride == 0) m.level_points.push_back(static_cast<int>(k));
+    }
+    if (level > 0 && m.level_points.size() < static_cast<size_t>(o.min_correspondences) * 2)
+      continue;  // too sparse to be worth a coarse level
+    m.previous_keys.clear();
+    // theta: parameters relative to the state this level starts from.
+    const State reference = state;
+    Anderson anderson(o.acceleration_depth);
+    Vector6 theta = Vector6::Zero(), plain = Vector6::Zero();
+    double accepted_energy = std::numeric_limits<double>::infinity();
+    bool accelerated = false, level_converged = false;
+    for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
+      state = FromParameters(theta, reference, scale);
+      PairSums sums;
+      m.Correspond(state, m.level_points, &sums, nullptr, scale);
+      ++out.iterations;
+      if (sums.n < o.min_correspondences)
+        return InvalidData("registration lost the overlap: " +
+                           std::to_string(static_cast<int>(sums.n)) + " correspondences");
+      const double energy = sums.residual / sums.n;
+      if (accelerated && energy > accepted_energy) {
+        // The extrapolated estimate did worse than plain ICP would have: fall back to it.
+        anderson.Reset();
+        accelerated = false;
+        theta = plain;
+        continue;
+      }
+      accepted_energy = energy;
+      double mse = 0;
+      const Vector6 g = Parameters(Procrustes(sums, &mse), reference, scale);
+      const Vector6 step = g - theta;
+      size_t changed = 0;
+      if (m.previous_keys.size() == m.keys.size()) {
+        for (size_t k = 0; k < m.keys.size(); ++k) changed += m.keys[k] != m.previous_keys[k];
+      } else {
+        changed = m.keys.size();
+      }
+      std::swap(m.previous_keys, m.keys);
+      const bool same_set = changed <= o.max_changed_fraction * m.previous_keys.size();
+      const double loosen = level > 0 ? o.coarse_tolerance_factor : 1.0;
+      const bool small_step = step.head<3>().norm() / scale < o.min_rotation_step_rad * loosen &&
+                              step.tail<3>().norm() < o.min_translation_step_mm * loosen;
+      if (same_set && small_step) {
+        state = FromParameters(g, reference, scale);
+        level_converged = true;
+        break;
+      }
+      if (std::getenv("FC_DEBUG"))
+        std::fprintf(stderr, "L%d it%d n=%d E=%.6f changed=%zu rot=%.3g tr=%.3g acc=%d\n", level,
+                     iteration, static_cast<int>(sums.n), energy, changed,
+                     step.head<3>().norm() / scale, step.tail<3>().norm(), accelerated ? 1 : 0);
+      plain = g;
+      theta = o.accelerate ? anderson.Step(theta, g) : g;
+      accelerated = o.accelerate && theta != g;
+    }
+    if (level == 0) out.converged = level_converged;
+  }
+
+  // Final pass: pairs, RMS and observability at the estimate.
+  PairSums sums;
+  Eigen::Matrix<double, 6, 6> constraints = Eigen::Matrix<double, 6, 6>::Zero();
+  std::vector<int> all(m.xq.size());
+  for (size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
+  m.Correspond(state, all, &sums, &constraints, scale);
+  if (sums.n < o.min_correspondences)
+    return InvalidData("registration ended with " + std::to_string(static_cast<int>(sums.n)) +
+                       " correspondences");
+  out.correspondences = static_cast<size_t>(sums.n);
+  out.rms_mm = std::sqrt(sums.residual / sums.n);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / sums.n);
+  const double largest = eigen.eigenvalues()(5);
+  out.observability = largest > 0 ? std::max(0.0, eigen.eigenvalues()(0)) / largest : 0;
+  if (!(out.observability >= o.min_observability))
+    return InvalidData("the rigid part of the surface does not determine a pose (planar or "
+                       "spherical; observability " + std::to_string(out.observability) + ")");
+  // T = [frame_p | c_p] * S * translate(-centroid).
+  Eigen::Isometry3d s = Eigen::Isometry3d::Identity();
+  s.linear() = state.rotation;
+  s.translation() = state.translation - state.rotation * centroid;
+  Eigen::Isometry3d to_world = Eigen::Isometry3d::Identity();
+  to_world.linear() = frame_p;
+  to_world.translation() = ellipsoid_p.centre;
+  out.transform = to_world * s;
+  if (!out.transform.matrix().allFinite()) return Internal("registration produced a non-finite pose");
+  return out;
+}
+
+Result<Registration> RegisterMaps(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,
+                                  const DisplacementMap& q, const Ellipsoid& ellipsoid_q,
+                                  const MapGeometry& geometry, const RegistrationOptions& options,
+                                  const Eigen::Isometry3d& initial) {
+  MapRegistrar registrar(geometry, options);
+  return registrar.Register(p, ellipsoid_p, q, ellipsoid_q, initial);
+}
+
+Result<SequenceRegistration> RegisterSequence(const std::vector<DisplacementMap>& maps,
+                                              const std::vector<Ellipsoid>& ellipsoids,
+                                              const MapGeometry& geometry,
+                                              const SequenceRegistrationOptions& options) {
+  FACECAST_RETURN_IF_ERROR(options.Validate());
+  if (maps.size() < 2) return InvalidArgument("a sequence to register needs at least two frames");
+  if (ellipsoids.size() != maps.size())
+    return InvalidArgument("one ellipsoid per frame is needed");
+  MapRegistrar registrar(geometry, options.icp);
+  SequenceRegistration out;
+  out.to_first.push_back(Eigen::Isometry3d::Identity());
+  out.steps.emplace_back();
+  out.refinements.emplace_back();
+  out.ellipsoids.push_back(ellipsoids[0]);
+  for (size_t t = 1; t < maps.size(); ++t) {
+    // T_{t-1,t}, started from the previous step (constant velocity is not assumed).
+    Result<Registration> step =
+        registrar.Register(maps[t - 1], ellipsoids[t - 1], maps[t], ellipsoids[t]);
+    if (!step.ok()) return step.status().WithContext("frame " + std::to_string(t));
+    Eigen::Isometry3d product = out.to_first.back() * step->transform;
+    out.steps.push_back(*step);
+    Registration refined = *step;
+    if (options.direct_refinement) {
+      Result<Registration> direct =
+          registrar.Register(maps[0], ellipsoids[0], maps[t], ellipsoids[t], product);
+      if (!direct.ok())
+        return direct.status().WithContext("direct refinement of frame " + std::to_string(t));
+      refined = *direct;
+      product = direct->transform;
+    }
+    out.refinements.push_back(refined);
+    out.to_first.push_back(product);
+    // E_t carries E_0 with the head: head_t = T_{0,t}^-1 head_0 in world coordinates, and
+    // D_t is measured on ellipsoids[t]; the registered frame-t ellipsoid is E_0 moved by the
+    // head motion.
+    out.ellipsoids.push_back(ellipsoids[0].Transformed(product.inverse()));
+  }
+  return out;
+}
+
+Result<DisplacementMap> RemapDisplacementMap(const DisplacementMap& source, const Ellipsoid& from,
+                                             const Ellipsoid& to, const MapGeometry& geometry) {
+  FACECAST_RETURN_IF_ERROR(geometry.Validate());
+  FACECAST_RETURN_IF_ERROR(from.Validate());
+  FACECAST_RETURN_IF_ERROR(to.Validate());
+  const int w = geometry.width, h = geometry.height;
+  const size_t pixels = static_cast<size_t>(w) * h;
+  if (source.width != w || source.height != h || source.distance_mm.size() != pixels ||
+      source.mask.size() != pixels)
+    return InvalidArgument("displacement map size differs from the map geometry");
+  RayTable rays_to;
+  rays_to.Build(geometry, AxisLengths(to));
+  const PixelLocator locate(geometry, AxisLengths(from));
+  const Eigen::Matrix3d frame_from_t = Frame(from).transpose();
+  const Eigen::Matrix3d frame_to = Frame(to);
+  // Source surface radius along the ray through local point z (bilinear in the map).
+  auto surface = [&](const Eigen::Vector3d& z, double* radius) {
+    double column, row;
+    if (!locate.Locate(z, &column, &row)) return false;
+    const double fi = std::floor(column), fj = std::floor(row);
+    const int i0 = static_cast<int>(fi), j0 = static_cast<int>(fj);
+    if (i0 < 0 || j0 < 0 || i0 + 1 >= w || j0 + 1 >= h) return false;
+    const size_t k = static_cast<size_t>(j0) * w + i0;
+    if (!source.mask[k] || !source.mask[k + 1] || !source.mask[k + w] || !source.mask[k + w + 1])
+      return false;
+    const double a = column - fi, b = row - fj;
+    *radius = (1 - b) * ((1 - a) * source.distance_mm[k] + a * source.distance_mm[k + 1]) +
+              b * ((1 - a) * source.distance_mm[k + w] + a * source.distance_mm[k + w + 1]);
+    return true;
+  };
+  // The source map's radius is measured along its own (non-radial for alpha != 1) rays, so
+  // the signed gap is taken along them: |z| in source rays equals D at the located pixel.
+  DisplacementMap out(w, h);
+  const Eigen::Vector3d offset = frame_from_t * (to.centre - from.centre);
+  for (size_t k = 0; k < pixels; ++k) {
+    const Eigen::Vector3d u = frame_from_t * (frame_to * rays_to.local[k]);
+    auto gap = [&](double s, double* g) {
+      const Eigen::Vector3d z = offset + s * u;
+      double radius;
+      if (!surface(z, &radius)) return false;
+      *g = z.norm() - radius;
+      return true;
+    };
+    double r0;
+    if (!surface(u, &r0)) continue;
+    double s0 = std::max(1.0, r0 - offset.dot(u)), g0;
+    if (!gap(s0, &g0)) continue;
+    double s1 = s0 + 1.0, g1;
+    if (!gap(s1, &g1)) continue;
+    bool found = false;
+    for (int iteration = 0; iteration < 20; ++iteration) {
+      if (std::abs(g1) < 1e-7) {
+        found = true;
+        break;
+      }
+      const double slope = (g1 - g0) / (s1 - s0);
+      if (!(std::abs(slope) > 1e-9)) break;
+      const double s2 = std::clamp(s1 - g1 / slope, s1 - 50.0, s1 + 50.0);
+      if (!(s2 > 0)) break;
+      s0 = s1;
+      g0 = g1;
+      s1 = s2;
+      if (!gap(s1, &g1)) break;
+    }
+    if (!found) continue;
+    out.distance_mm[k] = s1;
+    out.mask[k] = 1;
+  }
+  return out;
+}
+
+Result<double> MapRmsDistance(const DisplacementMap& a, const Ellipsoid& ellipsoid_a,
+                              const DisplacementMap& b, const Ellipsoid& ellipsoid_b,
+                              const MapGeometry& geometry, int rows) {
+  FACECAST_RETURN_IF_ERROR(geometry.Validate());
+  const int w = geometry.width, h = geometry.height;
+  const size_t pixels = static_cast<size_t>(w) * h;
+  if (a.mask.size() != pixels || b.mask.size() != pixels || a.distance_mm.size() != pixels ||
+      b.distance_mm.size() != pixels)
+    return InvalidArgument("displacement map size differs from the map geometry");
+  RayTable rays_a, rays_b;
+  rays_a.Build(geometry, AxisLengths(ellipsoid_a));
+  rays_b.Build(geometry, AxisLengths(ellipsoid_b));
+  const Eigen::Matrix3d fa = Frame(ellipsoid_a), fb = Frame(ellipsoid_b);
+  const int last = rows > 0 ? std::min(rows, h) : h;
+  double sum = 0;
+  size_t n = 0;
+  for (int j = 0; j < last; ++j)
+    for (int i = 0; i < w; ++i) {
+      const size_t k = static_cast<size_t>(j) * w + i;
+      if (!a.mask[k] || !b.mask[k]) continue;
+      const Eigen::Vector3d xa = ellipsoid_a.centre + fa * (rays_a.local[k] * a.distance_mm[k]);
+      const Eigen::Vector3d xb = ellipsoid_b.centre + fb * (rays_b.local[k] * b.distance_mm[k]);
+      sum += (xa - xb).squaredNorm();
+      ++n;
+    }
+  if (n == 0) return InvalidData("the maps have no pixel in common");
+  return std::sqrt(sum / n);
+}
+
+double RotationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  return Eigen::AngleAxisd(a.linear() * b.linear().transpose()).angle();
+}
+
+double TranslationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b,
+                        const Eigen::Vector3d& centre) {
+  return (a * centre - b * centre).norm();
+}
+
+}  // namespace facecast

@@ -1,0 +1,613 @@
+#include "facecast/capture/stereo.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+namespace facecast {
+namespace {
+
+constexpr int kPeaks = 4;
+constexpr float kNone = -2.0f;
+
+double Ms(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since).count();
+}
+
+// Box mean and 1/sqrt(sum of squared deviations) of every (2w+1)^2 window; inv = 0 where the
+// window leaves the image or is flatter than min_texture (grey-level std-dev).
+struct WindowStats {
+  std::vector<float> sum, inv;
+};
+
+WindowStats ComputeStats(const GrayImage& image, int w, double min_texture) {
+  const int W = image.width, H = image.height;
+  std::vector<uint64_t> s((W + 1) * static_cast<size_t>(H + 1), 0), q(s.size(), 0);
+  for (int y = 0; y < H; ++y) {
+    uint64_t rs = 0, rq = 0;
+    for (int x = 0; x < W; ++x) {
+      const uint64_t v = image.At(x, y);
+      rs += v;
+      rq += v * v;
+      s[(y + 1) * static_cast<size_t>(W + 1) + x + 1] = s[y * static_cast<size_t>(W + 1) + x + 1] + rs;
+      q[(y + 1) * static_cast<size_t>(W + 1) + x + 1] = q[y * static_cast<size_t>(W + 1) + x + 1] + rq;
+    }
+  }
+  WindowStats stats;
+  stats.sum.assign(static_cast<size_t>(W) * H, 0.0f);
+  stats.inv.assign(stats.sum.size(), 0.0f);
+  const double n = (2.0 * w + 1) * (2.0 * w + 1);
+  const double min_var = min_texture * min_texture * n;
+  auto box = [&](const std::vector<uint64_t>& ii, int x, int y) {
+    const size_t stride = W + 1;
+    return static_cast<double>(ii[(y + w + 1) * stride + x + w + 1] - ii[(y - w) * stride + x + w + 1] -
+                               ii[(y + w + 1) * stride + x - w] + ii[(y - w) * stride + x - w]);
+  };
+  for (int y = w; y < H - w; ++y)
+    for (int x = w; x < W - w; ++x) {
+      const double sum = box(s, x, y), sq = box(q, x, y);
+      const double var = sq - sum * sum / n;
+      const size_t p = static_cast<size_t>(y) * W + x;
+      stats.sum[p] = static_cast<float>(sum);
+      if (var > min_var) stats.inv[p] = static_cast<float>(1.0 / std::sqrt(var));
+    }
+  return stats;
+}
+
+struct Peak {
+  float s[5];  // scores at d-2 .. d+2 (kNone outside the searched range)
+  int d;
+};
+
+// One correlation sweep over a set of pixels, each with its own window and range.
+struct Sweep {
+  int width = 0, height = 0;
+  // Inputs per pixel.
+  std::vector<int16_t> lo, hi;   // inclusive range; lo > hi: pixel not matched
+  std::vector<uint8_t> window;   // half-size
+  // Outputs per pixel.
+  std::vector<Peak> peaks;       // kPeaks per pixel
+  std::vector<uint8_t> npeaks;
+  std::vector<float> best;       // best score, kNone when never evaluated
+  std::vector<int> best_d;
+  std::vector<float> best_r;     // right-to-left best score per right pixel
+  std::vector<int> best_r_d;
+
+  void Init(int w, int h) {
+    width = w;
+    height = h;
+    const size_t n = static_cast<size_t>(w) * h;
+    lo.assign(n, 1);
+    hi.assign(n, 0);
+    window.assign(n, 0);
+  }
+};
+
+void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_w,
+              const std::vector<WindowStats>& left_stats, const std::vector<WindowStats>& right_stats,
+              int tile, int threads, Sweep* sweep) {
+  const int W = left.width, H = left.height;
+  const size_t n = static_cast<size_t>(W) * H;
+  sweep->peaks.assign(n * kPeaks, Peak{});
+  sweep->npeaks.assign(n, 0);
+  sweep->best.assign(n, kNone);
+  sweep->best_d.assign(n, 0);
+  sweep->best_r.assign(n, kNone);
+  sweep->best_r_d.assign(n, 0);
+  // Per-pixel left mean and inverse norm for the pixel's own window.
+  std::vector<float> mean_l(n, 0.0f), inv_l(n, 0.0f);
+  for (size_t p = 0; p < n; ++p) {
+    if (sweep->lo[p] > sweep->hi[p]) continue;
+    const int w = sweep->window[p];
+    const WindowStats& st = left_stats[w - min_w];
+    const float count = static_cast<float>((2 * w + 1) * (2 * w + 1));
+    mean_l[p] = st.sum[p] / count;
+    inv_l[p] = st.inv[p];
+  }
+  const int tiles_x = (W + tile - 1) / tile, tiles_y = (H + tile - 1) / tile;
+  std::atomic<int> next_row{0};
+  auto worker = [&] {
+    std::vector<uint32_t> ii;
+    std::vector<float> ring;
+    for (int ty = next_row++; ty < tiles_y; ty = next_row++) {
+      for (int tx = 0; tx < tiles_x; ++tx) {
+        const int x0 = tx * tile, x1 = std::min(W, x0 + tile), y0 = ty * tile, y1 = std::min(H, y0 + tile);
+        int dlo = 1 << 30, dhi = -(1 << 30), wmax = 0;
+        for (int y = y0; y < y1; ++y)
+          for (int x = x0; x < x1; ++x) {
+            const size_t p = static_cast<size_t>(y) * W + x;
+            if (sweep->lo[p] > sweep->hi[p] || inv_l[p] <= 0) continue;
+            dlo = std::min<int>(dlo, sweep->lo[p]);
+            dhi = std::max<int>(dhi, sweep->hi[p]);
+            wmax = std::max<int>(wmax, sweep->window[p]);
+          }
+        if (dlo > dhi) continue;
+        const int rx0 = std::max(0, x0 - wmax), rx1 = std::min(W, x1 + wmax);
+        const int ry0 = std::max(0, y0 - wmax), ry1 = std::min(H, y1 + wmax);
+        const int rw = rx1 - rx0, rh = ry1 - ry0;
+        const size_t stride = rw + 1;
+        ii.assign(stride * (rh + 1), 0u);
+        const int tw = x1 - x0;
+        ring.assign(static_cast<size_t>(tw) * (y1 - y0) * 5, kNone);
+        for (int d = dlo; d <= dhi + 2; ++d) {
+          if (d <= dhi) {
+            for (int y = ry0; y < ry1; ++y) {
+              const uint8_t* lrow = &left.pixels[static_cast<size_t>(y) * W];
+              const uint8_t* rrow = &right.pixels[static_cast<size_t>(y) * W];
+              uint32_t* out = &ii[(y - ry0 + 1) * stride];
+              const uint32_t* above = &ii[(y - ry0) * stride];
+              uint32_t run = 0;
+              for (int x = rx0; x < rx1; ++x) {
+                const int xr = x - d;
+                if (xr >= 0 && xr < W) run += static_cast<uint32_t>(lrow[x]) * rrow[xr];
+                out[x - rx0 + 1] = above[x - rx0 + 1] + run;
+              }
+            }
+          }
+          const int slot = ((d % 5) + 5) % 5;
+          for (int y = y0; y < y1; ++y)
+            for (int x = x0; x < x1; ++x) {
+              const size_t p = static_cast<size_t>(y) * W + x;
+              const int lo = sweep->lo[p], hi = sweep->hi[p];
+              if (d < lo || d > hi + 2 || inv_l[p] <= 0) continue;
+              float* r = &ring[((static_cast<size_t>(y - y0) * tw) + (x - x0)) * 5];
+              if (d == lo)
+                for (int k = 0; k < 5; ++k) r[k] = kNone;
+              float s = kNone;
+              const int w = sweep->window[p];
+              const int xr = x - d;
+              if (d <= hi && xr - w >= 0 && xr + w < W) {
+                const size_t q = static_cast<size_t>(y) * W + xr;
+                const WindowStats& rs = right_stats[w - min_w];
+                if (rs.inv[q] > 0) {
+                  const int ax = x - w - rx0, bx = x + w + 1 - rx0, ay = y - w - ry0, by = y + w + 1 - ry0;
+                  const uint32_t cross = ii[by * stride + bx] - ii[ay * stride + bx] - ii[by * stride + ax] + ii[ay * stride + ax];
+                  s = (static_cast<float>(cross) - mean_l[p] * rs.sum[q]) * inv_l[p] * rs.inv[q];
+                  if (s > sweep->best[p]) {
+                    sweep->best[p] = s;
+                    sweep->best_d[p] = d;
+                  }
+                  if (s > sweep->best_r[q]) {
+                    sweep->best_r[q] = s;
+                    sweep->best_r_d[q] = d;
+                  }
+                }
+              }
+              r[slot] = s;
+              // Local maximum at c = d - 2 with both neighbours searched.
+              const float sc = r[(slot + 3) % 5], sm = r[(slot + 2) % 5], sp = r[(slot + 4) % 5];
+              if (sc > 0.0f && sm > kNone && sp > kNone && sc > sm && sc >= sp) {
+                Peak peak;
+                peak.d = d - 2;
+                peak.s[0] = r[(slot + 1) % 5];
+                peak.s[1] = sm;
+                peak.s[2] = sc;
+                peak.s[3] = sp;
+                peak.s[4] = s;
+                Peak* list = &sweep->peaks[p * kPeaks];
+                uint8_t& count = sweep->npeaks[p];
+                if (count < kPeaks) {
+                  list[count++] = peak;
+                } else {
+                  int worst = 0;
+                  for (int k = 1; k < kPeaks; ++k)
+                    if (list[k].s[2] < list[worst].s[2]) worst = k;
+                  if (list[worst].s[2] < sc) list[worst] = peak;
+                }
+              }
+            }
+        }
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int k = 1; k < threads; ++k) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  (void)max_w;
+}
+
+std::vector<WindowStats> StatsFor(const GrayImage& image, int min_w, int max_w, double min_texture) {
+  std::vector<WindowStats> stats;
+  for (int w = min_w; w <= max_w; ++w) stats.push_back(ComputeStats(image, w, min_texture));
+  return stats;
+}
+
+GrayImage Downsample2(const GrayImage& image) {
+  GrayImage out(image.width / 2, image.height / 2);
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x)
+      out.At(x, y) = static_cast<uint8_t>((image.At(2 * x, 2 * y) + image.At(2 * x + 1, 2 * y) +
+                                           image.At(2 * x, 2 * y + 1) + image.At(2 * x + 1, 2 * y + 1) + 2) / 4);
+  return out;
+}
+
+void MeanSigma(const std::vector<float>& values, double* mean, double* sigma, int64_t* count) {
+  double s = 0, q = 0;
+  int64_t n = 0;
+  for (float v : values)
+    if (v > kNone) {
+      s += v;
+      q += static_cast<double>(v) * v;
+      ++n;
+    }
+  *count = n;
+  *mean = n ? s / n : 0;
+  *sigma = n ? std::sqrt(std::max(0.0, q / n - *mean * *mean)) : 0;
+}
+
+double SubPixel(const Peak& peak, int samples) {
+  const float* s = peak.s;
+  if (samples == 5 && s[0] > kNone && s[4] > kNone) {
+    const double a = (2 * s[0] - s[1] - 2 * s[2] - s[3] + 2 * s[4]) / 14.0;
+    const double b = (-2 * s[0] - s[1] + s[3] + 2 * s[4]) / 10.0;
+    if (a < 0) {
+      const double offset = -b / (2 * a);
+      if (std::abs(offset) <= 1.0) return peak.d + offset;
+    }
+  }
+  if (samples >= 3) {
+    const double denominator = s[1] - 2.0 * s[2] + s[3];
+    if (denominator < 0) return peak.d + std::clamp(0.5 * (s[1] - s[3]) / denominator, -0.5, 0.5);
+  }
+  return peak.d;
+}
+
+}  // namespace
+
+std::vector<uint8_t> Dilate(const std::vector<uint8_t>& mask, int width, int height, int size) {
+  if (size <= 1) return mask;
+  const int r = size / 2;
+  std::vector<uint8_t> tmp(mask.size(), 0), out(mask.size(), 0);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      uint8_t v = 0;
+      for (int k = std::max(0, x - r); k <= std::min(width - 1, x + r) && !v; ++k) v = mask[static_cast<size_t>(y) * width + k];
+      tmp[static_cast<size_t>(y) * width + x] = v;
+    }
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      uint8_t v = 0;
+      for (int k = std::max(0, y - r); k <= std::min(height - 1, y + r) && !v; ++k) v = tmp[static_cast<size_t>(k) * width + x];
+      out[static_cast<size_t>(y) * width + x] = v;
+    }
+  return out;
+}
+
+std::vector<uint8_t> Erode(const std::vector<uint8_t>& mask, int width, int height, int size) {
+  std::vector<uint8_t> inverse(mask.size());
+  for (size_t k = 0; k < mask.size(); ++k) inverse[k] = !mask[k];
+  std::vector<uint8_t> grown = Dilate(inverse, width, height, size);
+  for (size_t k = 0; k < mask.size(); ++k) grown[k] = !grown[k];
+  return grown;
+}
+
+Status StereoOptions::Validate() const {
+  if (min_disparity < 0 || max_disparity < min_disparity + 2 || max_disparity > 4000)
+    return InvalidArgument("disparity range must satisfy 0 <= min, min + 2 <= max <= 4000");
+  if (min_window < 1 || max_window < min_window || max_window > 15)
+    return InvalidArgument("window half-sizes must satisfy 1 <= min <= max <= 15");
+  if (!adaptive_window && (fixed_window < 1 || fixed_window > 15))
+    return InvalidArgument("fixed window half-size outside 1..15");
+  if (coarse_step < 2 || coarse_step % 2 || coarse_step > 32) return InvalidArgument("coarse step must be even, 2..32");
+  if (coarse_window < 1 || coarse_window > 15) return InvalidArgument("coarse window outside 1..15");
+  if (guided_radius < 0 || guided_radius > 1000) return InvalidArgument("guided radius outside 0..1000");
+  if (subpixel_samples != 0 && subpixel_samples != 3 && subpixel_samples != 5)
+    return InvalidArgument("subpixel samples must be 0, 3 or 5");
+  if (threads < 1 || threads > 256) return InvalidArgument("threads outside 1..256");
+  if (closing_size < 0 || closing_size > 31 || erosion_size < 0 || erosion_size > 31)
+    return InvalidArgument("closing and erosion sizes outside 0..31");
+  if (!(gradient_max >= 0)) return InvalidArgument("gradient_max must be >= 0");
+  return Status::Ok();
+}
+
+Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, const StereoOptions& options) {
+  FACECAST_RETURN_IF_ERROR(options.Validate());
+  if (left.empty() || right.empty()) return InvalidArgument("stereo: empty image");
+  if (left.width != right.width || left.height != right.height)
+    return InvalidArgument("stereo: left " + std::to_string(left.width) + "x" + std::to_string(left.height) +
+                           " and right " + std::to_string(right.width) + "x" + std::to_string(right.height) +
+                           " differ in size");
+  const int W = left.width, H = left.height;
+  if (W < 32 || H < 32) return InvalidArgument("stereo: images smaller than 32x32");
+  const auto start = std::chrono::steady_clock::now();
+  StereoResult result;
+  StereoStats& stats = result.stats;
+  const int min_w = options.adaptive_window ? options.min_window : options.fixed_window;
+  const int max_w = options.adaptive_window ? options.max_window : options.fixed_window;
+
+  // ---- Pass 1: coarse disparities on the half-resolution pair (for the gradient map). ----
+  const int step = options.coarse_step, half_step = step / 2;
+  const int gw = (W + step - 1) / step, gh = (H + step - 1) / step;
+  std::vector<float> coarse(static_cast<size_t>(gw) * gh, 0.0f);
+  if (options.adaptive_window || options.guided_radius > 0) {
+    const GrayImage hl = Downsample2(left), hr = Downsample2(right);
+    const int cw = options.coarse_window;
+    const std::vector<WindowStats> cl = StatsFor(hl, cw, cw, options.min_texture);
+    const std::vector<WindowStats> cr = StatsFor(hr, cw, cw, options.min_texture);
+    Sweep sweep;
+    sweep.Init(hl.width, hl.height);
+    const int clo = std::max(0, options.min_disparity / 2), chi = (options.max_disparity + 1) / 2;
+    for (int y = 0; y < hl.height; y += half_step)
+      for (int x = 0; x < hl.width; x += half_step) {
+        const size_t p = static_cast<size_t>(y) * hl.width + x;
+        sweep.lo[p] = static_cast<int16_t>(clo);
+        sweep.hi[p] = static_cast<int16_t>(chi);
+        sweep.window[p] = static_cast<uint8_t>(cw);
+      }
+    RunSweep(hl, hr, cw, cw, cl, cr, std::max(16, (hl.height + options.threads - 1) / options.threads),
+             options.threads, &sweep);
+    double mean, sigma;
+    int64_t count;
+    MeanSigma(sweep.best, &mean, &sigma, &count);
+    for (int gy = 0; gy < gh; ++gy)
+      for (int gx = 0; gx < gw; ++gx) {
+        const int x = gx * half_step, y = gy * half_step;
+        if (x >= hl.width || y >= hl.height) continue;
+        const size_t p = static_cast<size_t>(y) * hl.width + x;
+        if (!(sweep.best[p] > kNone) || sweep.best[p] < mean - sigma) continue;
+        const int d = sweep.best_d[p];
+        const int xr = x - d;
+        if (xr < 0 || std::abs(sweep.best_r_d[static_cast<size_t>(y) * hl.width + xr] - d) > 1) continue;
+        coarse[static_cast<size_t>(gy) * gw + gx] = static_cast<float>(2 * d);
+      }
+  }
+  stats.coarse_ms = Ms(start);
+
+  // ---- Pass 2: dense matching with the adaptive window (Table 3.1). ----
+  const auto dense_start = std::chrono::steady_clock::now();
+  const double gmax = options.gradient_max > 0 ? options.gradient_max
+                                               : std::sqrt(2.0) * (options.max_disparity - options.min_disparity);
+  auto coarse_at = [&](int gx, int gy) -> float {
+    if (gx < 0 || gy < 0 || gx >= gw || gy >= gh) return 0.0f;
+    return coarse[static_cast<size_t>(gy) * gw + gx];
+  };
+  std::vector<uint8_t> grid_window(coarse.size(), static_cast<uint8_t>(max_w));
+  if (options.adaptive_window) {
+    const int levels = max_w - min_w + 1;
+    for (int gy = 0; gy < gh; ++gy)
+      for (int gx = 0; gx < gw; ++gx) {
+        double g = 1.0;
+        if (coarse_at(gx, gy) > 0) {
+          const double du = 0.5 * (coarse_at(gx + 1, gy) - coarse_at(gx - 1, gy));
+          const double dv = 0.5 * (coarse_at(gx, gy + 1) - coarse_at(gx, gy - 1));
+          g = std::min(1.0, std::hypot(du, dv) / gmax);  // eq. 3.8
+        }
+        const int level = std::min(levels - 1, static_cast<int>(g * levels));
+        grid_window[static_cast<size_t>(gy) * gw + gx] = static_cast<uint8_t>(max_w - level);
+      }
+  }
+  Sweep sweep;
+  sweep.Init(W, H);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t p = static_cast<size_t>(y) * W + x;
+      const int gx = std::min(gw - 1, (x + half_step) / step), gy = std::min(gh - 1, (y + half_step) / step);
+      int lo = options.min_disparity, hi = options.max_disparity;
+      if (options.guided_radius > 0) {
+        float cmin = 1e9f, cmax = -1e9f;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const float c = coarse_at(gx + dx, gy + dy);
+            if (c > 0) {
+              cmin = std::min(cmin, c);
+              cmax = std::max(cmax, c);
+            }
+          }
+        if (cmin > cmax) continue;
+        lo = std::max(lo, static_cast<int>(std::floor(cmin)) - options.guided_radius);
+        hi = std::min(hi, static_cast<int>(std::ceil(cmax)) + options.guided_radius);
+        if (lo > hi) continue;
+      }
+      sweep.lo[p] = static_cast<int16_t>(lo);
+      sweep.hi[p] = static_cast<int16_t>(hi);
+      sweep.window[p] = options.adaptive_window ? grid_window[static_cast<size_t>(gy) * gw + gx]
+                                                : static_cast<uint8_t>(options.fixed_window);
+    }
+  {
+    const std::vector<WindowStats> ls = StatsFor(left, min_w, max_w, options.min_texture);
+    const std::vector<WindowStats> rs = StatsFor(right, min_w, max_w, options.min_texture);
+    const int tile = options.guided_radius > 0 ? 32 : std::max(16, (H + options.threads - 1) / options.threads);
+    RunSweep(left, right, min_w, max_w, ls, rs, options.guided_radius > 0 ? 32 : tile, options.threads, &sweep);
+  }
+  stats.dense_ms = Ms(dense_start);
+
+  // ---- Neighbourhood consistency (§3.3.5) with the mutual constraint. ----
+  const auto nc_start = std::chrono::steady_clock::now();
+  MeanSigma(sweep.best, &stats.mean_best, &stats.sigma_best, &stats.candidates);
+  stats.t1 = stats.mean_best + options.t1_sigmas * stats.sigma_best;
+  stats.t2 = stats.mean_best - options.t2_sigmas * stats.sigma_best;
+  const float t1 = static_cast<float>(stats.t1), t2 = static_cast<float>(stats.t2);
+  const size_t n = static_cast<size_t>(W) * H;
+  std::vector<int8_t> chosen(n, -1);
+  auto mutual_ok = [&](size_t p, int d) {
+    if (options.mutual_tolerance < 0) return true;
+    const int x = static_cast<int>(p % W), xr = x - d;
+    if (xr < 0) return false;
+    return std::abs(sweep.best_r_d[p - d] - d) <= options.mutual_tolerance;
+  };
+  for (size_t p = 0; p < n; ++p) {
+    const Peak* list = &sweep.peaks[p * kPeaks];
+    int strong = 0, strong_index = -1, best_index = -1;
+    for (int k = 0; k < sweep.npeaks[p]; ++k) {
+      if (list[k].s[2] > t1) {
+        ++strong;
+        strong_index = k;
+      }
+      if (best_index < 0 || list[k].s[2] > list[best_index].s[2]) best_index = k;
+    }
+    if (options.neighbourhood_consistency) {
+      if (strong == 1 && mutual_ok(p, list[strong_index].d)) chosen[p] = static_cast<int8_t>(strong_index);
+    } else if (best_index >= 0 && list[best_index].s[2] > t2 && mutual_ok(p, list[best_index].d)) {
+      chosen[p] = static_cast<int8_t>(best_index);
+    }
+  }
+  for (size_t p = 0; p < n; ++p) stats.seeds += chosen[p] >= 0;
+  if (options.neighbourhood_consistency) {
+    for (int iteration = 0; iteration < 2000; ++iteration) {
+      int64_t changed = 0;
+      const bool forward = iteration % 2 == 0;
+      for (int yy = 0; yy < H; ++yy) {
+        const int y = forward ? yy : H - 1 - yy;
+        for (int xx = 0; xx < W; ++xx) {
+          const int x = forward ? xx : W - 1 - xx;
+          const size_t p = static_cast<size_t>(y) * W + x;
+          if (chosen[p] >= 0 || sweep.npeaks[p] == 0) continue;
+          double sum = 0;
+          int count = 0;
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int nx = x + dx, ny = y + dy;
+              if ((dx == 0 && dy == 0) || nx < 0 || ny < 0 || nx >= W || ny >= H) continue;
+              const size_t q = static_cast<size_t>(ny) * W + nx;
+              if (chosen[q] >= 0) {
+                sum += sweep.peaks[q * kPeaks + chosen[q]].d;
+                ++count;
+              }
+            }
+          if (count == 0) continue;
+          const double mean = sum / count;
+          const Peak* list = &sweep.peaks[p * kPeaks];
+          int pick = -1;
+          double distance = options.consistency_max_jump;
+          for (int k = 0; k < sweep.npeaks[p]; ++k) {
+            if (list[k].s[2] <= t2) continue;
+            const double dd = std::abs(list[k].d - mean);
+            if (dd <= distance) {
+              distance = dd;
+              pick = k;
+            }
+          }
+          if (pick >= 0) {
+            chosen[p] = static_cast<int8_t>(pick);
+            ++changed;
+          }
+        }
+      }
+      stats.resolved += changed;
+      stats.iterations = iteration + 1;
+      if (changed == 0) break;
+    }
+  }
+  stats.consistency_ms = Ms(nc_start);
+
+  // ---- Sub-pixel disparity, ordering constraint, silhouette filter, largest component. ----
+  const auto post_start = std::chrono::steady_clock::now();
+  result.disparity = FloatImage(W, H);
+  result.score = FloatImage(W, H);
+  for (size_t p = 0; p < n; ++p) {
+    if (chosen[p] < 0) continue;
+    const Peak& peak = sweep.peaks[p * kPeaks + chosen[p]];
+    result.disparity.values[p] = static_cast<float>(SubPixel(peak, options.subpixel_samples));
+    result.score.values[p] = peak.s[2];
+    stats.window_histogram[std::min(15, static_cast<int>(sweep.window[p]))]++;
+  }
+  if (options.ordering) {
+    for (int y = 0; y < H; ++y) {
+      int last = -1;
+      for (int x = 0; x < W; ++x) {
+        const size_t p = static_cast<size_t>(y) * W + x;
+        if (result.disparity.values[p] == 0) continue;
+        if (last >= 0) {
+          const size_t q = static_cast<size_t>(y) * W + last;
+          // Right positions must keep their order: x - d increases with x.
+          if (x - result.disparity.values[p] <= last - result.disparity.values[q] - 0.5f) {
+            if (result.score.values[p] < result.score.values[q]) {
+              result.disparity.values[p] = result.score.values[p] = 0;
+              continue;
+            }
+            result.disparity.values[q] = result.score.values[q] = 0;
+          }
+        }
+        last = x;
+      }
+    }
+  }
+  std::vector<uint8_t> mask(n);
+  for (size_t p = 0; p < n; ++p) mask[p] = result.disparity.values[p] > 0;
+  if (options.closing_size > 1)
+    mask = Erode(Dilate(mask, W, H, options.closing_size), W, H, options.closing_size);
+  if (options.erosion_size > 1) mask = Erode(mask, W, H, options.erosion_size);
+  for (size_t p = 0; p < n; ++p)
+    if (!mask[p]) result.disparity.values[p] = result.score.values[p] = 0;
+  if (options.largest_component) {
+    std::vector<int> label(n, -1);
+    std::vector<size_t> stack;
+    int best_label = -1;
+    size_t best_size = 0;
+    int next = 0;
+    for (size_t seed = 0; seed < n; ++seed) {
+      if (result.disparity.values[seed] == 0 || label[seed] >= 0) continue;
+      size_t size = 0;
+      stack.push_back(seed);
+      label[seed] = next;
+      while (!stack.empty()) {
+        const size_t p = stack.back();
+        stack.pop_back();
+        ++size;
+        const int x = static_cast<int>(p % W), y = static_cast<int>(p / W);
+        const int nx[4] = {x - 1, x + 1, x, x}, ny[4] = {y, y, y - 1, y + 1};
+        for (int k = 0; k < 4; ++k) {
+          if (nx[k] < 0 || ny[k] < 0 || nx[k] >= W || ny[k] >= H) continue;
+          const size_t q = static_cast<size_t>(ny[k]) * W + nx[k];
+          if (label[q] >= 0 || result.disparity.values[q] == 0) continue;
+          if (std::abs(result.disparity.values[q] - result.disparity.values[p]) > options.component_max_step) continue;
+          label[q] = next;
+          stack.push_back(q);
+        }
+      }
+      if (size > best_size) {
+        best_size = size;
+        best_label = next;
+      }
+      ++next;
+    }
+    for (size_t p = 0; p < n; ++p)
+      if (label[p] != best_label) result.disparity.values[p] = result.score.values[p] = 0;
+  }
+  for (size_t p = 0; p < n; ++p) stats.valid += result.disparity.values[p] > 0;
+  stats.post_ms = Ms(post_start);
+  stats.total_ms = Ms(start);
+  return result;
+}
+
+Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& right, int min_disparity,
+                                     int max_disparity, OpenCvStereo kind, int block_size) {
+  if (left.empty() || right.empty()) return InvalidArgument("stereo: empty image");
+  if (left.width != right.width || left.height != right.height)
+    return InvalidArgument("stereo: images differ in size");
+  if (block_size < 3 || block_size % 2 == 0) return InvalidArgument("block size must be odd and >= 3");
+  const int range = ((max_disparity - min_disparity + 1 + 15) / 16) * 16;
+  const cv::Mat l(left.height, left.width, CV_8UC1, const_cast<uint8_t*>(left.pixels.data()));
+  const cv::Mat r(right.height, right.width, CV_8UC1, const_cast<uint8_t*>(right.pixels.data()));
+  cv::Mat disparity;
+  try {
+    if (kind == OpenCvStereo::kBlockMatching) {
+      cv::Ptr<cv::StereoBM> bm = cv::StereoBM::create(range, block_size);
+      bm->setMinDisparity(min_disparity);
+      bm->compute(l, r, disparity);
+    } else {
+      cv::Ptr<cv::StereoSGBM> sgbm = cv::StereoSGBM::create(
+          min_disparity, range, block_size, 8 * block_size * block_size, 32 * block_size * block_size, 1, 63, 10,
+          100, 2, cv::StereoSGBM::MODE_SGBM);
+      sgbm->compute(l, r, disparity);
+    }
+  } catch (const cv::Exception& e) {
+    return Internal(std::string("opencv stereo: ") + e.what());
+  }
+  FloatImage out(left.width, left.height);
+  for (int y = 0; y < left.height; ++y)
+    for (int x = 0; x < left.width; ++x) {
+      const int16_t v = disparity.at<int16_t>(y, x);
+      if (v >= min_disparity * 16) out.At(x, y) = v / 16.0f;
+    }
+  return out;
+}
+
+}  // namespace facecast
