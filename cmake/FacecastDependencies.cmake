@@ -8,6 +8,7 @@ find_package(Boost 1.74 REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
 
 # Debian splits OpenCV into per-module -dev packages that ship no CMake config; find the
 # modules we use directly and wrap them in one imported target.

@@ -5,6 +5,7 @@ add_library(facecast_codec STATIC
   src/av_util.cc
   src/video_track.cc
   src/pictures.cc
+  src/experiments.cc
   src/encoder.cc
   src/decoder.cc
   src/archive.cc
@@ -18,5 +19,5 @@ target_include_directories(facecast_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(facecast_codec
   PUBLIC facecast::capture facecast::proto
-  PRIVATE PkgConfig::FFMPEG draco::draco facecast::opencv)
+  PRIVATE PkgConfig::FFMPEG draco::draco facecast::opencv ZLIB::ZLIB)
 facecast_target_defaults(facecast_codec)

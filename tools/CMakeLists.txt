@@ -17,7 +17,8 @@ add_executable(facecast
   src/cmd_inspect.cc
   src/cmd_conformance.cc
   src/cmd_bench.cc
+  src/cmd_bench_rd.cc
   src/cmd_capture.cc
   src/cmd_eval.cc)
-target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto)
+target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto facecast::opencv)
 facecast_target_defaults(facecast)

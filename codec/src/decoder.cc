@@ -1,5 +1,8 @@
 #include "facecast/codec/decoder.h"
 
+#include <zlib.h>
+
+#include <algorithm>
 #include <deque>
 #include <map>
 #include <optional>
@@ -47,17 +50,26 @@ class FrameDecoderImpl final : public FrameDecoder {
     EllipsoidFrame meta;
     FACECAST_RETURN_IF_ERROR(ApplyFrameHeader(frame.header, &meta));
     const int64_t pts = frame.header.pts();
-    if (headers_.size() >= kMaxQueuedFrames) headers_.erase(headers_.begin());
-    headers_[pts] = std::move(meta);
     const bool key = frame.header.keyframe();
+    if (frame.displacement.empty() || frame.texture.empty() || (mask_ && frame.mask.empty()))
+      return InvalidData("frame " + std::to_string(pts) + " has an empty video packet");
+    if (awaiting_keyframe_ && !key)
+      return InvalidData("frame " + std::to_string(pts) +
+                         " skipped: waiting for a keyframe after corruption");
+    awaiting_keyframe_ = false;
+    if (headers_.size() >= kMaxQueuedFrames) headers_.erase(headers_.begin());
+    headers_[pts] = Pending{std::move(meta), frame.header.has_crc32(),
+                            frame.header.displacement_crc32(), frame.header.texture_crc32()};
     Status d = displacement_->Send(frame.displacement, pts, key);
     Status t = texture_->Send(frame.texture, pts, key);
     Status m = mask_ ? mask_->Send(frame.mask, pts, key) : Status::Ok();
     Status collected = Collect();
-    if (!d.ok()) return d.WithContext("displacement track");
-    if (!t.ok()) return t.WithContext("texture track");
-    if (!m.ok()) return m.WithContext("mask track");
-    return collected;
+    Status status = !d.ok() ? d.WithContext("displacement track")
+                    : !t.ok() ? t.WithContext("texture track")
+                    : !m.ok() ? m.WithContext("mask track")
+                              : collected;
+    if (!status.ok()) Resynchronise();
+    return status;
   }
 
   Status ReceiveFrame(EllipsoidFrame* out) override {
@@ -84,13 +96,30 @@ class FrameDecoderImpl final : public FrameDecoder {
         masks_.pop_front();
       }
       if (header == headers_.end()) continue;
-      *out = std::move(header->second);
+      Pending pending = std::move(header->second);
       headers_.erase(headers_.begin(), std::next(header));
+      if (pending.has_crc32 && (PictureCrc32(d.image) != pending.displacement_crc32 ||
+                                PictureCrc32(t.image) != pending.texture_crc32)) {
+        Resynchronise();
+        return InvalidData("frame " + std::to_string(d.pts) +
+                           ": decoded pictures fail their CRC-32 (corrupted stream)");
+      }
+      // Swap pixel buffers with the caller's frame so that a caller reusing `out` makes the
+      // decoder allocation-free in steady state.
+      ImageRgb8 texture_buffer = std::move(out->texture), displacement_buffer = std::move(out->displacement);
+      *out = std::move(pending.meta);
       out->texture = std::move(t.image);
+      Recycle(std::move(texture_buffer));
       if (!windowed_) {
         out->displacement = std::move(d.image);
+        Recycle(std::move(displacement_buffer));
       } else {
+        out->displacement = std::move(displacement_buffer);
         FACECAST_RETURN_IF_ERROR(Repack(d, *m, &out->displacement));
+        if (spare_planes_.size() < 8) {
+          spare_planes_.push_back(std::move(d.plane));
+          spare_planes_.push_back(std::move(m->plane));
+        }
       }
       return Status::Ok();
     }
@@ -106,12 +135,17 @@ class FrameDecoderImpl final : public FrameDecoder {
     picture.height = frame->height;
     picture.format = frame->format;
     if (rgb) {
+      picture.image = TakeSpareImage(frame->width, frame->height);
       FACECAST_RETURN_IF_ERROR(colour_.FrameToRgb(frame, &picture.image));
     } else {
       const int bits = av::LumaBits(frame->format);
       if (bits == 0) return InvalidData("decoded picture has an unexpected pixel format");
       const int bytes = bits == 8 ? 1 : 2;
       const size_t row = static_cast<size_t>(frame->width) * bytes;
+      if (!spare_planes_.empty()) {
+        picture.plane = std::move(spare_planes_.back());
+        spare_planes_.pop_back();
+      }
       picture.plane.resize(row * frame->height);
       for (int y = 0; y < frame->height; ++y)
         std::copy(frame->data[0] + static_cast<ptrdiff_t>(y) * frame->linesize[0],
@@ -121,6 +155,35 @@ class FrameDecoderImpl final : public FrameDecoder {
     if (queue->size() >= kMaxQueuedFrames) queue->pop_front();
     queue->push_back(std::move(picture));
     return Status::Ok();
+  }
+
+  // After corruption: forget every reference and queued picture, and accept nothing but a
+  // keyframe next.
+  void Resynchronise() {
+    // A decoder that cannot be reopened stays as it is; the next keyframe still resets
+    // the output queues below.
+    (void)displacement_->Reset();
+    (void)texture_->Reset();
+    if (mask_) (void)mask_->Reset();
+    displacements_.clear();
+    textures_.clear();
+    masks_.clear();
+    headers_.clear();
+    awaiting_keyframe_ = true;
+  }
+
+  void Recycle(ImageRgb8&& image) {
+    if (!image.pixels.empty() && spare_images_.size() < 4) spare_images_.push_back(std::move(image));
+  }
+  ImageRgb8 TakeSpareImage(int width, int height) {
+    for (size_t k = 0; k < spare_images_.size(); ++k) {
+      if (spare_images_[k].width == width && spare_images_[k].height == height) {
+        ImageRgb8 image = std::move(spare_images_[k]);
+        spare_images_.erase(spare_images_.begin() + static_cast<ptrdiff_t>(k));
+        return image;
+      }
+    }
+    return ImageRgb8(width, height);
   }
 
   Status Repack(const Picture& d, const Picture& m, ImageRgb8* packed) {
@@ -164,11 +227,32 @@ class FrameDecoderImpl final : public FrameDecoder {
   av::DisplacementWindow window_;
   std::optional<av::TrackDecoder> displacement_, texture_, mask_;
   av::ColourConverter colour_;
-  std::map<int64_t, EllipsoidFrame> headers_;
+  struct Pending {
+    EllipsoidFrame meta;
+    bool has_crc32 = false;
+    uint32_t displacement_crc32 = 0, texture_crc32 = 0;
+  };
+  std::map<int64_t, Pending> headers_;
+  bool awaiting_keyframe_ = false;
   std::deque<Picture> displacements_, textures_, masks_;
+  std::vector<ImageRgb8> spare_images_;
+  std::vector<std::vector<uint8_t>> spare_planes_;
 };
 
 }  // namespace
+
+uint32_t PictureCrc32(const ImageRgb8& image) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  const uint8_t* data = image.pixels.data();
+  size_t left = image.pixels.size();
+  while (left > 0) {  // zlib takes 32-bit lengths
+    const uInt chunk = static_cast<uInt>(std::min<size_t>(left, 1u << 30));
+    crc = crc32(crc, data, chunk);
+    data += chunk;
+    left -= chunk;
+  }
+  return static_cast<uint32_t>(crc);
+}
 
 Result<std::unique_ptr<FrameDecoder>> FrameDecoder::Create(const proto::StreamHeader& header) {
   FACECAST_RETURN_IF_ERROR(ValidateStreamHeader(header));

@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "facecast/capture/proto_convert.h"
+#include "facecast/codec/decoder.h"
 #include "pictures.h"
 #include "video_track.h"
 
@@ -12,7 +13,7 @@ namespace facecast {
 namespace {
 
 // Bits a frame's header costs on the wire, taken out of the video budget.
-constexpr int64_t kMetadataBitsPerFrame = 8 * 220;
+constexpr int64_t kMetadataBitsPerFrame = 8 * 100;
 
 class FrameEncoderImpl final : public FrameEncoder {
  public:
@@ -117,8 +118,14 @@ class FrameEncoderImpl final : public FrameEncoder {
     const int64_t pts = next_pts_++;
     const bool keyframe = force_keyframe_ || pts % options_.gop_size == 0;
     force_keyframe_ = false;
-    proto::FrameHeader frame_header = MakeFrameHeader(*frame, keyframe);
+    proto::FrameHeader frame_header = MakeFrameHeader(*frame, keyframe, !options_.lossless);
     frame_header.set_pts(pts);
+    if (options_.lossless) {
+      // Lossless decoding is bit-exact, so the decoder can check every picture it outputs.
+      frame_header.set_has_crc32(true);
+      frame_header.set_displacement_crc32(PictureCrc32(frame->displacement));
+      frame_header.set_texture_crc32(PictureCrc32(frame->texture));
+    }
     pending_headers_.push_back(std::move(frame_header));
     if (options_.lossless) {
       FACECAST_RETURN_IF_ERROR(displacement_->Send(

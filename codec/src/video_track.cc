@@ -182,7 +182,15 @@ Result<TrackDecoder> TrackDecoder::Open(const proto::VideoTrack& track) {
   result.width_ = c->width;
   result.height_ = c->height;
   result.format_ = av_get_pix_fmt(track.pixel_format().c_str());
+  result.track_ = track;
   return result;
+}
+
+Status TrackDecoder::Reset() {
+  Result<TrackDecoder> fresh = Open(track_);
+  if (!fresh.ok()) return fresh.status();
+  *this = std::move(*fresh);
+  return Status::Ok();
 }
 
 Status TrackDecoder::Send(const std::vector<uint8_t>& data, int64_t pts, bool keyframe) {

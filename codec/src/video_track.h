@@ -58,6 +58,9 @@ class TrackDecoder {
   /// Next decoded picture (owned by the decoder, valid until the next call) and its pts,
   /// or kNeedMoreInput.
   Status Receive(const AVFrame** picture, int64_t* pts);
+  /// Reopens the decoder, dropping every reference picture and queued output (after
+  /// corruption: a flushed H.264 decoder can still mix a damaged IDR into the next one).
+  Status Reset();
 
  private:
   CodecContextPtr context_;
@@ -65,6 +68,7 @@ class TrackDecoder {
   PacketPtr packet_;
   int width_ = 0, height_ = 0;
   AVPixelFormat format_ = AV_PIX_FMT_NONE;
+  proto::VideoTrack track_;
 };
 
 }  // namespace facecast::av

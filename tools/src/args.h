@@ -88,5 +88,8 @@ class Progress {
 };
 
 double NowSeconds();
+/// CPU time of this process (all its threads): benchmark figures use it, so that other
+/// processes on the machine do not distort the throughput figures.
+double ThreadCpuSeconds();
 
 }  // namespace facecast::tools

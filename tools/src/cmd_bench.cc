@@ -32,7 +32,7 @@ Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const S
   if (!encoder.ok()) return encoder.status();
   std::vector<EncodedFrame> coded;
   coded.reserve(frames.size());
-  const double encode_start = NowSeconds();
+  const double encode_start = ThreadCpuSeconds();
   for (size_t k = 0; k <= frames.size(); ++k) {
     FACECAST_RETURN_IF_ERROR((*encoder)->SendFrame(k < frames.size() ? &frames[k] : nullptr));
     for (;;) {
@@ -42,7 +42,7 @@ Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const S
       coded.push_back(std::move(out));
     }
   }
-  const double encode_seconds = NowSeconds() - encode_start;
+  const double encode_seconds = ThreadCpuSeconds() - encode_start;
   if (coded.size() != frames.size()) return Internal("encoder lost frames");
 
   CodecRow row;
@@ -66,10 +66,10 @@ Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const S
   for (int pass = 0; pass < 2; ++pass) {
     Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create((*encoder)->header());
     if (!decoder.ok()) return decoder.status();
-    const double start = NowSeconds();
+    const double start = ThreadCpuSeconds();
+    EllipsoidFrame frame;
     for (size_t k = 0; k < coded.size(); ++k) {
       FACECAST_RETURN_IF_ERROR((*decoder)->SendFrame(coded[k]));
-      EllipsoidFrame frame;
       FACECAST_RETURN_IF_ERROR((*decoder)->ReceiveFrame(&frame));
       if (pass == 1) {
         FACECAST_RETURN_IF_ERROR(
@@ -80,7 +80,7 @@ Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const S
       }
     }
     (pass == 0 ? row.decode_fps : row.decode_triangulate_fps) =
-        coded.size() / (NowSeconds() - start);
+        coded.size() / (ThreadCpuSeconds() - start);
   }
   return row;
 }
@@ -107,12 +107,13 @@ int RunBench(int argc, char** argv) {
   if (argc >= 2 && (!std::strcmp(argv[1], "rig") || !std::strcmp(argv[1], "stereo")))
     return RunBenchCapture(argc - 1, argv + 1);
   if (argc >= 2 && !std::strcmp(argv[1], "registration")) return RunBenchAnalysis(argc - 1, argv + 1);
+  if (argc >= 2 && !std::strcmp(argv[1], "rd")) return RunBenchRd(argc - 1, argv + 1);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
   if (args.positionals().size() != 1 || args.positionals()[0] != "codec")
-    return Fail("bench", InvalidArgument("expected the benchmark name: codec, rig, stereo or "
-                                         "registration"));
+    return Fail("bench", InvalidArgument("expected the benchmark name: codec, rd, rig, stereo "
+                                         "or registration"));
   Result<int> count = args.GetInt("frames", 2, 10000);
   if (!count.ok()) return Fail("bench", count.status());
   Result<int> draco_count = args.GetInt("draco-frames", 1, 10000);
@@ -166,12 +167,12 @@ int RunBench(int argc, char** argv) {
     row.position_bits = bits;
     double bytes = 0, encode = 0, decode = 0;
     for (const Mesh& mesh : meshes) {
-      const double start = NowSeconds();
+      const double start = ThreadCpuSeconds();
       Result<std::vector<uint8_t>> buffer = EncodeDraco(mesh, options);
-      const double middle = NowSeconds();
+      const double middle = ThreadCpuSeconds();
       if (!buffer.ok()) return Fail("bench", buffer.status());
       Result<Mesh> decoded = DecodeDraco(buffer->data(), buffer->size());
-      decode += NowSeconds() - middle;
+      decode += ThreadCpuSeconds() - middle;
       encode += middle - start;
       if (!decoded.ok()) return Fail("bench", decoded.status());
       bytes += static_cast<double>(buffer->size());

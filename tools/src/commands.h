@@ -10,6 +10,7 @@ int RunDecode(int argc, char** argv);
 int RunInspect(int argc, char** argv);
 int RunConformance(int argc, char** argv);
 int RunBench(int argc, char** argv);
+int RunBenchRd(int argc, char** argv);  ///< `facecast bench rd ...`
 // Reconstruction core (thesis ch. 3-4), tools/src/cmd_capture.cc.
 int RunCapture(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);

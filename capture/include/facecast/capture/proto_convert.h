@@ -19,8 +19,10 @@ Result<Ellipsoid> FromProto(const proto::Ellipsoid& e);
 void ToProto(const Pose& pose, proto::Pose* out);
 Pose FromProto(const proto::Pose& pose);
 
-/// Frame header of an EllipsoidFrame (pts = index unless the caller overrides it).
-proto::FrameHeader MakeFrameHeader(const EllipsoidFrame& frame, bool keyframe);
+/// Frame header of an EllipsoidFrame (pts = index unless the caller overrides it). With
+/// `compact`, ellipsoid and pose travel as float32 in compact_geometry (lossy streams).
+proto::FrameHeader MakeFrameHeader(const EllipsoidFrame& frame, bool keyframe,
+                                   bool compact = false);
 /// Copies ellipsoid, pose, timestamp and index from a header into `frame`.
 Status ApplyFrameHeader(const proto::FrameHeader& header, EllipsoidFrame* frame);
 
