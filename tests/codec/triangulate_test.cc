@@ -1,0 +1,183 @@
+// Reference triangulation (thesis eq. 4.9 and the §3.3.8 step-discontinuity constraint).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "codec_test_util.h"
+#include "facecast/codec/mesh.h"
+
+namespace facecast {
+namespace {
+
+MapGeometry Geometry(int w, int h, double half_angle = 0.5) {
+  MapGeometry g;
+  g.width = w;
+  g.height = h;
+  g.theta_min = g.phi_min = -half_angle;
+  g.theta_max = g.phi_max = half_angle;
+  return g;
+}
+
+EllipsoidFrame ConstantFrame(const MapGeometry& g, const DisplacementQuantiser& q, double d_mm) {
+  EllipsoidFrame frame;
+  DisplacementMap map(g.width, g.height);
+  std::fill(map.distance_mm.begin(), map.distance_mm.end(), d_mm);
+  std::fill(map.mask.begin(), map.mask.end(), uint8_t{1});
+  frame.displacement = q.Pack(map);
+  frame.texture = ImageRgb8(4, 4);
+  frame.ellipsoid = Ellipsoid::AxisAligned(Eigen::Vector3d(10, 20, 30), 100.0, 1.5);
+  return frame;
+}
+
+void SetCode(EllipsoidFrame* frame, int i, int j, uint32_t code) {
+  uint8_t* p = frame->displacement.At(i, j);
+  p[0] = static_cast<uint8_t>(code >> 16);
+  p[1] = static_cast<uint8_t>(code >> 8);
+  p[2] = static_cast<uint8_t>(code);
+}
+
+TriangulationOptions Edge(double mm) {
+  TriangulationOptions o;
+  o.max_edge_mm = mm;
+  return o;
+}
+
+TEST(CodecTriangulate, ConstantMapGivesAFullGrid) {
+  const MapGeometry g = Geometry(32, 24);
+  const DisplacementQuantiser q;
+  const EllipsoidFrame frame = ConstantFrame(g, q, 100.0);
+  const Result<Mesh> mesh = TriangulateFrame(frame, g, q, Edge(20));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_EQ(mesh->positions.size(), 32u * 24);
+  EXPECT_EQ(mesh->uvs.size(), 32u * 24);
+  EXPECT_EQ(mesh->faces.size(), 31u * 23 * 2);
+  const Eigen::Vector3d c = frame.ellipsoid.centre;
+  const double d = q.Distance(q.Code(100.0));
+  for (size_t k = 0; k < mesh->positions.size(); ++k) {
+    const auto& p = mesh->positions[k];
+    const Eigen::Vector3d x(p[0], p[1], p[2]);
+    ASSERT_NEAR((x - c).norm(), d, 1e-3) << k;  // eq. 4.9: |x - c| = D
+  }
+  // Vertex (i, j) lies on the ray of pixel (i, j) and carries uv of its pixel centre.
+  const int i = 5, j = 17;
+  const size_t k = static_cast<size_t>(j) * 32 + i;
+  const Eigen::Vector3d expected = c + d * frame.ellipsoid.Ray(g.Theta(i), g.Phi(j));
+  const auto& p = mesh->positions[k];
+  EXPECT_NEAR(p[0], expected.x(), 1e-3);
+  EXPECT_NEAR(p[1], expected.y(), 1e-3);
+  EXPECT_NEAR(p[2], expected.z(), 1e-3);
+  EXPECT_FLOAT_EQ(mesh->uvs[k][0], (i + 0.5f) / 32);
+  EXPECT_FLOAT_EQ(mesh->uvs[k][1], (j + 0.5f) / 24);
+  // Every face is wound counter-clockwise seen from outside (normal away from the centre).
+  for (const auto& f : mesh->faces) {
+    const auto v = [&](uint32_t n) {
+      return Eigen::Vector3d(mesh->positions[n][0], mesh->positions[n][1], mesh->positions[n][2]);
+    };
+    const Eigen::Vector3d normal = (v(f[1]) - v(f[0])).cross(v(f[2]) - v(f[0]));
+    ASSERT_GT(normal.dot((v(f[0]) + v(f[1]) + v(f[2])) / 3 - c), 0);
+  }
+  EXPECT_EQ(mesh->texture.pixels, frame.texture.pixels);
+}
+
+TEST(CodecTriangulate, StepDiscontinuityRemovesTriangles) {
+  const MapGeometry g = Geometry(32, 32);
+  const DisplacementQuantiser q;
+  EllipsoidFrame frame = ConstantFrame(g, q, 100.0);
+  // Right half 50 mm further out: a step far above the 20 mm limit.
+  for (int j = 0; j < 32; ++j)
+    for (int i = 16; i < 32; ++i) SetCode(&frame, i, j, q.Code(150.0));
+  const Result<Mesh> mesh = TriangulateFrame(frame, g, q, Edge(20));
+  ASSERT_TRUE(mesh.ok());
+  EXPECT_EQ(mesh->positions.size(), 32u * 32);
+  // The column of quads straddling the step loses both of its triangles.
+  EXPECT_EQ(mesh->faces.size(), 31u * 31 * 2 - 31 * 2);
+  for (const auto& f : mesh->faces) {
+    const bool right0 = f[0] % 32 >= 16, right1 = f[1] % 32 >= 16, right2 = f[2] % 32 >= 16;
+    ASSERT_TRUE(right0 == right1 && right1 == right2) << "a triangle bridges the step";
+  }
+  // With a generous limit the step is bridged.
+  const Result<Mesh> bridged = TriangulateFrame(frame, g, q, Edge(200));
+  ASSERT_TRUE(bridged.ok());
+  EXPECT_EQ(bridged->faces.size(), 31u * 31 * 2);
+  // A limit below the sample spacing keeps no triangle at all.
+  const Result<Mesh> none = TriangulateFrame(frame, g, q, Edge(0.5));
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->faces.empty());
+  EXPECT_EQ(none->positions.size(), 32u * 32);
+}
+
+TEST(CodecTriangulate, InvalidPixelsMakeNoVertices) {
+  const MapGeometry g = Geometry(16, 16);
+  const DisplacementQuantiser q;
+  EllipsoidFrame frame = ConstantFrame(g, q, 100.0);
+  SetCode(&frame, 7, 9, 0);  // one isolated interior hole
+  const Result<Mesh> one = TriangulateFrame(frame, g, q, Edge(30));
+  ASSERT_TRUE(one.ok());
+  EXPECT_EQ(one->positions.size(), 16u * 16 - 1);
+  // Each of the four quads around the hole keeps exactly one of its two triangles.
+  EXPECT_EQ(one->faces.size(), 15u * 15 * 2 - 4);
+  for (const auto& f : one->faces)
+    for (uint32_t n : f) ASSERT_LT(n, one->positions.size());
+  // No vertex sits on the hole's ray: check the uv of the missing pixel is absent.
+  for (const auto& uv : one->uvs)
+    ASSERT_FALSE(std::abs(uv[0] - 7.5f / 16) < 1e-6f && std::abs(uv[1] - 9.5f / 16) < 1e-6f);
+
+  // A block of holes plus a whole row.
+  for (int j = 2; j < 5; ++j)
+    for (int i = 2; i < 5; ++i) SetCode(&frame, i, j, 0);
+  for (int i = 0; i < 16; ++i) SetCode(&frame, i, 15, 0);
+  const Result<Mesh> many = TriangulateFrame(frame, g, q, Edge(30));
+  ASSERT_TRUE(many.ok());
+  EXPECT_EQ(many->positions.size(), 16u * 16 - 1 - 9 - 16);
+
+  // An all-invalid map is an empty mesh, not an error.
+  EllipsoidFrame empty = frame;
+  std::fill(empty.displacement.pixels.begin(), empty.displacement.pixels.end(), uint8_t{0});
+  const Result<Mesh> nothing = TriangulateFrame(empty, g, q, Edge(30));
+  ASSERT_TRUE(nothing.ok());
+  EXPECT_TRUE(nothing->positions.empty());
+  EXPECT_TRUE(nothing->faces.empty());
+}
+
+TEST(CodecTriangulate, DeterministicAndIndependentOfEarlierCalls) {
+  const ProceduralHeadOptions head = testing::HeadOptions(64, 64);
+  const ProceduralHead generator(head);
+  const EllipsoidFrame frame = generator.Frame(12);
+  const DisplacementQuantiser q(head.range_mm);
+  const Result<Mesh> a = TriangulateFrame(frame, head.map, q, Edge(10));
+  ASSERT_TRUE(a.ok());
+  EXPECT_GT(a->faces.size(), 1000u);
+  // Triangulate another geometry in between (the ray table is cached per thread).
+  const MapGeometry other = Geometry(16, 16);
+  ASSERT_TRUE(TriangulateFrame(ConstantFrame(other, q, 80), other, q, Edge(10)).ok());
+  const Result<Mesh> b = TriangulateFrame(frame, head.map, q, Edge(10));
+  ASSERT_TRUE(b.ok());
+  EXPECT_EQ(a->positions, b->positions);
+  EXPECT_EQ(a->uvs, b->uvs);
+  EXPECT_EQ(a->faces, b->faces);
+  // Same pixel grid but different angles must not reuse the cached rays.
+  MapGeometry shifted = head.map;
+  shifted.theta_min += 0.1;
+  const Result<Mesh> c = TriangulateFrame(frame, shifted, q, Edge(10));
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(c->positions, a->positions);
+}
+
+TEST(CodecTriangulate, RejectsInconsistentInput) {
+  const MapGeometry g = Geometry(16, 16);
+  const DisplacementQuantiser q;
+  const EllipsoidFrame frame = ConstantFrame(g, q, 100.0);
+  EXPECT_EQ(TriangulateFrame(frame, Geometry(16, 17), q, Edge(10)).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_FALSE(TriangulateFrame(frame, g, q, Edge(0)).ok());
+  EXPECT_FALSE(TriangulateFrame(frame, g, q, Edge(NAN)).ok());
+  MapGeometry bad = g;
+  bad.width = 1;
+  EXPECT_FALSE(TriangulateFrame(frame, bad, q, Edge(10)).ok());
+  EllipsoidFrame degenerate = frame;
+  degenerate.ellipsoid.axis1.setZero();
+  EXPECT_FALSE(TriangulateFrame(degenerate, g, q, Edge(10)).ok());
+}
+
+}  // namespace
+}  // namespace facecast

@@ -1,0 +1,41 @@
+# Fuzz targets for the archive/packet decoder and the live-stream framing.
+#
+# Always: a replay executable per target (the target's .cc + replay_main.cc) that runs
+# every file of its seed corpus, registered as the test <target>_replay; works with gcc.
+# With -DFACECAST_FUZZ=ON (clang only): also the libFuzzer binaries fuzz_archive and
+# fuzz_framing, and the facecast libraries are instrumented for coverage and ASan/UBSan:
+#   ./fuzz_archive -max_total_time=60 CORPUS_COPY/
+# facecast_make_corpus regenerates the seed corpus (not run by the tests):
+#   facecast_make_corpus tests/fuzz/corpus
+if(FACECAST_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FACECAST_FUZZ needs clang (CC=clang CXX=clang++)")
+  endif()
+  # Coverage instrumentation and sanitizers for every facecast target (libraries included),
+  # applied through the shared flags target; real fuzzer binaries add -fsanitize=fuzzer.
+  target_compile_options(facecast_build_flags INTERFACE
+    -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+    -fno-sanitize-recover=undefined)
+  target_link_options(facecast_build_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+foreach(target fuzz_archive fuzz_framing)
+  string(REPLACE "fuzz_" "" corpus ${target})
+  add_executable(${target}_replay ${target}.cc replay_main.cc)
+  target_link_libraries(${target}_replay PRIVATE facecast::codec)
+  facecast_target_defaults(${target}_replay)
+  add_test(NAME ${target}_replay
+           COMMAND ${target}_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${corpus})
+  set_tests_properties(${target}_replay PROPERTIES TIMEOUT 120)
+  if(FACECAST_FUZZ)
+    add_executable(${target} ${target}.cc)
+    target_link_libraries(${target} PRIVATE facecast::codec)
+    facecast_target_defaults(${target})
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer)
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  endif()
+endforeach()
+
+add_executable(facecast_make_corpus make_corpus.cc)
+target_link_libraries(facecast_make_corpus PRIVATE facecast::codec facecast::capture)
+facecast_target_defaults(facecast_make_corpus)
