@@ -15,7 +15,9 @@ PACKAGES=(
   libprotobuf-dev protobuf-compiler
   # images, calibration, optical flow
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
-  libopencv-calib3d-dev libopencv-video-dev
+  libopencv-calib3d-dev libopencv-video-dev libopencv-flann-dev
+  # ray casting for the rig simulator
+  libembree-dev
   # geometry
   libeigen3-dev
   # tests, fuzzing (clang ships libFuzzer with libclang-rt)

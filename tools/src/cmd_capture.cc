@@ -1,15 +1,665 @@
-// Reconstruction commands (thesis ch. 3-4). Being implemented (issue 3).
+// Reconstruction commands (thesis ch. 3-4): facecast capture, calibrate, stereo and the
+// rig/stereo benchmarks with the thesis's evaluations (Table 3.4, fig. 4.15) beside ours.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+
 #include "args.h"
 #include "commands.h"
+#include "facecast/capture/calibration.h"
+#include "facecast/capture/procedural_head.h"
+#include "facecast/capture/reconstruction.h"
+#include "facecast/capture/rig.h"
+#include "facecast/capture/sequence.h"
+#include "facecast/capture/stereo.h"
+#include "facecast/codec/encoder.h"
+#include "pipeline.h"
 
 namespace facecast::tools {
 namespace {
-int NotYet(const char* name) {
-  return Fail(name, Unsupported("not implemented in this build yet (issue 3)"));
+
+constexpr double kPi = 3.14159265358979323846;
+
+Result<GrayImage> ReadGray(const std::string& path) {
+  Result<ImageRgb8> rgb = ReadPng(path);
+  if (!rgb.ok()) return rgb.status();
+  if (rgb->empty() || rgb->width < 1 || rgb->height < 1) return InvalidData(path + ": empty image");
+  GrayImage gray(rgb->width, rgb->height);
+  for (size_t k = 0; k < gray.pixels.size(); ++k)
+    gray.pixels[k] = static_cast<uint8_t>((rgb->pixels[3 * k] * 77 + rgb->pixels[3 * k + 1] * 150 +
+                                           rgb->pixels[3 * k + 2] * 29 + 128) >> 8);
+  return gray;
 }
+
+Status WriteGray(const std::string& path, const GrayImage& gray) {
+  ImageRgb8 rgb(gray.width, gray.height);
+  for (size_t k = 0; k < gray.pixels.size(); ++k)
+    rgb.pixels[3 * k] = rgb.pixels[3 * k + 1] = rgb.pixels[3 * k + 2] = gray.pixels[k];
+  return WritePng(path, rgb);
+}
+
+Result<std::vector<std::string>> ReadList(const std::string& path) {
+  std::ifstream file(path);
+  if (!file) return IoError("cannot open list " + path);
+  std::vector<std::string> lines;
+  std::string line;
+  while (std::getline(file, line)) {
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+    if (!line.empty() && line[0] != '#') lines.push_back(line);
+  }
+  if (lines.empty()) return InvalidData(path + ": no image paths");
+  return lines;
+}
+
+// Scene meshes by name: head (procedural, frame k), plane, sphere, or a PLY path.
+Result<TriangleMesh> SceneMesh(const std::string& source, const ProceduralHead& head, uint32_t frame) {
+  if (source == "head") return MakeHeadMesh(head, frame, 400);
+  if (source == "plane") return MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 60);
+  if (source == "sphere") return MakeSphere(Eigen::Vector3d::Zero(), 100, 300);
+  Result<TriangleMesh> mesh = LoadPly(source);
+  if (!mesh.ok()) return mesh.status();
+  CentreMesh(&*mesh, Eigen::Vector3d(0, 0, 0));
+  if (mesh->colours.empty()) PaintSkin(&*mesh);
+  // Rigid motion of a shared face: a slow yaw/pitch sway, at most 5 deg.
+  const double t = frame / 25.0;
+  const Eigen::Matrix3d r = (Eigen::AngleAxisd(0.08 * std::sin(2 * kPi * 0.4 * t), Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(0.04 * std::sin(2 * kPi * 0.3 * t), Eigen::Vector3d::UnitX()))
+                                .toRotationMatrix();
+  mesh->Transform(r, Eigen::Vector3d(0, 0, 0));
+  return mesh;
+}
+
+struct FitError {
+  double rms = 0, max = 0;
+  int64_t points = 0;
+};
+
+// Least-squares plane (orthogonal distances) through points.
+FitError FitPlane(const std::vector<Eigen::Vector3f>& pts) {
+  FitError e;
+  if (pts.size() < 10) return e;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : pts) mean += p.cast<double>();
+  mean /= static_cast<double>(pts.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : pts) cov += (p.cast<double>() - mean) * (p.cast<double>() - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
+  const Eigen::Vector3d n = solver.eigenvectors().col(0);
+  double s = 0;
+  for (const auto& p : pts) {
+    const double d = std::abs(n.dot(p.cast<double>() - mean));
+    s += d * d;
+    e.max = std::max(e.max, d);
+  }
+  e.points = static_cast<int64_t>(pts.size());
+  e.rms = std::sqrt(s / pts.size());
+  return e;
+}
+
+// Least-squares sphere (eq. 3.17, algebraic fit) with geometric residuals.
+FitError FitSphere(const std::vector<Eigen::Vector3f>& pts) {
+  FitError e;
+  if (pts.size() < 10) return e;
+  Eigen::MatrixXd a(pts.size(), 4);
+  Eigen::VectorXd b(pts.size());
+  for (size_t k = 0; k < pts.size(); ++k) {
+    const Eigen::Vector3d p = pts[k].cast<double>();
+    a.row(k) << 2 * p.x(), 2 * p.y(), 2 * p.z(), 1;
+    b(k) = p.squaredNorm();
+  }
+  const Eigen::Vector4d x = a.colPivHouseholderQr().solve(b);
+  const Eigen::Vector3d c = x.head<3>();
+  const double r = std::sqrt(x(3) + c.squaredNorm());
+  double s = 0;
+  for (const auto& p : pts) {
+    const double d = std::abs((p.cast<double>() - c).norm() - r);
+    s += d * d;
+    e.max = std::max(e.max, d);
+  }
+  e.points = static_cast<int64_t>(pts.size());
+  e.rms = std::sqrt(s / pts.size());
+  return e;
+}
+
+StereoOptions StereoFromArgs(const Args& args, Status* status) {
+  StereoOptions o;
+  auto get_int = [&](const char* name, int lo, int hi, int* out) {
+    if (!args.Has(name)) return;
+    Result<int> v = args.GetInt(name, lo, hi);
+    if (!v.ok()) *status = v.status();
+    else *out = *v;
+  };
+  get_int("min-disp", 0, 4000, &o.min_disparity);
+  get_int("max-disp", 0, 4000, &o.max_disparity);
+  get_int("guided", 0, 1000, &o.guided_radius);
+  get_int("subpixel", 0, 5, &o.subpixel_samples);
+  get_int("threads", 1, 64, &o.threads);
+  if (args.Has("window")) {
+    o.adaptive_window = false;
+    get_int("window", 1, 15, &o.fixed_window);
+  }
+  if (args.Has("no-consistency")) o.neighbourhood_consistency = false;
+  return o;
+}
+
+void AppendStereoFlags(std::vector<FlagSpec>* flags) {
+  flags->push_back({"guided", "R", "dense search only +-R px around the coarse disparities (0 = full range)", "0"});
+  flags->push_back({"subpixel", "N", "sub-pixel parabola over 3 or 5 samples, 0 = off", "3"});
+  flags->push_back({"window", "W", "fixed window half-size instead of the adaptive window (Table 3.1)", ""});
+  flags->push_back({"no-consistency", "", "plain best match above t2 (no neighbourhood consistency)", ""});
+  flags->push_back({"threads", "N", "worker threads", "2"});
+}
+
+struct Scene {
+  std::unique_ptr<RigSimulator> rig;
+  std::unique_ptr<Reconstructor> reconstructor;
+};
+
+Result<Scene> MakeScene(const RigOptions& rig_options, const ReconstructionOptions& rec_options) {
+  Scene scene;
+  Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(rig_options);
+  if (!rig.ok()) return rig.status();
+  scene.rig = std::move(rig.value());
+  std::vector<StereoCalibration> pairs;
+  std::vector<CameraModel> colour;
+  for (const RigUnit& unit : scene.rig->units()) {
+    pairs.push_back(CalibrationFromRig(unit));
+    colour.push_back(unit.colour);
+  }
+  Result<std::unique_ptr<Reconstructor>> rec = Reconstructor::Create(pairs, colour, rec_options);
+  if (!rec.ok()) return rec.status();
+  scene.reconstructor = std::move(rec.value());
+  return scene;
+}
+
+// Bad-pixel rate (|error| > 1 px), RMS of the inliers and coverage against ground truth.
+struct DisparityScore {
+  double coverage = 0, bad = 0, rms = 0;
+};
+DisparityScore ScoreDisparity(const FloatImage& d, const FloatImage& gt_depth, const Rectification& rect) {
+  int64_t truth = 0, matched = 0, bad = 0;
+  double s = 0;
+  for (size_t k = 0; k < d.values.size(); ++k) {
+    if (gt_depth.values[k] <= 0) continue;
+    ++truth;
+    if (d.values[k] <= 0) continue;
+    ++matched;
+    const double e = d.values[k] - rect.DisparityAtDepth(gt_depth.values[k]);
+    if (std::abs(e) > 1) ++bad;
+    else s += e * e;
+  }
+  DisparityScore score;
+  score.coverage = truth ? 100.0 * matched / truth : 0;
+  score.bad = matched ? 100.0 * bad / matched : 0;
+  score.rms = matched > bad ? std::sqrt(s / (matched - bad)) : 0;
+  return score;
+}
+
 }  // namespace
-int RunCapture(int, char**) { return NotYet("capture"); }
-int RunCalibrate(int, char**) { return NotYet("calibrate"); }
-int RunStereo(int, char**) { return NotYet("stereo"); }
-int RunBenchCapture(int, char**) { return NotYet("bench"); }
+
+int RunStereo(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {
+      {"min-disp", "A", "smallest disparity searched, px", "1"},
+      {"max-disp", "B", "largest disparity searched, px", "64"},
+      {"output", "OUT.pfm", "float disparities u_left - u_right, 0 = unknown (also -o)", ""},
+      {"score", "FILE.pfm", "also write the NCC score of each match", ""},
+  };
+  AppendStereoFlags(&flags);
+  Args args("stereo", "LEFT.png RIGHT.png --min-disp A --max-disp B -o OUT.pfm [options]",
+            "Matches a rectified stereo pair (rows are epipolar lines) with the NCC algorithm of\n"
+            "thesis §3.3.4-3.3.7: adaptive window (w = 2..6 from the coarse disparity gradient),\n"
+            "mutual, ordering and neighbourhood-consistency constraints, sub-pixel parabola,\n"
+            "silhouette filter and largest connected component.",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  if (args.positionals().size() != 2) return Fail("stereo", InvalidArgument("expected LEFT and RIGHT image paths"));
+  if (args.Get("output").empty()) return Fail("stereo", InvalidArgument("-o OUT.pfm is required"));
+  Status status;
+  StereoOptions options = StereoFromArgs(args, &status);
+  if (!status.ok()) return Fail("stereo", status);
+  if (!args.Has("threads")) options.threads = 2;
+  Result<GrayImage> left = ReadGray(args.positionals()[0]);
+  if (!left.ok()) return Fail("stereo", left.status());
+  Result<GrayImage> right = ReadGray(args.positionals()[1]);
+  if (!right.ok()) return Fail("stereo", right.status());
+  Result<StereoResult> result = MatchStereo(*left, *right, options);
+  if (!result.ok()) return Fail("stereo", result.status());
+  Status write = WritePfm(args.Get("output"), result->disparity.width, result->disparity.height, result->disparity.values);
+  if (!write.ok()) return Fail("stereo", write);
+  if (!args.Get("score").empty()) {
+    write = WritePfm(args.Get("score"), result->score.width, result->score.height, result->score.values);
+    if (!write.ok()) return Fail("stereo", write);
+  }
+  const StereoStats& s = result->stats;
+  std::printf("stereo: %lld matched px of %dx%d, %.0f ms; best NCC mean %.3f sigma %.3f, t1 %.3f t2 %.3f; "
+              "%lld seeds, %lld resolved in %d iterations\n",
+              static_cast<long long>(s.valid), left->width, left->height, s.total_ms, s.mean_best, s.sigma_best, s.t1,
+              s.t2, static_cast<long long>(s.seeds), static_cast<long long>(s.resolved), s.iterations);
+  return 0;
+}
+
+int RunCalibrate(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {
+      {"left", "LIST", "text file: left chessboard image paths, one a line", ""},
+      {"right", "LIST", "text file: right chessboard image paths, one a line", ""},
+      {"board", "CxR", "inner corners per row x per column", "9x6"},
+      {"square", "MM", "square side, mm", "25"},
+      {"output", "FILE", "calibration file to write (also -o)", ""},
+      {"simulate", "DIR", "render simulated chart pairs of the rig's middle unit into DIR and write LISTs there", ""},
+      {"views", "N", "simulated chart views", "12"},
+  };
+  Args args("calibrate", "--left LIST --right LIST --board 9x6 --square MM -o FILE",
+            "Zhang chart calibration (OpenCV) of a stereo pair from chessboard images: each camera\n"
+            "with 5 distortion coefficients, then the pair; prints each camera's and the stereo\n"
+            "reprojection RMS. --simulate DIR first renders chart images with the rig simulator.",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  ChessboardOptions board;
+  if (std::sscanf(args.Get("board").c_str(), "%dx%d", &board.cols, &board.rows) != 2)
+    return Fail("calibrate", InvalidArgument("--board must look like 9x6"));
+  Result<double> square = args.GetDouble("square", 0.01, 1000);
+  if (!square.ok()) return Fail("calibrate", square.status());
+  board.square_mm = *square;
+  if (Status s = board.Validate(); !s.ok()) return Fail("calibrate", s);
+  std::string left_list = args.Get("left"), right_list = args.Get("right");
+  if (!args.Get("simulate").empty()) {
+    Result<int> views = args.GetInt("views", 3, 100);
+    if (!views.ok()) return Fail("calibrate", views.status());
+    Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(RigOptions());
+    if (!rig.ok()) return Fail("calibrate", rig.status());
+    const RigUnit& unit = (*rig)->units()[(*rig)->units().size() / 2];
+    const std::string dir = args.Get("simulate");
+    if (std::system(("mkdir -p '" + dir + "'").c_str()) != 0)
+      return Fail("calibrate", IoError("cannot create " + dir));
+    left_list = dir + "/left.txt";
+    right_list = dir + "/right.txt";
+    std::ofstream lf(left_list), rf(right_list);
+    int k = 0;
+    for (const Eigen::Isometry3d& pose :
+         CalibrationBoardPoses(unit, *views, board.cols, board.rows, board.square_mm, 25.0, 11)) {
+      const std::string ln = dir + "/left_" + std::to_string(k) + ".png", rn = dir + "/right_" + std::to_string(k) + ".png";
+      Status s = WriteGray(ln, (*rig)->RenderChessboard(unit.left, board.cols, board.rows, board.square_mm, pose));
+      if (s.ok()) s = WriteGray(rn, (*rig)->RenderChessboard(unit.right, board.cols, board.rows, board.square_mm, pose));
+      if (!s.ok()) return Fail("calibrate", s);
+      lf << ln << "\n";
+      rf << rn << "\n";
+      ++k;
+    }
+  }
+  if (left_list.empty() || right_list.empty()) return Fail("calibrate", InvalidArgument("--left and --right are required"));
+  if (args.Get("output").empty()) return Fail("calibrate", InvalidArgument("-o FILE is required"));
+  Result<std::vector<std::string>> lp = ReadList(left_list);
+  if (!lp.ok()) return Fail("calibrate", lp.status());
+  Result<std::vector<std::string>> rp = ReadList(right_list);
+  if (!rp.ok()) return Fail("calibrate", rp.status());
+  if (lp->size() != rp->size())
+    return Fail("calibrate", InvalidArgument("left list has " + std::to_string(lp->size()) + " images, right list " +
+                                             std::to_string(rp->size())));
+  std::vector<GrayImage> left, right;
+  for (size_t k = 0; k < lp->size(); ++k) {
+    Result<GrayImage> l = ReadGray((*lp)[k]);
+    if (!l.ok()) return Fail("calibrate", l.status());
+    Result<GrayImage> r = ReadGray((*rp)[k]);
+    if (!r.ok()) return Fail("calibrate", r.status());
+    left.push_back(std::move(l.value()));
+    right.push_back(std::move(r.value()));
+  }
+  Result<StereoCalibration> calibration = CalibrateStereoPair(left, right, board);
+  if (!calibration.ok()) return Fail("calibrate", calibration.status());
+  Status s = SaveCalibration(args.Get("output"), {*calibration});
+  if (!s.ok()) return Fail("calibrate", s);
+  std::printf("left RMS: %.3f px\nright RMS: %.3f px\nstereo RMS: %.3f px\n", calibration->left_rms,
+              calibration->right_rms, calibration->stereo_rms);
+  std::printf("baseline: %.2f mm, left focal %.1f px\n", calibration->right.t.norm(), calibration->left.K(0, 0));
+  return 0;
+}
+
+int RunCapture(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {
+      {"source", "SCENE", "head (procedural, in motion), plane, sphere, or a PLY mesh moved rigidly", "head"},
+      {"frames", "N", "frames to capture", "5"},
+      {"map", "N", "displacement map N x N", "256"},
+      {"scale", "S", "rig image scale (1 = 768x576)", "1"},
+      {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range)", "6"},
+      {"output", "ARCHIVE", "archive to write for the foundation decoder (also -o)", ""},
+      {"dump", "DIR", "also write IR/colour images, disparities and maps of frame 0 here", ""},
+  };
+  Args args("capture", "[--source head|plane|sphere|FILE.ply] --frames N -o ARCHIVE",
+            "Simulates the three-unit IR stereo rig on a scene, reconstructs every frame (rectify,\n"
+            "NCC stereo, triangulate, ellipsoidal mapping per view, fusion, hole filling, texture\n"
+            "blending) and encodes the EllipsoidFrames into an archive.",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  if (args.Get("output").empty()) return Fail("capture", InvalidArgument("-o ARCHIVE is required"));
+  Result<int> frames = args.GetInt("frames", 1, 100000);
+  Result<int> map = args.GetInt("map", 16, 2048);
+  Result<double> scale = args.GetDouble("scale", 0.1, 2);
+  Result<int> guided = args.GetInt("guided", 0, 1000);
+  if (!frames.ok() || !map.ok() || !scale.ok() || !guided.ok())
+    return Fail("capture", !frames.ok() ? frames.status() : !map.ok() ? map.status() : !scale.ok() ? scale.status() : guided.status());
+  RigOptions rig_options;
+  rig_options.scale = *scale;
+  ReconstructionOptions rec_options;
+  rec_options.map.width = rec_options.map.height = *map;
+  rec_options.texture.width = rec_options.texture.height = 2 * *map;
+  rec_options.stereo.guided_radius = *guided;
+  Result<Scene> scene = MakeScene(rig_options, rec_options);
+  if (!scene.ok()) return Fail("capture", scene.status());
+  ProceduralHeadOptions head_options;
+  head_options.map = rec_options.map;
+  ProceduralHead head(head_options);
+  const std::string source = args.Get("source");
+  StreamParams params;
+  params.map = rec_options.map;
+  params.range_mm = rec_options.range_mm;
+  params.texture_width = rec_options.texture.width;
+  params.texture_height = rec_options.texture.height;
+  Ellipsoid first;
+  bool have_first = false;
+  double reconstruct_seconds = 0;
+  EncodeStats stats;
+  Progress progress("capture", *frames);
+  Status status = EncodeToArchive(
+      params, EncoderOptions(), *frames,
+      [&](int k) -> Result<EllipsoidFrame> {
+        Result<TriangleMesh> mesh = SceneMesh(source, head, static_cast<uint32_t>(k));
+        if (!mesh.ok()) return mesh.status();
+        Result<RigFrame> images = scene->rig->Render(*mesh);
+        if (!images.ok()) return images.status();
+        const double t0 = NowSeconds();
+        // The procedural head's pose is known exactly (the stand-in for ch. 5 registration);
+        // other scenes keep the frame-0 ellipsoid of eq. 4.3.
+        Ellipsoid e = source == "head" ? head.FrameEllipsoid(static_cast<uint32_t>(k)) : first;
+        Result<Reconstruction> rec = scene->reconstructor->Reconstruct(
+            *images, source == "head" || have_first ? &e : nullptr, static_cast<uint32_t>(k),
+            static_cast<int64_t>(std::llround(k * 1e6 / 25.0)));
+        reconstruct_seconds += NowSeconds() - t0;
+        if (!rec.ok()) return rec.status();
+        if (!have_first) {
+          first = rec->frame.ellipsoid;
+          have_first = true;
+        }
+        if (source == "head") rec->frame.pose = head.HeadPose(static_cast<uint32_t>(k));
+        if (k == 0 && !args.Get("dump").empty()) {
+          const std::string dir = args.Get("dump");
+          if (std::system(("mkdir -p '" + dir + "'").c_str()) == 0) {
+            for (size_t u = 0; u < images->units.size(); ++u) {
+              const std::string p = dir + "/unit" + std::to_string(u);
+              (void)WriteGray(p + "_left.png", images->units[u].left);
+              (void)WriteGray(p + "_right.png", images->units[u].right);
+              (void)WritePng(p + "_colour.png", images->units[u].colour);
+              (void)WritePfm(p + "_disparity.pfm", rec->disparities[u].disparity.width,
+                             rec->disparities[u].disparity.height, rec->disparities[u].disparity.values);
+            }
+            (void)WritePng(dir + "/displacement.png", rec->frame.displacement);
+            (void)WritePng(dir + "/texture.png", rec->frame.texture);
+          }
+        }
+        progress.Update(k + 1);
+        return std::move(rec->frame);
+      },
+      args.Get("output"), &stats);
+  progress.Finish();
+  if (!status.ok()) return Fail("capture", status);
+  std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (2 threads)\n", stats.frames,
+              source.c_str(), args.Get("output").c_str(), stats.frames / std::max(reconstruct_seconds, 1e-9));
+  return 0;
+}
+
+namespace {
+
+int BenchStereo(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {
+      {"scale", "S", "rig image scale (1 = 768x576)", "1"},
+      {"source", "SCENE", "head, plane, sphere or a PLY mesh", "head"},
+      {"json", "", "print JSON", ""},
+  };
+  AppendStereoFlags(&flags);
+  Args args("bench stereo", "[options]",
+            "On the rectified IR pairs of the simulated rig (middle unit), the NCC matcher (full\n"
+            "range and guided) against OpenCV StereoBM and StereoSGBM on the same pair and range:\n"
+            "milliseconds, coverage of the ground-truth pixels, bad-pixel rate (> 1 px) and RMS of\n"
+            "the remaining pixels.",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  Result<double> scale = args.GetDouble("scale", 0.1, 2);
+  if (!scale.ok()) return Fail("bench", scale.status());
+  RigOptions rig_options;
+  rig_options.scale = *scale;
+  Result<Scene> scene = MakeScene(rig_options, ReconstructionOptions());
+  if (!scene.ok()) return Fail("bench", scene.status());
+  ProceduralHead head{ProceduralHeadOptions()};
+  Result<TriangleMesh> mesh = SceneMesh(args.Get("source"), head, 0);
+  if (!mesh.ok()) return Fail("bench", mesh.status());
+  Result<RigFrame> images = scene->rig->Render(*mesh);
+  if (!images.ok()) return Fail("bench", images.status());
+  const int u = static_cast<int>(images->units.size()) / 2;
+  const Rectification& rect = scene->reconstructor->rectifications()[u];
+  const GrayImage l = rect.RectifyLeft(images->units[u].left), r = rect.RectifyRight(images->units[u].right);
+  Result<FloatImage> gt = scene->rig->RenderDepth(*mesh, rect.rectified_left);
+  if (!gt.ok()) return Fail("bench", gt.status());
+  const int lo = std::max(1, static_cast<int>(std::floor(rect.DisparityAtDepth(950))));
+  const int hi = static_cast<int>(std::ceil(rect.DisparityAtDepth(450)));
+  Status status;
+  StereoOptions base = StereoFromArgs(args, &status);
+  if (!status.ok()) return Fail("bench", status);
+  base.min_disparity = lo;
+  base.max_disparity = hi;
+  if (!args.Has("threads")) base.threads = 1;
+  std::vector<std::string> rows;
+  std::printf("bench stereo: %dx%d rectified pair, disparities %d..%d, %d thread(s)\n", l.width, l.height, lo, hi,
+              base.threads);
+  std::printf("%-28s %9s %9s %8s %9s\n", "matcher", "ms", "cover %", "bad %", "rms px");
+  auto report = [&](const std::string& name, double ms, const FloatImage& d) {
+    const DisparityScore s = ScoreDisparity(d, *gt, rect);
+    std::printf("%-28s %9.1f %9.1f %8.2f %9.3f\n", name.c_str(), ms, s.coverage, s.bad, s.rms);
+    rows.push_back(JsonObject().Add("matcher", name).Add("ms", ms).Add("coverage_percent", s.coverage)
+                       .Add("bad_percent", s.bad).Add("rms_px", s.rms).str());
+  };
+  for (int guided : {0, 6}) {
+    StereoOptions o = base;
+    if (!args.Has("guided")) o.guided_radius = guided;
+    else if (guided) continue;
+    const double t0 = NowSeconds();
+    Result<StereoResult> res = MatchStereo(l, r, o);
+    if (!res.ok()) return Fail("bench", res.status());
+    report(o.guided_radius ? "ncc (guided +-" + std::to_string(o.guided_radius) + ")" : "ncc (full range, thesis)",
+           1000 * (NowSeconds() - t0), res->disparity);
+  }
+  for (int kind = 0; kind < 2; ++kind) {
+    const double t0 = NowSeconds();
+    Result<FloatImage> d = MatchStereoOpenCv(l, r, lo, hi, kind ? OpenCvStereo::kSgbm : OpenCvStereo::kBlockMatching,
+                                             kind ? 5 : 11);
+    if (!d.ok()) return Fail("bench", d.status());
+    report(kind ? "opencv StereoSGBM (5x5)" : "opencv StereoBM (11x11)", 1000 * (NowSeconds() - t0), *d);
+  }
+  if (args.Has("json")) std::cout << JsonObject().AddRaw("matchers", JsonArray(rows)).str() << "\n";
+  return 0;
+}
+
+int BenchRig(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {
+      {"scale", "S", "rig image scale (1 = 768x576)", "1"},
+      {"frames", "N", "frames to time", "2"},
+      {"skip-eval", "", "speed only (no Table 3.4 / fig. 4.15 evaluation)", ""},
+      {"json", "", "print JSON", ""},
+  };
+  Args args("bench rig", "[options]",
+            "Rig simulator speed (images/s), per-stage reconstruction milliseconds for one frame of\n"
+            "three units, and the thesis's evaluations beside ours: plane and sphere fits per\n"
+            "projected pattern (Table 3.4) and the ellipsoidal representation error of the\n"
+            "procedural head at 100^2, 200^2, 300^2 maps (fig. 4.15).",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  Result<double> scale = args.GetDouble("scale", 0.1, 2);
+  Result<int> frames = args.GetInt("frames", 1, 1000);
+  if (!scale.ok() || !frames.ok()) return Fail("bench", !scale.ok() ? scale.status() : frames.status());
+  RigOptions rig_options;
+  rig_options.scale = *scale;
+  ReconstructionOptions rec_options;
+  rec_options.stereo.guided_radius = 6;
+  Result<Scene> scene = MakeScene(rig_options, rec_options);
+  if (!scene.ok()) return Fail("bench", scene.status());
+  ProceduralHeadOptions head_options;
+  ProceduralHead head(head_options);
+  JsonObject json;
+  // --- speed ---
+  double render_s = 0, rec_s = 0;
+  ReconstructionStats last;
+  for (int k = 0; k < *frames; ++k) {
+    TriangleMesh mesh = MakeHeadMesh(head, static_cast<uint32_t>(k), 400);
+    double t0 = NowSeconds();
+    Result<RigFrame> images = scene->rig->Render(mesh);
+    render_s += NowSeconds() - t0;
+    if (!images.ok()) return Fail("bench", images.status());
+    const Ellipsoid e = head.FrameEllipsoid(static_cast<uint32_t>(k));
+    t0 = NowSeconds();
+    Result<Reconstruction> rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k), 0);
+    rec_s += NowSeconds() - t0;
+    if (!rec.ok()) return Fail("bench", rec.status());
+    last = rec->stats;
+  }
+  const int images_per_frame = 3 * static_cast<int>(scene->rig->units().size());
+  std::printf("rig simulator: %dx%d, %d units, supersample %d: %.2f images/s (%.2f s per frame of %d images)\n",
+              rig_options.ScaledWidth(), rig_options.ScaledHeight(), rig_options.units, rig_options.supersample,
+              images_per_frame * *frames / render_s, render_s / *frames, images_per_frame);
+  std::printf("reconstruction: %.2f frames/s (%.0f ms per frame; stages summed over units: rectify %.0f, stereo %.0f, "
+              "triangulate %.0f; map %.0f, fuse %.0f, holes %.0f, texture %.0f ms) [thesis target >= 5 frames/s]\n",
+              *frames / rec_s, 1000 * rec_s / *frames, last.rectify_ms, last.stereo_ms, last.triangulate_ms, last.map_ms,
+              last.fuse_ms, last.holes_ms, last.texture_ms);
+  json.Add("images_per_second", images_per_frame * *frames / render_s).Add("frames_per_second", *frames / rec_s);
+  if (args.Has("skip-eval")) {
+    if (args.Has("json")) std::cout << json.str() << "\n";
+    return 0;
+  }
+  // --- Table 3.4: plane and sphere per random-dot pattern (middle unit, one stereo pair) ---
+  struct Pattern {
+    const char* name;
+    int dot, levels;
+    double plane_rms, sphere_rms, plane_max, sphere_max;
+  };
+  const Pattern patterns[] = {{"dot 1, 2 levels", 1, 2, 0.8940, 0.6321, 2.8534, 2.8275},
+                              {"dot 1, 10 levels", 1, 10, 0.5329, 0.6398, 2.3006, 2.5343},
+                              {"dot 2, 10 levels", 2, 10, 0.5657, 0.7763, 2.8625, 2.7243},
+                              {"dot 5, 10 levels", 5, 10, 0.5932, 0.8723, 2.8227, 2.8722},
+                              {"dot 5, 2 levels", 5, 2, 0.6622, 0.7271, 3.0176, 2.9312}};
+  std::printf("\nTable 3.4 (RMS / MAX of a least-squares fit, mm; one stereo pair; ours | thesis)\n");
+  std::printf("%-18s %22s %22s %22s %22s\n", "pattern", "plane RMS", "sphere RMS", "plane MAX", "sphere MAX");
+  std::vector<std::string> table;
+  for (const Pattern& p : patterns) {
+    RigOptions o = rig_options;
+    o.slide.dot_size = p.dot;
+    o.slide.grey_levels = p.levels;
+    Result<Scene> s = MakeScene(o, rec_options);
+    if (!s.ok()) return Fail("bench", s.status());
+    FitError fits[2];
+    for (int shape = 0; shape < 2; ++shape) {
+      const TriangleMesh mesh = shape == 0 ? MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 60)
+                                           : MakeSphere(Eigen::Vector3d::Zero(), 100, 300);
+      Result<RigFrame> images = s->rig->Render(mesh);
+      if (!images.ok()) return Fail("bench", images.status());
+      const int u = static_cast<int>(images->units.size()) / 2;
+      const Rectification& rect = s->reconstructor->rectifications()[u];
+      StereoOptions so = rec_options.stereo;
+      so.min_disparity = std::max(1, static_cast<int>(std::floor(rect.DisparityAtDepth(950))));
+      so.max_disparity = static_cast<int>(std::ceil(rect.DisparityAtDepth(450)));
+      so.threads = 2;
+      Result<StereoResult> match = MatchStereo(rect.RectifyLeft(images->units[u].left),
+                                               rect.RectifyRight(images->units[u].right), so);
+      if (!match.ok()) return Fail("bench", match.status());
+      Result<RangeImage> range = TriangulateDisparity(match->disparity, match->score, rect);
+      if (!range.ok()) return Fail("bench", range.status());
+      std::vector<Eigen::Vector3f> pts;
+      for (size_t k = 0; k < range->points.size(); ++k)
+        if (range->valid[k]) pts.push_back(range->points[k]);
+      fits[shape] = shape == 0 ? FitPlane(pts) : FitSphere(pts);
+    }
+    std::printf("%-18s %9.3f | %-10.4f %9.3f | %-10.4f %9.3f | %-10.4f %9.3f | %-10.4f\n", p.name, fits[0].rms,
+                p.plane_rms, fits[1].rms, p.sphere_rms, fits[0].max, p.plane_max, fits[1].max, p.sphere_max);
+    table.push_back(JsonObject().Add("pattern", p.name).Add("plane_rms_mm", fits[0].rms).Add("sphere_rms_mm", fits[1].rms)
+                        .Add("plane_max_mm", fits[0].max).Add("sphere_max_mm", fits[1].max)
+                        .Add("plane_points", fits[0].points).Add("sphere_points", fits[1].points).str());
+  }
+  json.AddRaw("table_3_4", JsonArray(table));
+  // --- fig. 4.15: ellipsoidal representation of the captured head vs ground truth ---
+  std::printf("\nFig. 4.15 (procedural head, frame 0, three units; face = |theta| <= 1 rad, |phi| <= 1 rad)\n");
+  std::printf("%-8s %14s %14s %12s %14s %12s\n", "map", "capture RMS", "thesis RMS", "coverage %", "map-only RMS",
+              "non-inj. %");
+  const double thesis[3] = {2.14, 1.63, 1.35};
+  std::vector<std::string> fig;
+  for (int size_index = 0; size_index < 3; ++size_index) {
+    const int size = 100 * (size_index + 1);
+    ReconstructionOptions o = rec_options;
+    o.map.width = o.map.height = size;
+    o.texture.width = o.texture.height = size;
+    Result<Scene> s = MakeScene(rig_options, o);
+    if (!s.ok()) return Fail("bench", s.status());
+    ProceduralHeadOptions ho;
+    ho.map = o.map;
+    ProceduralHead h(ho);
+    const TriangleMesh mesh = MakeHeadMesh(h, 0, 400);
+    Result<RigFrame> images = s->rig->Render(mesh);
+    if (!images.ok()) return Fail("bench", images.status());
+    const Ellipsoid e = h.FrameEllipsoid(0);
+    Result<Reconstruction> rec = s->reconstructor->Reconstruct(*images, &e, 0, 0);
+    if (!rec.ok()) return Fail("bench", rec.status());
+    const DisplacementMap truth = h.GroundTruth(0);
+    const ViewMap mapped_truth = MapMeshToEllipsoid(mesh, e, o.map);  // representation alone
+    double s_cap = 0, s_map = 0;
+    int64_t n_cap = 0, n_map = 0, n_face = 0, n_multi = 0;
+    for (int j = 0; j < size; ++j)
+      for (int i = 0; i < size; ++i) {
+        if (std::abs(o.map.Theta(i)) > 1.0 || std::abs(o.map.Phi(j)) > 1.0) continue;
+        const size_t k = truth.Index(i, j);
+        if (!truth.mask[k]) continue;
+        ++n_face;
+        if (rec->fused.mask[k]) {
+          const double d = rec->fused.distance_mm[k] - truth.distance_mm[k];
+          s_cap += d * d;
+          ++n_cap;
+        }
+        if (mapped_truth.map.mask[k]) {
+          const double d = mapped_truth.map.distance_mm[k] - truth.distance_mm[k];
+          s_map += d * d;
+          ++n_map;
+          n_multi += mapped_truth.multiple[k];
+        }
+      }
+    const double cap_rms = n_cap ? std::sqrt(s_cap / n_cap) : 0, map_rms = n_map ? std::sqrt(s_map / n_map) : 0;
+    std::printf("%3dx%-4d %11.3f mm %11.2f mm %12.1f %11.3f mm %12.3f\n", size, size, cap_rms, thesis[size_index],
+                n_face ? 100.0 * n_cap / n_face : 0, map_rms, n_map ? 100.0 * n_multi / n_map : 0);
+    fig.push_back(JsonObject().Add("map", size).Add("capture_rms_mm", cap_rms).Add("thesis_rms_mm", thesis[size_index])
+                      .Add("coverage_percent", n_face ? 100.0 * n_cap / n_face : 0).Add("map_only_rms_mm", map_rms)
+                      .Add("non_injective_percent", n_map ? 100.0 * n_multi / n_map : 0).str());
+  }
+  std::printf("(thesis: 0.24 %% non-injective rays around the mouth)\n");
+  json.AddRaw("fig_4_15", JsonArray(fig));
+  if (args.Has("json")) std::cout << json.str() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int RunBenchCapture(int argc, char** argv) {
+  if (argc >= 1 && std::string(argv[0]) == "stereo") return BenchStereo(argc, argv);
+  return BenchRig(argc, argv);
+}
+
 }  // namespace facecast::tools

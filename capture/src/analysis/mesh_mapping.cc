@@ -252,7 +252,7 @@ Result<DisplacementMap> MapMesh(const TriangleMesh& mesh, const Eigen::Isometry3
     if (!located[t[0]] || !located[t[1]] || !located[t[2]]) continue;
     const Eigen::Vector2d lo = pixel[t[0]].cwiseMin(pixel[t[1]]).cwiseMin(pixel[t[2]]);
     const Eigen::Vector2d hi = pixel[t[0]].cwiseMax(pixel[t[1]]).cwiseMax(pixel[t[2]]);
-    if (hi.x() - lo.x() > w / 4.0 || hi.y() - lo.y() > h / 4.0) continue;  // wraps or huge
+    if (hi.x() - lo.x() > w / 2.0 || hi.y() - lo.y() > h / 2.0) continue;  // wraps or huge
     const int i0 = std::max(0, static_cast<int>(std::ceil(lo.x())) - 1);
     const int i1 = std::min(w - 1, static_cast<int>(std::floor(hi.x())) + 1);
     const int j0 = std::max(0, static_cast<int>(std::ceil(lo.y())) - 1);

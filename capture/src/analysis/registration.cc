@@ -11,8 +11,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <string>
 
@@ -138,6 +136,8 @@ Status RegistrationOptions::Validate() const {
   if (!(min_rotation_step_rad > 0) || !(min_translation_step_mm > 0) ||
       !(coarse_tolerance_factor >= 1))
     return InvalidArgument("convergence steps must be positive");
+  if (!(stall_fraction >= 0 && stall_fraction < 1) || stall_iterations < 2)
+    return InvalidArgument("stall fraction must be in [0, 1) and stall iterations >= 2");
   if (min_correspondences < 6) return InvalidArgument("min correspondences must be >= 6");
   if (!(min_observability >= 0 && min_observability < 1))
     return InvalidArgument("min observability must be in [0, 1)");
@@ -161,7 +161,8 @@ struct MapRegistrar::Impl {
   // One lookup-and-closest-point pass (Algorithm 2 line 5) over `points` at state s.
   // keys[k] = p pixel * 8 + fan triangle, or -1 when q point k has no partner.
   void Correspond(const State& s, const std::vector<int>& points, PairSums* sums,
-                  Eigen::Matrix<double, 6, 6>* constraints, double scale) {
+                  Eigen::Matrix<double, 6, 6>* constraints, double scale,
+                  Vector6* plane_rhs = nullptr) {
     const int w = geometry.width;
     const int rigid_rows = std::max(1, static_cast<int>(options.rigid_fraction * geometry.height));
     const PixelLocator locate(geometry, rays_p.lengths);
@@ -245,12 +246,19 @@ struct MapRegistrar::Impl {
       sums->syy += closest.squaredNorm();
       sums->residual += best;
       if (constraints) {
-        const Eigen::Vector3d normal =
-            e[best_triangle].cross(e[(best_triangle + 1) & 7]).normalized();
+        // Central-difference normal of the 3x3 neighbourhood where it exists (smoother than
+        // one triangle's under fine skin relief), else the triangle's.
+        Eigen::Vector3d normal;
+        if ((ring_mask & 0x0c) && (ring_mask & 0xc0) && (ring_mask & 0x30) && (ring_mask & 0x03))
+          normal = (e[3] - e[7]).cross(e[5] - e[1]);
+        else
+          normal = e[best_triangle].cross(e[(best_triangle + 1) & 7]);
+        normal.normalize();
         Eigen::Matrix<double, 6, 1> row6;
         row6.head<3>() = (closest / scale).cross(normal);
         row6.tail<3>() = normal;
         constraints->noalias() += row6 * row6.transpose();
+        if (plane_rhs) plane_rhs->noalias() += row6 * (z - closest).dot(normal);
       }
     }
   }
@@ -287,9 +295,13 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   // Map p in its own ellipsoid frame.
   m.rays_p.Build(m.geometry, AxisLengths(ellipsoid_p));
   m.rays_q.Build(m.geometry, AxisLengths(ellipsoid_q));
-  m.zp.resize(pixels);
-  m.valid_p.resize(pixels);
-  for (size_t k = 0; k < pixels; ++k) {
+  // Only the rigid rows of p (and the ring row below them) are ever looked at.
+  const int rigid_rows = std::max(1, static_cast<int>(o.rigid_fraction * h));
+  const int p_rows = std::min(h, rigid_rows + 1);
+  const size_t p_pixels = static_cast<size_t>(p_rows) * w;
+  m.zp.assign(pixels, Eigen::Vector3d::Zero());
+  m.valid_p.assign(pixels, 0);
+  for (size_t k = 0; k < p_pixels; ++k) {
     const bool valid = p.mask[k] && std::isfinite(p.distance_mm[k]) && p.distance_mm[k] > 0;
     m.valid_p[k] = valid;
     m.zp[k] = valid ? Eigen::Vector3d(m.rays_p.local[k] * p.distance_mm[k])
@@ -297,7 +309,7 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   }
   m.ring_valid.assign(pixels, 0);
   for (int r = 0; r < 8; ++r) m.ring_offset[r] = kRing[r][1] * w + kRing[r][0];
-  for (int j = 0; j < h; ++j)
+  for (int j = 0; j < rigid_rows; ++j)
     for (int i = 0; i < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
       if (!m.valid_p[k]) continue;
@@ -313,7 +325,6 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       m.ring_valid[k] = bits;
     }
   // The rigid part of q in world coordinates, relative to its centroid.
-  const int rigid_rows = std::max(1, static_cast<int>(o.rigid_fraction * h));
   const Eigen::Matrix3d frame_q = Frame(ellipsoid_q);
   m.xq.clear();
   m.q_pixel.clear();
@@ -350,6 +361,7 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       frame_p.transpose() * (initial * centroid - ellipsoid_p.centre);
 
   Registration out;
+  PairSums final_sums;  // the last full-resolution iteration
   for (int level = o.coarse_levels; level >= 0; --level) {
     const int stride = 1 << level;
     m.level_points.clear();
@@ -365,16 +377,23 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     Anderson anderson(o.acceleration_depth);
     Vector6 theta = Vector6::Zero(), plain = Vector6::Zero();
     double accepted_energy = std::numeric_limits<double>::infinity();
-    bool accelerated = false, level_converged = false;
+    bool accelerated = false, level_converged = false, level_stalled = false;
+    double best_energy = std::numeric_limits<double>::infinity();
+    int best_iteration = 0;
     for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
       state = FromParameters(theta, reference, scale);
       PairSums sums;
-      m.Correspond(state, m.level_points, &sums, nullptr, scale);
+      const bool plane = level > 0 && o.coarse_point_to_plane;
+      Eigen::Matrix<double, 6, 6> normal_matrix = Eigen::Matrix<double, 6, 6>::Zero();
+      Vector6 rhs = Vector6::Zero();
+      m.Correspond(state, m.level_points, &sums, plane ? &normal_matrix : nullptr, scale,
+                   plane ? &rhs : nullptr);
       ++out.iterations;
       if (sums.n < o.min_correspondences)
         return InvalidData("registration lost the overlap: " +
                            std::to_string(static_cast<int>(sums.n)) + " correspondences");
       const double energy = sums.residual / sums.n;
+      if (level == 0) final_sums = sums;
       if (accelerated && energy > accepted_energy) {
         // The extrapolated estimate did worse than plain ICP would have: fall back to it.
         anderson.Reset();
@@ -383,8 +402,33 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         continue;
       }
       accepted_energy = energy;
+      // Stall: at the noise floor the discrete triangle choices make the estimate cycle with
+      // a tiny amplitude instead of settling; stop when the best energy has not dropped by
+      // stall_fraction over stall_iterations iterations.
+      if (energy < best_energy * (1 - o.stall_fraction)) {
+        best_energy = energy;
+        best_iteration = iteration;
+      } else if (iteration - best_iteration >= o.stall_iterations) {
+        level_stalled = true;
+        break;
+      }
       double mse = 0;
-      const Vector6 g = Parameters(Procrustes(sums, &mse), reference, scale);
+      State fitted;
+      if (plane) {
+        // Linearised point-to-plane step (Chen & Medioni) on the same pairs.
+        const Vector6 u = normal_matrix.ldlt().solve(-rhs);
+        if (!u.allFinite()) return InvalidData("the rigid part of the surface does not determine a pose");
+        const Eigen::Vector3d omega = u.head<3>() / scale;
+        const double angle = omega.norm();
+        const Eigen::Matrix3d turn = angle > 0
+                                         ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                                         : Eigen::Matrix3d::Identity();
+        fitted.rotation = turn * state.rotation;
+        fitted.translation = turn * state.translation + u.tail<3>();
+      } else {
+        fitted = Procrustes(sums, &mse);
+      }
+      const Vector6 g = Parameters(fitted, reference, scale);
       const Vector6 step = g - theta;
       size_t changed = 0;
       if (m.previous_keys.size() == m.keys.size()) {
@@ -402,28 +446,35 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         level_converged = true;
         break;
       }
-      if (std::getenv("FC_DEBUG"))
-        std::fprintf(stderr, "L%d it%d n=%d E=%.6f changed=%zu rot=%.3g tr=%.3g acc=%d\n", level,
-                     iteration, static_cast<int>(sums.n), energy, changed,
-                     step.head<3>().norm() / scale, step.tail<3>().norm(), accelerated ? 1 : 0);
       plain = g;
-      theta = o.accelerate ? anderson.Step(theta, g) : g;
-      accelerated = o.accelerate && theta != g;
+      theta = o.accelerate && !plane ? anderson.Step(theta, g) : g;
+      accelerated = theta != g;
     }
-    if (level == 0) out.converged = level_converged;
+    if (level == 0) {
+      out.set_unchanged = level_converged;
+      out.converged = level_converged || level_stalled;
+    }
   }
 
-  // Final pass: pairs, RMS and observability at the estimate.
+  // Final pass at the estimate: RMS over every pair, observability from every other pixel
+  // (a quarter of the work; the constraint matrix is an average).
   PairSums sums;
   Eigen::Matrix<double, 6, 6> constraints = Eigen::Matrix<double, 6, 6>::Zero();
-  std::vector<int> all(m.xq.size());
-  for (size_t k = 0; k < all.size(); ++k) all[k] = static_cast<int>(k);
-  m.Correspond(state, all, &sums, &constraints, scale);
-  if (sums.n < o.min_correspondences)
-    return InvalidData("registration ended with " + std::to_string(static_cast<int>(sums.n)) +
+  m.level_points.clear();
+  for (size_t k = 0; k < m.xq.size(); ++k) {
+    const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
+    if (i % 2 == 0 && j % 2 == 0) m.level_points.push_back(static_cast<int>(k));
+  }
+  if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
+    m.level_points.resize(m.xq.size());
+    for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
+  }
+  m.Correspond(state, m.level_points, &sums, &constraints, scale);
+  if (sums.n < o.min_correspondences / 4.0 || final_sums.n < o.min_correspondences)
+    return InvalidData("registration ended with " + std::to_string(static_cast<int>(final_sums.n)) +
                        " correspondences");
-  out.correspondences = static_cast<size_t>(sums.n);
-  out.rms_mm = std::sqrt(sums.residual / sums.n);
+  out.correspondences = static_cast<size_t>(final_sums.n);
+  out.rms_mm = std::sqrt(final_sums.residual / final_sums.n);
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / sums.n);
   const double largest = eigen.eigenvalues()(5);
   out.observability = largest > 0 ? std::max(0.0, eigen.eigenvalues()(0)) / largest : 0;
@@ -573,7 +624,6 @@ Result<double> MapRmsDistance(const DisplacementMap& a, const Ellipsoid& ellipso
   RayTable rays_a, rays_b;
   rays_a.Build(geometry, AxisLengths(ellipsoid_a));
   rays_b.Build(geometry, AxisLengths(ellipsoid_b));
-  const Eigen::Matrix3d fa = Frame(ellipsoid_a), fb = Frame(ellipsoid_b);
   const int last = rows > 0 ? std::min(rows, h) : h;
   double sum = 0;
   size_t n = 0;
@@ -581,9 +631,7 @@ Result<double> MapRmsDistance(const DisplacementMap& a, const Ellipsoid& ellipso
     for (int i = 0; i < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
       if (!a.mask[k] || !b.mask[k]) continue;
-      const Eigen::Vector3d xa = ellipsoid_a.centre + fa * (rays_a.local[k] * a.distance_mm[k]);
-      const Eigen::Vector3d xb = ellipsoid_b.centre + fb * (rays_b.local[k] * b.distance_mm[k]);
-      sum += (xa - xb).squaredNorm();
+      sum += (rays_a.local[k] * a.distance_mm[k] - rays_b.local[k] * b.distance_mm[k]).squaredNorm();
       ++n;
     }
   if (n == 0) return InvalidData("the maps have no pixel in common");

@@ -30,6 +30,10 @@ struct RegistrationOptions {
   /// q in both directions (the p surface is always the full-resolution one). 0 = thesis
   /// (all points in every iteration); 2 (strides 4, 2, 1) by default, for speed.
   int coarse_levels = 2;
+  /// The coarse levels take linearised point-to-plane steps (Chen & Medioni) on the same
+  /// map-lookup pairs, which converge in a few iterations; the full-resolution level is always
+  /// Algorithm 2 with Procrustes and decides the result. Off = Procrustes on every level.
+  bool coarse_point_to_plane = true;
   /// Anderson acceleration of the ICP fixed-point iteration (AA-ICP, Pavlov et al. 2018) on
   /// the six pose parameters, with an energy safeguard: an extrapolated pose whose mean
   /// squared closest-point distance is higher than the last accepted one is replaced by the
@@ -50,6 +54,11 @@ struct RegistrationOptions {
   double min_translation_step_mm = 2e-4;  ///< mm
   /// Coarse levels stop at these bounds times this factor (the next level refines).
   double coarse_tolerance_factor = 20;
+  /// A level also ends when the mean squared pair distance has not dropped by this fraction
+  /// over stall_iterations iterations: at the noise floor the discrete triangle choices make
+  /// the estimate cycle with a tiny amplitude instead of settling.
+  double stall_fraction = 1e-3;
+  int stall_iterations = 3;
   /// Fewer correspondences than this in the rigid part is a failure, not a pose.
   int min_correspondences = 200;
   /// The pose must be observable: the smallest eigenvalue of the normalised point-to-plane
@@ -66,7 +75,8 @@ struct Registration {
   size_t correspondences = 0;    ///< pairs in the final iteration
   double rms_mm = 0;             ///< RMS closest-point distance of those pairs, mm
   double observability = 0;      ///< see RegistrationOptions::min_observability
-  bool converged = false;        ///< C stopped changing before max_iterations
+  bool converged = false;        ///< C stopped changing, or the energy stalled, in time
+  bool set_unchanged = false;    ///< the thesis criterion itself ended the last level
 };
 
 /// Displacement-map ICP with reusable ray tables and buffers (one per thread).
@@ -136,7 +146,10 @@ struct SequenceRegistration {
                                                            const MapGeometry& geometry);
 
 /// RMS over the pixels valid in both maps (and with row < rows, all rows when rows <= 0) of
-/// the 3D distance between the points of a and b (fig. 5.11), mm. Fails with no common pixel.
+/// the distance between corresponding 3D points (fig. 5.11), each point expressed in its own
+/// ellipsoid's frame: for two maps on one ellipsoid that is the world distance, for a map
+/// remapped onto its registered ellipsoid it is the distance after registration. mm; fails
+/// with no common pixel.
 [[nodiscard]] Result<double> MapRmsDistance(const DisplacementMap& a, const Ellipsoid& ellipsoid_a,
                                             const DisplacementMap& b, const Ellipsoid& ellipsoid_b,
                                             const MapGeometry& geometry, int rows = 0);

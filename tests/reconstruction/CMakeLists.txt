@@ -1,0 +1,6 @@
+# Tests of the reconstruction core (thesis ch. 3-4): rig simulator, calibration, stereo,
+# triangulation, ellipsoidal mapping, fusion, hole filling and the per-frame pipeline.
+# Reduced image resolutions keep the suite fast.
+facecast_add_test(reconstruction_rig_test SOURCES rig_test.cc LIBS facecast::capture)
+facecast_add_test(reconstruction_stereo_test SOURCES stereo_test.cc LIBS facecast::capture)
+facecast_add_test(reconstruction_pipeline_test SOURCES pipeline_test.cc LIBS facecast::capture)
