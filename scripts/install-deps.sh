@@ -18,6 +18,8 @@ PACKAGES=(
   libopencv-calib3d-dev libopencv-video-dev libopencv-flann-dev
   # ray casting for the rig simulator
   libembree-dev
+  # promtool, to check the server's metrics exposition in tests
+  prometheus
   # geometry
   libeigen3-dev
   # tests, fuzzing (clang ships libFuzzer with libclang-rt)

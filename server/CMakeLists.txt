@@ -1,0 +1,22 @@
+# facecast::server — the fan-out server library (rooms, GOP cache, bounded subscriber queues,
+# tokens, Prometheus metrics, TCP/WebSocket/TLS transports) and the facecast-server program.
+add_library(facecast_server STATIC
+  src/auth.cc
+  src/options.cc
+  src/log.cc
+  src/metrics.cc
+  src/room.cc
+  src/session.cc
+  src/transport.cc
+  src/server.cc)
+add_library(facecast::server ALIAS facecast_server)
+target_include_directories(facecast_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(facecast_server
+  PUBLIC facecast::capture facecast::proto
+  PRIVATE facecast::codec Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
+facecast_target_defaults(facecast_server)
+
+add_executable(facecast-server src/main.cc)
+target_link_libraries(facecast-server PRIVATE facecast::server Boost::boost Threads::Threads)
+facecast_target_defaults(facecast-server)

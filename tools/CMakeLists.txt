@@ -22,3 +22,8 @@ add_executable(facecast
   src/cmd_eval.cc)
 target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto facecast::opencv)
 facecast_target_defaults(facecast)
+
+if(FACECAST_NETWORK)
+  target_link_libraries(facecast PRIVATE facecast::client)
+  target_compile_definitions(facecast PRIVATE FACECAST_HAVE_CLIENT)
+endif()

@@ -4,6 +4,9 @@
 #include <string>
 
 #include "commands.h"
+#ifdef FACECAST_HAVE_CLIENT
+#include "facecast/client/commands.h"
+#endif
 
 namespace {
 
@@ -24,7 +27,12 @@ const Command kCommands[] = {
     {"calibrate", facecast::tools::RunCalibrate, "chessboard calibration of a stereo pair"},
     {"stereo", facecast::tools::RunStereo, "NCC stereo matching of a rectified pair"},
     {"eval", facecast::tools::RunEval, "thesis evaluations (registration, filter, alignment)"},
-    {"bench", facecast::tools::RunBench, "benchmarks (bench codec --out FILE.json)"},
+    {"bench", facecast::tools::RunBench, "benchmarks (codec, rd, rig, stereo, registration)"},
+#ifdef FACECAST_HAVE_CLIENT
+    {"token", facecast::client::RunTokenCommand, "mint a room-scoped access token"},
+    {"publish", facecast::client::RunPublishCommand, "publish a live stream to a server"},
+    {"subscribe", facecast::client::RunSubscribeCommand, "receive a live stream from a server"},
+#endif
 };
 
 void Usage(std::ostream& out) {
