@@ -42,6 +42,22 @@ if command -v ffprobe >/dev/null; then
   check "ffprobe lists two video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/a.mkv' | wc -l) -eq 2 ]"
 fi
 
+# Lossy mode: the mask stays exact (demo exits non-zero otherwise), the archive has 3 tracks.
+check "lossy demo keeps the mask exact" "$facecast" demo --out "$work/lossy" --seconds 1 --map-size 64 --texture-size 128 --bitrate 300k
+check "lossy demo reports lossy" grep -q '"lossless": false' "$work/lossy/report.json"
+check "lossy encode with an error bound" "$facecast" encode "$work/seq" -o "$work/bound.mkv" --max-error 0.2
+check "lossy archive decodes" "$facecast" decode "$work/bound.mkv" --out "$work/dec_bound"
+if command -v ffprobe >/dev/null; then
+  check "lossy archive has three video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/bound.mkv' | wc -l) -eq 3 ]"
+fi
+expect_error "bit rate below the floor" "below" "$facecast" encode "$work/seq" -o "$work/b.mkv" --bitrate 5k
+expect_error "negative error bound" "positive" "$facecast" encode "$work/seq" -o "$work/b.mkv" --max-error -1
+expect_error "unreachable error bound" "not reachable" "$facecast" encode "$work/seq" -o "$work/b.mkv" --max-error 0.001
+expect_error "lossless contradicts bitrate" "contradicts" "$facecast" encode "$work/seq" -o "$work/b.mkv" --lossless --bitrate 300k
+expect_error "lossy needs x264/x265" "lossy mode codes with" "$facecast" encode "$work/seq" -o "$work/b.mkv" --lossy --displacement-codec ffv1
+expect_error "x264 has at most 10 bits" "at most 10 bits" "$facecast" encode "$work/seq" -o "$work/b.mkv" --lossy --displacement-bits 12
+expect_error "malformed bit rate" "not a number" "$facecast" encode "$work/seq" -o "$work/b.mkv" --bitrate 3x
+
 # Interrupted write: kill -9 an encode halfway; the file must read up to its last frame.
 "$facecast" synth --frames 150 -o "$work/long" --map-size 64 --texture-size 128 >/dev/null
 "$facecast" encode "$work/long" -o "$work/killed.mkv" --gop 10 >/dev/null 2>&1 &

@@ -5,9 +5,14 @@
 //   vector FILE format_version=V frames=N displacement_md5=H texture_md5=H mesh_md5=H
 // where the md5s cover the decoded displacement maps (packed RGB bytes, all frames in order),
 // the decoded texture maps, and the reference meshes as binary PLY (EncodePly), all frames.
+// Lossy vectors instead record the md5 of the decoded validity mask (which is exact) and
+// bounds on the displacement RMS and peak error (mm) and the texture PSNR (dB) against the
+// procedural-head frames they were coded from, which the checker regenerates.
 #include <openssl/evp.h>
 
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -52,11 +57,27 @@ struct Digest {
   int format_version = 0;
   int frames = 0;
   std::string displacement_md5, texture_md5, mesh_md5;
+  // Lossy vectors: the exact mask and the errors against the regenerated source frames.
+  std::string mask_md5;
+  double rms_mm = 0, peak_mm = 0, psnr_db = 0;
 };
 
+// The vectors are coded from this procedural head; lossy vectors are checked against it.
+ProceduralHeadOptions VectorHead() {
+  ProceduralHeadOptions options;
+  options.map.width = options.map.height = 64;
+  options.texture_width = options.texture_height = 128;
+  options.seed = 7;
+  return options;
+}
+
 Result<Digest> DigestArchive(const std::string& path) {
-  Md5 displacement, texture, mesh_md5;
+  Md5 displacement, texture, mesh_md5, mask;
   Digest digest;
+  const ProceduralHead head(VectorHead());
+  MapError error;
+  double squared = 0;
+  int64_t samples = 0;
   Status status = DecodeArchive(
       path,
       [&](const proto::StreamHeader& header, EllipsoidFrame&& frame) -> Status {
@@ -64,6 +85,19 @@ Result<Digest> DigestArchive(const std::string& path) {
         displacement.Update(frame.displacement.pixels.data(), frame.displacement.pixels.size());
         texture.Update(frame.texture.pixels.data(), frame.texture.pixels.size());
         const StreamParams params = StreamParamsFromHeader(header);
+        const DisplacementQuantiser quantiser(params.range_mm);
+        const DisplacementMap decoded = quantiser.Unpack(frame.displacement);
+        mask.Update(decoded.mask.data(), decoded.mask.size());
+        if (frame.index < 100000 && frame.displacement.width == head.options().map.width &&
+            frame.texture.width == head.options().texture_width) {
+          const EllipsoidFrame source = head.Frame(frame.index);
+          error.Accumulate(decoded, quantiser.Unpack(source.displacement));
+          for (size_t n = 0; n < frame.texture.pixels.size(); ++n) {
+            const double e = static_cast<double>(frame.texture.pixels[n]) - source.texture.pixels[n];
+            squared += e * e;
+          }
+          samples += static_cast<int64_t>(frame.texture.pixels.size());
+        }
         TriangulationOptions options;
         options.max_edge_mm = header.mesh().max_edge_mm();
         Result<Mesh> mesh = TriangulateFrame(frame, params.map,
@@ -79,6 +113,12 @@ Result<Digest> DigestArchive(const std::string& path) {
   digest.displacement_md5 = displacement.Hex();
   digest.texture_md5 = texture.Hex();
   digest.mesh_md5 = mesh_md5.Hex();
+  digest.mask_md5 = mask.Hex();
+  error.Finish();
+  digest.rms_mm = error.rms_mm;
+  digest.peak_mm = error.max_mm;
+  const double mse = squared / std::max<int64_t>(samples, 1);
+  digest.psnr_db = mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99;
   return digest;
 }
 
@@ -86,6 +126,9 @@ struct VectorSpec {
   const char* name;
   VideoCodec displacement, texture;
   int gop;
+  bool lossless = true;
+  int64_t bitrate_bps = 0;
+  int bits = 10;
 };
 
 constexpr VectorSpec kVectors[] = {
@@ -93,16 +136,21 @@ constexpr VectorSpec kVectors[] = {
     {"ffv1_ffv1_intra", VideoCodec::kFfv1, VideoCodec::kFfv1, 1},
     {"x265_x265_gop4", VideoCodec::kHevc, VideoCodec::kHevc, 4},
     {"ffv1_x264rgb_gop8", VideoCodec::kFfv1, VideoCodec::kH264Rgb, 8},
+    {"lossy_x264_crf_gop4", VideoCodec::kH264, VideoCodec::kH264, 4, false, 0, 10},
+    {"lossy_x264_150k_gop8", VideoCodec::kH264, VideoCodec::kH264, 8, false, 150000, 10},
+    {"lossy_x265_12bit_gop4", VideoCodec::kHevc, VideoCodec::kHevc, 4, false, 0, 12},
 };
+
+// Lossy decoders may differ between builds: a lossy vector passes within these factors of
+// the errors the reference decoder measured when the vector was written.
+constexpr double kLossyErrorMargin = 1.25;
+constexpr double kLossyPsnrMarginDb = 0.5;
 
 int Generate(const std::string& dir) {
   std::error_code error;
   std::filesystem::create_directories(dir, error);
   if (error) return Fail("conformance", IoError("cannot create " + dir));
-  ProceduralHeadOptions head_options;
-  head_options.map.width = head_options.map.height = 64;
-  head_options.texture_width = head_options.texture_height = 128;
-  head_options.seed = 7;
+  const ProceduralHeadOptions head_options = VectorHead();
   ProceduralHead head(head_options);
   StreamParams params;
   params.map = head_options.map;
@@ -116,6 +164,9 @@ int Generate(const std::string& dir) {
     options.displacement_codec = spec.displacement;
     options.texture_codec = spec.texture;
     options.gop_size = spec.gop;
+    options.lossless = spec.lossless;
+    options.bitrate_bps = spec.bitrate_bps;
+    options.displacement_bits = spec.bits;
     const std::string file =
         "v" + std::to_string(proto::FORMAT_VERSION_CURRENT) + "_" + spec.name + ".mkv";
     EncodeStats stats;
@@ -127,8 +178,18 @@ int Generate(const std::string& dir) {
     Result<Digest> digest = DigestArchive(dir + "/" + file);
     if (!digest.ok()) return Fail("conformance", digest.status().WithContext(file));
     manifest << "vector " << file << " format_version=" << digest->format_version
-             << " frames=" << digest->frames << " displacement_md5=" << digest->displacement_md5
-             << " texture_md5=" << digest->texture_md5 << " mesh_md5=" << digest->mesh_md5 << "\n";
+             << " frames=" << digest->frames;
+    if (spec.lossless) {
+      manifest << " displacement_md5=" << digest->displacement_md5
+               << " texture_md5=" << digest->texture_md5 << " mesh_md5=" << digest->mesh_md5;
+    } else {
+      char bounds[160];
+      std::snprintf(bounds, sizeof(bounds), " max_rms_mm=%.4f max_peak_mm=%.4f min_psnr_db=%.2f",
+                    digest->rms_mm * kLossyErrorMargin, digest->peak_mm * kLossyErrorMargin,
+                    digest->psnr_db - kLossyPsnrMarginDb);
+      manifest << " mask_md5=" << digest->mask_md5 << bounds;
+    }
+    manifest << "\n";
     std::printf("wrote %s (%d frames)\n", file.c_str(), digest->frames);
   }
   std::ofstream(dir + "/vectors.txt") << manifest.str();
@@ -183,8 +244,23 @@ int RunConformance(int argc, char** argv) {
           {"frames", std::to_string(digest->frames)},
           {"displacement_md5", digest->displacement_md5},
           {"texture_md5", digest->texture_md5},
-          {"mesh_md5", digest->mesh_md5}};
+          {"mesh_md5", digest->mesh_md5},
+          {"mask_md5", digest->mask_md5}};
+      const bool lossy = expected.count("max_rms_mm") > 0;
+      auto bound = [&](const char* key, double value, bool upper) {
+        const double limit = std::strtod(expected[key].c_str(), nullptr);
+        if (upper ? value <= limit : value >= limit) return;
+        verdict = "FAIL";
+        detail += std::string(detail.empty() ? "" : "; ") + key + " " + std::to_string(value) +
+                  " outside bound " + expected[key];
+      };
+      if (lossy) {
+        bound("max_rms_mm", digest->rms_mm, true);
+        bound("max_peak_mm", digest->peak_mm, true);
+        bound("min_psnr_db", digest->psnr_db, false);
+      }
       for (const auto& [key, value] : checks) {
+        if (!expected.count(key)) continue;  // lossy vectors have no picture md5s
         if (expected[key] != value) {
           verdict = "FAIL";
           detail += std::string(detail.empty() ? "" : "; ") + key + " " + value + " != expected " +
