@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Installs what is missing, builds and runs every test:
-#   1. release build with warnings as errors, all CTest suites;
-#   2. AddressSanitizer + UndefinedBehaviorSanitizer build, all CTest suites again;
-#   3. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 60) from its corpus.
-# FACECAST_TEST_QUICK=1 runs step 1 only.
+#   1. a build with AddressSanitizer + UndefinedBehaviorSanitizer and warnings as errors,
+#      then every CTest suite in it (unit, integration, conformance, corpus replays);
+#   2. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 60) from its corpus.
+# FACECAST_TEST_QUICK=1 instead runs the suites once in a plain release build (faster).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 jobs=$(nproc 2>/dev/null || echo 2)
@@ -11,15 +11,16 @@ fuzz_seconds=${FACECAST_FUZZ_SECONDS:-60}
 
 step() { printf '\n==== %s ====\n' "$*"; }
 
-step "release build (warnings are errors) and tests"
-bash "$root/scripts/build.sh" "$root/build-test" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON
-ctest --test-dir "$root/build-test" --output-on-failure -j "$jobs"
+if [ "${FACECAST_TEST_QUICK:-0}" = 1 ]; then
+  step "release build (warnings are errors) and tests"
+  bash "$root/scripts/build.sh" "$root/build-test" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON
+  ctest --test-dir "$root/build-test" --output-on-failure -j "$jobs"
+  exit 0
+fi
 
-if [ "${FACECAST_TEST_QUICK:-0}" = 1 ]; then exit 0; fi
-
-step "ASan + UBSan build and tests"
+step "ASan + UBSan build (warnings are errors) and tests"
 bash "$root/scripts/build.sh" "$root/build-asan" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON \
-  -DFACECAST_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug
+  -DFACECAST_SANITIZE=ON
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir "$root/build-asan" --output-on-failure -j "$jobs"
 
