@@ -7,7 +7,10 @@ target_compile_options(facecast_build_flags INTERFACE
 
 if(FACECAST_SANITIZE)
   target_compile_options(facecast_build_flags INTERFACE
-    -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+    -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+    # GCC 12 reports false maybe-uninitialized warnings inside libstdc++ (std::regex,
+    # std::function) when sanitizers are on; GCC's manual warns of such false positives.
+    $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
   target_link_options(facecast_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
