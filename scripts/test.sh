@@ -22,6 +22,7 @@ step "ASan + UBSan build (warnings are errors) and tests"
 bash "$root/scripts/build.sh" "$root/build-asan" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON \
   -DFACECAST_SANITIZE=ON
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  LSAN_OPTIONS=suppressions="$root/tests/sanitizers/lsan.supp" \
   ctest --test-dir "$root/build-asan" --output-on-failure -j "$jobs"
 
 if [ -f "$root/tests/fuzz/CMakeLists.txt" ] && [ "$fuzz_seconds" -gt 0 ]; then
