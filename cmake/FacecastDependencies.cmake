@@ -1,6 +1,13 @@
 # Every dependency comes from Debian 12 packages (scripts/install-deps.sh installs them).
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
+pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale
+                  libswresample)
+# Audio and speech (thesis ch. 6): Opus audio track, PocketSphinx phoneme alignment with the
+# en-us acoustic model, espeak-ng synthetic speech with its own phoneme events.
+pkg_check_modules(OPUS REQUIRED IMPORTED_TARGET opus)
+pkg_check_modules(POCKETSPHINX REQUIRED IMPORTED_TARGET pocketsphinx sphinxbase)
+pkg_check_modules(ESPEAK_NG REQUIRED IMPORTED_TARGET espeak-ng)
+pkg_get_variable(FACECAST_POCKETSPHINX_MODELDIR pocketsphinx modeldir)
 find_package(Protobuf REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(draco REQUIRED CONFIG)

@@ -6,7 +6,11 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   # video coding and containers (libavcodec/libavformat/libswscale) and ffprobe
-  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev ffmpeg
+  libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev ffmpeg
+  # audio: Opus for the live audio track, PocketSphinx (en-us model) for phoneme alignment,
+  # espeak-ng for synthetic speech with ground-truth phoneme timings (thesis ch. 6)
+  libopus-dev libpocketsphinx-dev libsphinxbase-dev pocketsphinx-en-us
+  libespeak-ng-dev espeak-ng-data
   # mesh compression: library and draco_encoder/draco_decoder tools
   libdraco-dev draco
   # networking (Asio, Beast are header-only in Boost 1.74), TLS/HMAC
