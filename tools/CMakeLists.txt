@@ -19,7 +19,10 @@ add_executable(facecast
   src/cmd_bench.cc
   src/cmd_bench_rd.cc
   src/cmd_capture.cc
-  src/cmd_eval.cc)
+  src/cmd_eval.cc
+  src/cmd_analysis.cc
+  src/cmd_phonemes.cc
+  src/cmd_speak.cc)
 target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto facecast::opencv)
 facecast_target_defaults(facecast)
 

@@ -19,4 +19,11 @@ int RunBenchCapture(int argc, char** argv);  ///< `facecast bench rig|stereo ...
 // Spatio-temporal analysis (thesis ch. 5), tools/src/cmd_eval.cc.
 int RunEval(int argc, char** argv);
 int RunBenchAnalysis(int argc, char** argv);  ///< `facecast bench registration ...`
+// Archive-to-archive analysis (thesis ch. 5), tools/src/cmd_analysis.cc.
+int RunRegister(int argc, char** argv);
+int RunFilter(int argc, char** argv);
+int RunAlign(int argc, char** argv);
+// Speech (thesis ch. 6): tools/src/cmd_phonemes.cc and tools/src/cmd_speak.cc.
+int RunPhonemes(int argc, char** argv);
+int RunSpeak(int argc, char** argv);
 }  // namespace facecast::tools

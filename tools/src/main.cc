@@ -27,6 +27,11 @@ const Command kCommands[] = {
     {"calibrate", facecast::tools::RunCalibrate, "chessboard calibration of a stereo pair"},
     {"stereo", facecast::tools::RunStereo, "NCC stereo matching of a rectified pair"},
     {"eval", facecast::tools::RunEval, "thesis evaluations (registration, filter, alignment)"},
+    {"register", facecast::tools::RunRegister, "rigid registration of an archive (thesis 5.1)"},
+    {"filter", facecast::tools::RunFilter, "adaptive spatio-temporal filtering (thesis 5.2)"},
+    {"align", facecast::tools::RunAlign, "non-rigid alignment, dense flow fields (thesis 5.3)"},
+    {"phonemes", facecast::tools::RunPhonemes, "timed phonemes and visemes of a WAV file"},
+    {"speak", facecast::tools::RunSpeak, "visual speech synthesis from audio (thesis ch. 6)"},
     {"bench", facecast::tools::RunBench, "benchmarks (codec, rd, rig, stereo, registration)"},
 #ifdef FACECAST_HAVE_CLIENT
     {"token", facecast::client::RunTokenCommand, "mint a room-scoped access token"},
