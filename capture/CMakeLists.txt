@@ -16,7 +16,7 @@ facecast_target_defaults(facecast_capture)
 # The stereo reconstruction core (thesis ch. 3-4: rig simulator, calibration, NCC stereo,
 # triangulation, ellipsoidal mapping, fusion) and the spatio-temporal analysis (ch. 5:
 # registration, filtering, alignment) each list their sources in their own folder.
-foreach(part reconstruction analysis speech)
+foreach(part reconstruction analysis speech synthesis)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/${part}/sources.cmake)
     include(${CMAKE_CURRENT_SOURCE_DIR}/src/${part}/sources.cmake)
   endif()

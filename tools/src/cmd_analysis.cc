@@ -15,3 +15,8 @@ int RunRegister(int, char**) { return NotYet("register"); }
 int RunFilter(int, char**) { return NotYet("filter"); }
 int RunAlign(int, char**) { return NotYet("align"); }
 }  // namespace facecast::tools
+namespace facecast::tools {
+int RunEvalFilter(int, char**) { return NotYet("eval filter"); }
+int RunEvalAlignment(int, char**) { return NotYet("eval alignment"); }
+int RunBenchFilterAlign(int, char**) { return NotYet("bench filter|alignment"); }
+}  // namespace facecast::tools

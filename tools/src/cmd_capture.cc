@@ -662,4 +662,9 @@ int RunBenchCapture(int argc, char** argv) {
   return BenchRig(argc, argv);
 }
 
+int RunEvalCapture(int, char**) {
+  std::cerr << "facecast eval capture: not available in this build yet\n";
+  return 1;
+}
+
 }  // namespace facecast::tools

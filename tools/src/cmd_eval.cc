@@ -637,18 +637,35 @@ int BenchRegistration(int argc, char** argv) {
 
 }  // namespace
 
+int RunEvalRegistration(int argc, char** argv) { return EvalRegistration(argc, argv); }
+
 int RunEval(int argc, char** argv) {
-  if (argc >= 2 && std::string(argv[1]) == "registration") return EvalRegistration(argc - 1, argv + 1);
-  if (argc >= 2 && (std::string(argv[1]) == "filter" || std::string(argv[1]) == "alignment"))
-    return Fail("eval", Unsupported(std::string("eval ") + argv[1] +
-                                    " is not implemented in this build yet (issue 6)"));
+  struct Evaluation {
+    const char* name;
+    int (*run)(int, char**);
+    const char* summary;
+  };
+  static const Evaluation kEvaluations[] = {
+      {"capture", RunEvalCapture, "plane/sphere, ellipsoidal mapping, calibration (ch. 3-4)"},
+      {"registration", RunEvalRegistration, "Monte-Carlo rigid registration (5.1)"},
+      {"filter", RunEvalFilter, "adaptive spatio-temporal filtering (5.2, Table 5.2)"},
+      {"alignment", RunEvalAlignment, "non-rigid alignment vs Farneback/DIS (5.3)"},
+      {"phonemes", RunEvalPhonemes, "phoneme boundaries/viseme accuracy vs espeak-ng (6.1)"},
+      {"speech", RunEvalSpeech, "synthesised vs captured speech frames (6.3, Fig. 6.6)"},
+  };
+  if (argc >= 2) {
+    for (const Evaluation& e : kEvaluations)
+      if (std::string(argv[1]) == e.name) return e.run(argc - 1, argv + 1);
+  }
+  std::string names;
+  for (const Evaluation& e : kEvaluations) names += std::string(names.empty() ? "" : "|") + e.name;
   if (argc >= 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
-    std::cout << "usage: facecast eval registration|filter|alignment [--json] [options]\n"
-                 "Runs a thesis ch. 5 evaluation and prints its figures next to the thesis's.\n";
+    std::cout << "usage: facecast eval " << names << " [--json] [options]\n"
+              << "Runs a thesis evaluation and prints its figures next to the thesis's.\n\n";
+    for (const Evaluation& e : kEvaluations) std::printf("  %-14s%s\n", e.name, e.summary);
     return 0;
   }
-  return Fail("eval", InvalidArgument("expected the evaluation name: registration, filter or "
-                                      "alignment"));
+  return Fail("eval", InvalidArgument("expected the evaluation name: " + names));
 }
 
 int RunBenchAnalysis(int argc, char** argv) { return BenchRegistration(argc, argv); }

@@ -8,4 +8,8 @@ int RunPhonemes(int, char**) {
   std::cerr << "facecast phonemes: not available in this build yet\n";
   return 1;
 }
+int RunEvalPhonemes(int, char**) {
+  std::cerr << "facecast: RunEvalPhonemes not available in this build yet\n";
+  return 1;
+}
 }  // namespace facecast::tools

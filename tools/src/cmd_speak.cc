@@ -8,4 +8,12 @@ int RunSpeak(int, char**) {
   std::cerr << "facecast speak: not available in this build yet\n";
   return 1;
 }
+int RunEvalSpeech(int, char**) {
+  std::cerr << "facecast: RunEvalSpeech not available in this build yet\n";
+  return 1;
+}
+int RunBenchSpeak(int, char**) {
+  std::cerr << "facecast: RunBenchSpeak not available in this build yet\n";
+  return 1;
+}
 }  // namespace facecast::tools

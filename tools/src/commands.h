@@ -19,6 +19,15 @@ int RunBenchCapture(int argc, char** argv);  ///< `facecast bench rig|stereo ...
 // Spatio-temporal analysis (thesis ch. 5), tools/src/cmd_eval.cc.
 int RunEval(int argc, char** argv);
 int RunBenchAnalysis(int argc, char** argv);  ///< `facecast bench registration ...`
+// `facecast eval NAME` dispatches to these (cmd_eval.cc holds the table).
+int RunEvalCapture(int argc, char** argv);       ///< cmd_capture.cc
+int RunEvalRegistration(int argc, char** argv);  ///< cmd_eval.cc
+int RunEvalFilter(int argc, char** argv);        ///< cmd_analysis.cc
+int RunEvalAlignment(int argc, char** argv);     ///< cmd_analysis.cc
+int RunEvalPhonemes(int argc, char** argv);      ///< cmd_phonemes.cc
+int RunEvalSpeech(int argc, char** argv);        ///< cmd_speak.cc
+int RunBenchFilterAlign(int argc, char** argv);  ///< `bench filter|alignment`, cmd_analysis.cc
+int RunBenchSpeak(int argc, char** argv);        ///< `bench speak`, cmd_speak.cc
 // Archive-to-archive analysis (thesis ch. 5), tools/src/cmd_analysis.cc.
 int RunRegister(int argc, char** argv);
 int RunFilter(int argc, char** argv);
