@@ -1,3 +1,4 @@
 # Tests of the spatio-temporal analysis (thesis ch. 5): registration, filtering, alignment.
 facecast_add_test(analysis_registration_test SOURCES registration_test.cc LIBS facecast::capture)
 facecast_add_test(analysis_flow_test SOURCES flow_test.cc LIBS facecast::capture)
+facecast_add_test(analysis_filtering_test SOURCES filtering_test.cc LIBS facecast::capture)
