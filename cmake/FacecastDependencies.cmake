@@ -5,7 +5,20 @@ pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavut
 # Audio and speech (thesis ch. 6): Opus audio track, PocketSphinx phoneme alignment with the
 # en-us acoustic model, espeak-ng synthetic speech with its own phoneme events.
 pkg_check_modules(OPUS REQUIRED IMPORTED_TARGET opus)
-pkg_check_modules(POCKETSPHINX REQUIRED IMPORTED_TARGET pocketsphinx sphinxbase)
+# Debian's sphinxbase.pc names /usr/include/sphinxbase, which the package does not ship;
+# wrap the libraries in a target of our own with only the include folders that exist.
+pkg_check_modules(POCKETSPHINX REQUIRED pocketsphinx sphinxbase)
+add_library(facecast_pocketsphinx INTERFACE)
+add_library(PkgConfig::POCKETSPHINX ALIAS facecast_pocketsphinx)
+foreach(dir ${POCKETSPHINX_INCLUDE_DIRS})
+  if(EXISTS ${dir})
+    target_include_directories(facecast_pocketsphinx SYSTEM INTERFACE ${dir})
+  endif()
+endforeach()
+foreach(lib ${POCKETSPHINX_LIBRARIES})
+  find_library(FACECAST_SPHINX_${lib}_LIBRARY ${lib} HINTS ${POCKETSPHINX_LIBRARY_DIRS} REQUIRED)
+  target_link_libraries(facecast_pocketsphinx INTERFACE ${FACECAST_SPHINX_${lib}_LIBRARY})
+endforeach()
 pkg_check_modules(ESPEAK_NG REQUIRED IMPORTED_TARGET espeak-ng)
 pkg_get_variable(FACECAST_POCKETSPHINX_MODELDIR pocketsphinx modeldir)
 find_package(Protobuf REQUIRED)
