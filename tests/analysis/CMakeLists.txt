@@ -2,3 +2,4 @@
 facecast_add_test(analysis_registration_test SOURCES registration_test.cc LIBS facecast::capture)
 facecast_add_test(analysis_flow_test SOURCES flow_test.cc LIBS facecast::capture)
 facecast_add_test(analysis_filtering_test SOURCES filtering_test.cc LIBS facecast::capture)
+facecast_add_test(analysis_alignment_test SOURCES alignment_test.cc LIBS facecast::capture)

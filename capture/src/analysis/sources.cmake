@@ -3,6 +3,7 @@
 # evaluations need. Included by capture/CMakeLists.txt.
 target_sources(facecast_capture PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/flow.cc
+  ${CMAKE_CURRENT_LIST_DIR}/alignment.cc
   ${CMAKE_CURRENT_LIST_DIR}/filtering.cc
   ${CMAKE_CURRENT_LIST_DIR}/registration.cc
   ${CMAKE_CURRENT_LIST_DIR}/kdtree_icp.cc
