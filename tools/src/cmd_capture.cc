@@ -425,6 +425,7 @@ int BenchStereo(int argc, char** argv) {
   std::vector<FlagSpec> flags = {
       {"scale", "S", "rig image scale (1 = 768x576)", "1"},
       {"source", "SCENE", "head, plane, sphere or a PLY mesh", "head"},
+      {"dump", "DIR", "also write the rectified pair (left.png, right.png) and the ground-truth disparity (truth.pfm)", ""},
       {"json", "", "print JSON", ""},
   };
   AppendStereoFlags(&flags);
@@ -461,6 +462,17 @@ int BenchStereo(int argc, char** argv) {
   base.min_disparity = lo;
   base.max_disparity = hi;
   if (!args.Has("threads")) base.threads = 1;
+  if (!args.Get("dump").empty()) {
+    const std::string dir = args.Get("dump");
+    if (std::system(("mkdir -p '" + dir + "'").c_str()) != 0) return Fail("bench", IoError("cannot create " + dir));
+    std::vector<float> truth(gt->values.size(), 0.0f);
+    for (size_t k = 0; k < truth.size(); ++k)
+      if (gt->values[k] > 0) truth[k] = static_cast<float>(rect.DisparityAtDepth(gt->values[k]));
+    Status s = WriteGray(dir + "/left.png", l);
+    if (s.ok()) s = WriteGray(dir + "/right.png", r);
+    if (s.ok()) s = WritePfm(dir + "/truth.pfm", l.width, l.height, truth);
+    if (!s.ok()) return Fail("bench", s);
+  }
   std::vector<std::string> rows;
   std::printf("bench stereo: %dx%d rectified pair, disparities %d..%d, %d thread(s)\n", l.width, l.height, lo, hi,
               base.threads);
@@ -480,6 +492,9 @@ int BenchStereo(int argc, char** argv) {
     if (!res.ok()) return Fail("bench", res.status());
     report(o.guided_radius ? "ncc (guided +-" + std::to_string(o.guided_radius) + ")" : "ncc (full range, thesis)",
            1000 * (NowSeconds() - t0), res->disparity);
+    const StereoStats& st = res->stats;
+    std::printf("  stages ms: coarse %.1f, dense %.1f, consistency %.1f, post %.1f\n", st.coarse_ms, st.dense_ms,
+                st.consistency_ms, st.post_ms);
   }
   for (int kind = 0; kind < 2; ++kind) {
     const double t0 = NowSeconds();
@@ -496,33 +511,37 @@ int BenchRig(int argc, char** argv) {
   std::vector<FlagSpec> flags = {
       {"scale", "S", "rig image scale (1 = 768x576)", "1"},
       {"frames", "N", "frames to time", "2"},
-      {"skip-eval", "", "speed only (no Table 3.4 / fig. 4.15 evaluation)", ""},
+      {"threads", "N", "units reconstructed in parallel (1 = the single-thread figure)", "1"},
+      {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range, thesis)", "6"},
+      {"skip-eval", "", "accepted for compatibility; the evaluations are in `facecast eval capture`", ""},
       {"json", "", "print JSON", ""},
   };
   Args args("bench rig", "[options]",
-            "Rig simulator speed (images/s), per-stage reconstruction milliseconds for one frame of\n"
-            "three units, and the thesis's evaluations beside ours: plane and sphere fits per\n"
-            "projected pattern (Table 3.4) and the ellipsoidal representation error of the\n"
-            "procedural head at 100^2, 200^2, 300^2 maps (fig. 4.15).",
+            "Rig simulator speed (images/s) and per-stage reconstruction milliseconds for frames of\n"
+            "three units of the procedural head. The thesis's accuracy evaluations are run by\n"
+            "`facecast eval capture`.",
             flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
   Result<double> scale = args.GetDouble("scale", 0.1, 2);
   Result<int> frames = args.GetInt("frames", 1, 1000);
-  if (!scale.ok() || !frames.ok()) return Fail("bench", !scale.ok() ? scale.status() : frames.status());
+  Result<int> threads = args.GetInt("threads", 1, 64);
+  Result<int> guided = args.GetInt("guided", 0, 1000);
+  for (const Status& s : {scale.status(), frames.status(), threads.status(), guided.status()})
+    if (!s.ok()) return Fail("bench", s);
   RigOptions rig_options;
   rig_options.scale = *scale;
   ReconstructionOptions rec_options;
-  rec_options.stereo.guided_radius = 6;
+  rec_options.stereo.guided_radius = *guided;
+  rec_options.threads = *threads;
   Result<Scene> scene = MakeScene(rig_options, rec_options);
   if (!scene.ok()) return Fail("bench", scene.status());
   ProceduralHeadOptions head_options;
   ProceduralHead head(head_options);
   JsonObject json;
-  // --- speed ---
   double render_s = 0, rec_s = 0;
-  ReconstructionStats last;
+  ReconstructionStats sum;
   for (int k = 0; k < *frames; ++k) {
     TriangleMesh mesh = MakeHeadMesh(head, static_cast<uint32_t>(k), 400);
     double t0 = NowSeconds();
@@ -534,94 +553,214 @@ int BenchRig(int argc, char** argv) {
     Result<Reconstruction> rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k), 0);
     rec_s += NowSeconds() - t0;
     if (!rec.ok()) return Fail("bench", rec.status());
-    last = rec->stats;
+    const ReconstructionStats& s = rec->stats;
+    sum.rectify_ms += s.rectify_ms;
+    sum.stereo_ms += s.stereo_ms;
+    sum.triangulate_ms += s.triangulate_ms;
+    sum.map_ms += s.map_ms;
+    sum.fuse_ms += s.fuse_ms;
+    sum.holes_ms += s.holes_ms;
+    sum.texture_ms += s.texture_ms;
+    for (const StereoStats& st : s.stereo) {
+      sum.stereo.resize(1);
+      sum.stereo[0].coarse_ms += st.coarse_ms;
+      sum.stereo[0].dense_ms += st.dense_ms;
+      sum.stereo[0].consistency_ms += st.consistency_ms;
+      sum.stereo[0].post_ms += st.post_ms;
+    }
   }
+  const double n = *frames;
   const int images_per_frame = 3 * static_cast<int>(scene->rig->units().size());
   std::printf("rig simulator: %dx%d, %d units, supersample %d: %.2f images/s (%.2f s per frame of %d images)\n",
               rig_options.ScaledWidth(), rig_options.ScaledHeight(), rig_options.units, rig_options.supersample,
-              images_per_frame * *frames / render_s, render_s / *frames, images_per_frame);
-  std::printf("reconstruction: %.2f frames/s (%.0f ms per frame; stages summed over units: rectify %.0f, stereo %.0f, "
-              "triangulate %.0f; map %.0f, fuse %.0f, holes %.0f, texture %.0f ms) [thesis target >= 5 frames/s]\n",
-              *frames / rec_s, 1000 * rec_s / *frames, last.rectify_ms, last.stereo_ms, last.triangulate_ms, last.map_ms,
-              last.fuse_ms, last.holes_ms, last.texture_ms);
-  json.Add("images_per_second", images_per_frame * *frames / render_s).Add("frames_per_second", *frames / rec_s);
-  if (args.Has("skip-eval")) {
-    if (args.Has("json")) std::cout << json.str() << "\n";
-    return 0;
-  }
-  // --- Table 3.4: plane and sphere per random-dot pattern (middle unit, one stereo pair) ---
-  struct Pattern {
-    const char* name;
-    int dot, levels;
-    double plane_rms, sphere_rms, plane_max, sphere_max;
+              images_per_frame * n / render_s, render_s / n, images_per_frame);
+  std::printf("reconstruction (%d thread(s), guided %d): %.2f frames/s, %.1f ms per frame [target >= 5 frames/s]\n",
+              *threads, *guided, n / rec_s, 1000 * rec_s / n);
+  std::printf("per-stage ms per frame, summed over the units:\n"
+              "  rectify %.1f | stereo %.1f (coarse %.1f, dense %.1f, consistency %.1f, post %.1f) | triangulate+mesh %.1f\n"
+              "  ellipsoidal mapping %.1f | fusion %.1f | hole filling %.1f | texture %.1f\n",
+              sum.rectify_ms / n, sum.stereo_ms / n, sum.stereo.empty() ? 0 : sum.stereo[0].coarse_ms / n,
+              sum.stereo.empty() ? 0 : sum.stereo[0].dense_ms / n, sum.stereo.empty() ? 0 : sum.stereo[0].consistency_ms / n,
+              sum.stereo.empty() ? 0 : sum.stereo[0].post_ms / n, sum.triangulate_ms / n, sum.map_ms / n, sum.fuse_ms / n,
+              sum.holes_ms / n, sum.texture_ms / n);
+  json.Add("images_per_second", images_per_frame * n / render_s).Add("frames_per_second", n / rec_s)
+      .Add("threads", static_cast<int64_t>(*threads)).Add("rectify_ms", sum.rectify_ms / n)
+      .Add("stereo_ms", sum.stereo_ms / n).Add("triangulate_ms", sum.triangulate_ms / n).Add("map_ms", sum.map_ms / n)
+      .Add("fuse_ms", sum.fuse_ms / n).Add("holes_ms", sum.holes_ms / n).Add("texture_ms", sum.texture_ms / n);
+  if (args.Has("json")) std::cout << json.str() << "\n";
+  return 0;
+}
+
+// Points of the middle unit's stereo pair of `mesh` under `rig_options` (one pair, as Table 3.4).
+Result<std::vector<Eigen::Vector3f>> SinglePairPoints(const RigOptions& rig_options, const ReconstructionOptions& rec,
+                                                      const TriangleMesh& mesh) {
+  Result<Scene> s = MakeScene(rig_options, rec);
+  if (!s.ok()) return s.status();
+  const int u = static_cast<int>(s->rig->units().size()) / 2;
+  Result<RigFrame> images = s->rig->Render(mesh, u);
+  if (!images.ok()) return images.status();
+  const Rectification& rect = s->reconstructor->rectifications()[u];
+  StereoOptions so = rec.stereo;
+  so.min_disparity = std::max(1, static_cast<int>(std::floor(rect.DisparityAtDepth(rec.far_mm))));
+  so.max_disparity = static_cast<int>(std::ceil(rect.DisparityAtDepth(rec.near_mm)));
+  Result<StereoResult> match =
+      MatchStereo(rect.RectifyLeft(images->units[u].left), rect.RectifyRight(images->units[u].right), so);
+  if (!match.ok()) return match.status();
+  Result<RangeImage> range = TriangulateDisparity(match->disparity, match->score, rect);
+  if (!range.ok()) return range.status();
+  std::vector<Eigen::Vector3f> pts;
+  for (size_t k = 0; k < range->points.size(); ++k)
+    if (range->valid[k]) pts.push_back(range->points[k]);
+  return pts;
+}
+
+}  // namespace
+
+int RunBenchCapture(int argc, char** argv) {
+  if (argc >= 1 && std::string(argv[0]) == "stereo") return BenchStereo(argc, argv);
+  return BenchRig(argc, argv);
+}
+
+int RunEvalCapture(int argc, char** argv) {
+  std::vector<FlagSpec> flags = {
+      {"scale", "S", "rig image scale (1 = 768x576, the thesis's cameras)", "1"},
+      {"views", "N", "simulated chessboard views for the calibration", "12"},
+      {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range, thesis)", "6"},
+      {"patterns", "LIST", "Table 3.3 patterns: all, or a comma list of lines,spaghetti,d1l2,d1l10,d2l10,d5l10,d5l2",
+       "all"},
+      {"json", "", "print JSON", ""},
   };
-  const Pattern patterns[] = {{"dot 1, 2 levels", 1, 2, 0.8940, 0.6321, 2.8534, 2.8275},
-                              {"dot 1, 10 levels", 1, 10, 0.5329, 0.6398, 2.3006, 2.5343},
-                              {"dot 2, 10 levels", 2, 10, 0.5657, 0.7763, 2.8625, 2.7243},
-                              {"dot 5, 10 levels", 5, 10, 0.5932, 0.8723, 2.8227, 2.8722},
-                              {"dot 5, 2 levels", 5, 2, 0.6622, 0.7271, 3.0176, 2.9312}};
-  std::printf("\nTable 3.4 (RMS / MAX of a least-squares fit, mm; one stereo pair; ours | thesis)\n");
-  std::printf("%-18s %22s %22s %22s %22s\n", "pattern", "plane RMS", "sphere RMS", "plane MAX", "sphere MAX");
+  Args args("eval capture", "[--json] [options]",
+            "The thesis's capture evaluations on the simulated rig, each beside the thesis's figure:\n"
+            "  calibration reprojection RMS on simulated charts (§3.3.2; thesis < 0.5 px),\n"
+            "  Table 3.4: RMS / MAX of least-squares plane and sphere fits to one stereo pair's\n"
+            "    points for every projected pattern of Table 3.3,\n"
+            "  Fig. 4.15: the procedural head captured by the three units and represented by the\n"
+            "    ellipsoidal map at 100^2, 200^2, 300^2, against its exact ground truth over the face\n"
+            "    (|theta|, |phi| <= 1 rad), with the fraction of non-injective rays (thesis 0.24 %).",
+            flags);
+  bool done = false;
+  const int code = ParseOrExit(&args, argc, argv, &done);
+  if (done) return code;
+  Result<double> scale = args.GetDouble("scale", 0.1, 2);
+  Result<int> views = args.GetInt("views", 3, 100);
+  Result<int> guided = args.GetInt("guided", 0, 1000);
+  for (const Status& s : {scale.status(), views.status(), guided.status()})
+    if (!s.ok()) return Fail("eval capture", s);
+  const double start = NowSeconds();
+  RigOptions rig_options;
+  rig_options.scale = *scale;
+  ReconstructionOptions rec_options;
+  rec_options.stereo.guided_radius = *guided;
+  rec_options.stereo.threads = 2;
+  JsonObject json;
+  json.Add("scale", *scale).Add("guided_radius", static_cast<int64_t>(*guided));
+
+  // --- Calibration on simulated charts (middle unit). ---
+  {
+    Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(rig_options);
+    if (!rig.ok()) return Fail("eval capture", rig.status());
+    const RigUnit& unit = (*rig)->units()[(*rig)->units().size() / 2];
+    ChessboardOptions board;
+    std::vector<GrayImage> left, right;
+    for (const Eigen::Isometry3d& pose : CalibrationBoardPoses(unit, *views, board.cols, board.rows, board.square_mm, 25.0, 11)) {
+      left.push_back((*rig)->RenderChessboard(unit.left, board.cols, board.rows, board.square_mm, pose));
+      right.push_back((*rig)->RenderChessboard(unit.right, board.cols, board.rows, board.square_mm, pose));
+    }
+    Result<StereoCalibration> c = CalibrateStereoPair(left, right, board);
+    if (!c.ok()) return Fail("eval capture", c.status());
+    const double focal_error = 100.0 * std::abs(c->left.K(0, 0) / unit.left.K(0, 0) - 1);
+    const double baseline = c->right.t.norm();
+    std::printf("Calibration, %d simulated 9x6 chart views (Zhang / OpenCV), ours | thesis | target\n", *views);
+    std::printf("  left RMS %.3f px, right RMS %.3f px, stereo RMS %.3f px | < 0.5 px | <= 0.3 px\n", c->left_rms,
+                c->right_rms, c->stereo_rms);
+    std::printf("  baseline %.2f mm (true %.1f), focal error %.2f %%\n", baseline, rig_options.baseline_mm, focal_error);
+    json.AddRaw("calibration", JsonObject().Add("views", static_cast<int64_t>(*views)).Add("left_rms_px", c->left_rms)
+                                   .Add("right_rms_px", c->right_rms).Add("stereo_rms_px", c->stereo_rms)
+                                   .Add("thesis_rms_px", 0.5).Add("baseline_mm", baseline)
+                                   .Add("focal_error_percent", focal_error).str());
+  }
+
+  // --- Table 3.4: plane and sphere per projected pattern of Table 3.3 (one stereo pair). ---
+  struct Pattern {
+    const char* key;
+    const char* name;
+    SlidePattern kind;
+    int dot, levels;
+    double plane_rms, sphere_rms, plane_max, sphere_max;  // thesis Table 3.4
+  };
+  const Pattern patterns[] = {
+      {"lines", "lines", SlidePattern::kLines, 1, 2, 1.4185, 1.1183, 4.0238, 4.2962},
+      {"spaghetti", "spaghetti", SlidePattern::kSpaghetti, 1, 2, 0.9428, 0.9049, 3.2286, 3.5359},
+      {"d1l2", "dot 1, 2 levels", SlidePattern::kRandomDots, 1, 2, 0.8940, 0.6321, 2.8534, 2.8275},
+      {"d1l10", "dot 1, 10 levels", SlidePattern::kRandomDots, 1, 10, 0.5329, 0.6398, 2.3006, 2.5343},
+      {"d2l10", "dot 2, 10 levels", SlidePattern::kRandomDots, 2, 10, 0.5657, 0.7763, 2.8625, 2.7243},
+      {"d5l10", "dot 5, 10 levels", SlidePattern::kRandomDots, 5, 10, 0.5932, 0.8723, 2.8227, 2.8722},
+      {"d5l2", "dot 5, 2 levels", SlidePattern::kRandomDots, 5, 2, 0.6622, 0.7271, 3.0176, 2.9312}};
+  const std::string wanted = "," + args.Get("patterns") + ",";
+  std::printf("\nTable 3.4: RMS / MAX of least-squares fits (mm), one stereo pair (middle unit); ours | thesis\n");
+  std::printf("  plane 300x300 mm at the head centre (700 mm), sphere r = 100 mm; target RMS <= 0.3 mm\n");
+  std::printf("%-18s %18s %18s %18s %18s %9s\n", "pattern", "plane RMS", "sphere RMS", "plane MAX", "sphere MAX", "points");
   std::vector<std::string> table;
+  const TriangleMesh plane = MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 60);
+  const TriangleMesh sphere = MakeSphere(Eigen::Vector3d::Zero(), 100, 300);
   for (const Pattern& p : patterns) {
+    if (wanted != ",all," && wanted.find("," + std::string(p.key) + ",") == std::string::npos) continue;
     RigOptions o = rig_options;
+    o.slide.pattern = p.kind;
     o.slide.dot_size = p.dot;
     o.slide.grey_levels = p.levels;
-    Result<Scene> s = MakeScene(o, rec_options);
-    if (!s.ok()) return Fail("bench", s.status());
     FitError fits[2];
     for (int shape = 0; shape < 2; ++shape) {
-      const TriangleMesh mesh = shape == 0 ? MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 60)
-                                           : MakeSphere(Eigen::Vector3d::Zero(), 100, 300);
-      Result<RigFrame> images = s->rig->Render(mesh);
-      if (!images.ok()) return Fail("bench", images.status());
-      const int u = static_cast<int>(images->units.size()) / 2;
-      const Rectification& rect = s->reconstructor->rectifications()[u];
-      StereoOptions so = rec_options.stereo;
-      so.min_disparity = std::max(1, static_cast<int>(std::floor(rect.DisparityAtDepth(950))));
-      so.max_disparity = static_cast<int>(std::ceil(rect.DisparityAtDepth(450)));
-      so.threads = 2;
-      Result<StereoResult> match = MatchStereo(rect.RectifyLeft(images->units[u].left),
-                                               rect.RectifyRight(images->units[u].right), so);
-      if (!match.ok()) return Fail("bench", match.status());
-      Result<RangeImage> range = TriangulateDisparity(match->disparity, match->score, rect);
-      if (!range.ok()) return Fail("bench", range.status());
-      std::vector<Eigen::Vector3f> pts;
-      for (size_t k = 0; k < range->points.size(); ++k)
-        if (range->valid[k]) pts.push_back(range->points[k]);
-      fits[shape] = shape == 0 ? FitPlane(pts) : FitSphere(pts);
+      Result<std::vector<Eigen::Vector3f>> pts = SinglePairPoints(o, rec_options, shape == 0 ? plane : sphere);
+      if (!pts.ok()) return Fail("eval capture", pts.status());
+      fits[shape] = shape == 0 ? FitPlane(*pts) : FitSphere(*pts);
     }
-    std::printf("%-18s %9.3f | %-10.4f %9.3f | %-10.4f %9.3f | %-10.4f %9.3f | %-10.4f\n", p.name, fits[0].rms,
-                p.plane_rms, fits[1].rms, p.sphere_rms, fits[0].max, p.plane_max, fits[1].max, p.sphere_max);
+    std::printf("%-18s %7.3f | %-8.4f %7.3f | %-8.4f %7.3f | %-8.4f %7.3f | %-8.4f %4lld/%lld\n", p.name, fits[0].rms,
+                p.plane_rms, fits[1].rms, p.sphere_rms, fits[0].max, p.plane_max, fits[1].max, p.sphere_max,
+                static_cast<long long>(fits[0].points / 1000), static_cast<long long>(fits[1].points / 1000));
     table.push_back(JsonObject().Add("pattern", p.name).Add("plane_rms_mm", fits[0].rms).Add("sphere_rms_mm", fits[1].rms)
                         .Add("plane_max_mm", fits[0].max).Add("sphere_max_mm", fits[1].max)
-                        .Add("plane_points", fits[0].points).Add("sphere_points", fits[1].points).str());
+                        .Add("plane_points", fits[0].points).Add("sphere_points", fits[1].points)
+                        .Add("thesis_plane_rms_mm", p.plane_rms).Add("thesis_sphere_rms_mm", p.sphere_rms)
+                        .Add("thesis_plane_max_mm", p.plane_max).Add("thesis_sphere_max_mm", p.sphere_max).str());
   }
+  std::printf("(points: thousands, plane/sphere)\n");
   json.AddRaw("table_3_4", JsonArray(table));
-  // --- fig. 4.15: ellipsoidal representation of the captured head vs ground truth ---
-  std::printf("\nFig. 4.15 (procedural head, frame 0, three units; face = |theta| <= 1 rad, |phi| <= 1 rad)\n");
-  std::printf("%-8s %14s %14s %12s %14s %12s\n", "map", "capture RMS", "thesis RMS", "coverage %", "map-only RMS",
-              "non-inj. %");
+
+  // --- Fig. 4.15: ellipsoidal representation of the captured head at 100^2, 200^2, 300^2. ---
+  std::printf("\nFig. 4.15: procedural head, frame 0, three units; error over the face (|theta|, |phi| <= 1 rad)\n");
+  std::printf("%-8s %12s %10s %10s %12s %12s %12s\n", "map", "captured RMS", "thesis", "coverage%", "map-only RMS",
+              "non-inj. %", "vs stereo");
   const double thesis[3] = {2.14, 1.63, 1.35};
   std::vector<std::string> fig;
+  ProceduralHead head0{ProceduralHeadOptions()};
+  const TriangleMesh head_mesh = MakeHeadMesh(head0, 0, 400);
+  Result<Scene> scene = MakeScene(rig_options, rec_options);
+  if (!scene.ok()) return Fail("eval capture", scene.status());
+  Result<RigFrame> images = scene->rig->Render(head_mesh);
+  if (!images.ok()) return Fail("eval capture", images.status());
   for (int size_index = 0; size_index < 3; ++size_index) {
     const int size = 100 * (size_index + 1);
     ReconstructionOptions o = rec_options;
     o.map.width = o.map.height = size;
     o.texture.width = o.texture.height = size;
-    Result<Scene> s = MakeScene(rig_options, o);
-    if (!s.ok()) return Fail("bench", s.status());
+    std::vector<StereoCalibration> pairs;
+    std::vector<CameraModel> colour;
+    for (const RigUnit& unit : scene->rig->units()) {
+      pairs.push_back(CalibrationFromRig(unit));
+      colour.push_back(unit.colour);
+    }
+    Result<std::unique_ptr<Reconstructor>> rec_or = Reconstructor::Create(pairs, colour, o);
+    if (!rec_or.ok()) return Fail("eval capture", rec_or.status());
     ProceduralHeadOptions ho;
     ho.map = o.map;
     ProceduralHead h(ho);
-    const TriangleMesh mesh = MakeHeadMesh(h, 0, 400);
-    Result<RigFrame> images = s->rig->Render(mesh);
-    if (!images.ok()) return Fail("bench", images.status());
     const Ellipsoid e = h.FrameEllipsoid(0);
-    Result<Reconstruction> rec = s->reconstructor->Reconstruct(*images, &e, 0, 0);
-    if (!rec.ok()) return Fail("bench", rec.status());
+    Result<Reconstruction> rec = (*rec_or)->Reconstruct(*images, &e, 0, 0);
+    if (!rec.ok()) return Fail("eval capture", rec.status());
     const DisplacementMap truth = h.GroundTruth(0);
-    const ViewMap mapped_truth = MapMeshToEllipsoid(mesh, e, o.map);  // representation alone
+    const ViewMap mapped_truth = MapMeshToEllipsoid(head_mesh, e, o.map);  // representation alone
     double s_cap = 0, s_map = 0;
     int64_t n_cap = 0, n_map = 0, n_face = 0, n_multi = 0;
     for (int j = 0; j < size; ++j)
@@ -642,29 +781,48 @@ int BenchRig(int argc, char** argv) {
           n_multi += mapped_truth.multiple[k];
         }
       }
+    // The thesis's measure: the map's surface against the raw stereo points of one pair
+    // (middle unit), each point compared with the map surface along its own ray.
+    double s_raw = 0;
+    int64_t n_raw = 0;
+    const TriangleMesh& raw = rec->meshes[rec->meshes.size() / 2];
+    for (const Eigen::Vector3f& v : raw.vertices) {
+      double theta, phi;
+      if (!e.Angles(v.cast<double>(), &theta, &phi) || std::abs(theta) > 1.0 || std::abs(phi) > 1.0) continue;
+      const double col = o.map.Column(theta), row = o.map.Row(phi);
+      const int i0 = static_cast<int>(std::floor(col)), j0 = static_cast<int>(std::floor(row));
+      if (i0 < 0 || j0 < 0 || i0 + 1 >= size || j0 + 1 >= size) continue;
+      const double fx = col - i0, fy = row - j0;
+      double d = 0;
+      bool ok = true;
+      for (int dj = 0; dj < 2 && ok; ++dj)
+        for (int di = 0; di < 2 && ok; ++di) {
+          const size_t k = rec->fused.Index(i0 + di, j0 + dj);
+          ok = rec->fused.mask[k];
+          d += (di ? fx : 1 - fx) * (dj ? fy : 1 - fy) * rec->fused.distance_mm[k];
+        }
+      if (!ok) continue;
+      const double err = (e.centre + d * e.Ray(theta, phi) - v.cast<double>()).norm();
+      s_raw += err * err;
+      ++n_raw;
+    }
     const double cap_rms = n_cap ? std::sqrt(s_cap / n_cap) : 0, map_rms = n_map ? std::sqrt(s_map / n_map) : 0;
-    std::printf("%3dx%-4d %11.3f mm %11.2f mm %12.1f %11.3f mm %12.3f\n", size, size, cap_rms, thesis[size_index],
-                n_face ? 100.0 * n_cap / n_face : 0, map_rms, n_map ? 100.0 * n_multi / n_map : 0);
-    fig.push_back(JsonObject().Add("map", size).Add("capture_rms_mm", cap_rms).Add("thesis_rms_mm", thesis[size_index])
-                      .Add("coverage_percent", n_face ? 100.0 * n_cap / n_face : 0).Add("map_only_rms_mm", map_rms)
-                      .Add("non_injective_percent", n_map ? 100.0 * n_multi / n_map : 0).str());
+    const double raw_rms = n_raw ? std::sqrt(s_raw / n_raw) : 0;
+    const double coverage = n_face ? 100.0 * n_cap / n_face : 0, multi = n_map ? 100.0 * n_multi / n_map : 0;
+    std::printf("%3dx%-4d %9.3f mm %7.2f mm %10.1f %9.3f mm %12.3f %9.3f mm\n", size, size, cap_rms, thesis[size_index],
+                coverage, map_rms, multi, raw_rms);
+    fig.push_back(JsonObject().Add("map", static_cast<int64_t>(size)).Add("capture_rms_mm", cap_rms)
+                      .Add("thesis_rms_mm", thesis[size_index]).Add("coverage_percent", coverage)
+                      .Add("map_only_rms_mm", map_rms).Add("non_injective_percent", multi)
+                      .Add("vs_stereo_points_rms_mm", raw_rms).str());
   }
-  std::printf("(thesis: 0.24 %% non-injective rays around the mouth)\n");
+  std::printf("(target <= 0.5 mm at 200^2; thesis: 0.24 %% non-injective rays around the mouth; \"vs stereo\" is the\n"
+              " thesis's own measure, the map surface against the raw points of one stereo pair)\n");
   json.AddRaw("fig_4_15", JsonArray(fig));
+  std::printf("eval capture: %.1f s\n", NowSeconds() - start);
+  json.Add("seconds", NowSeconds() - start);
   if (args.Has("json")) std::cout << json.str() << "\n";
   return 0;
-}
-
-}  // namespace
-
-int RunBenchCapture(int argc, char** argv) {
-  if (argc >= 1 && std::string(argv[0]) == "stereo") return BenchStereo(argc, argv);
-  return BenchRig(argc, argv);
-}
-
-int RunEvalCapture(int, char**) {
-  std::cerr << "facecast eval capture: not available in this build yet\n";
-  return 1;
 }
 
 }  // namespace facecast::tools

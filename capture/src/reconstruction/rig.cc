@@ -147,6 +147,65 @@ std::vector<float> MakeRandomDotSlide(const SlideOptions& options) {
   return slide;
 }
 
+namespace {
+
+// Draws a line segment of `width` slide px (distance from the centre line <= width / 2).
+void DrawSegment(std::vector<float>* slide, int w, int h, double x0, double y0, double x1, double y1,
+                 double width) {
+  const double half = 0.5 * width;
+  const int xa = std::max(0, static_cast<int>(std::floor(std::min(x0, x1) - half - 1)));
+  const int xb = std::min(w - 1, static_cast<int>(std::ceil(std::max(x0, x1) + half + 1)));
+  const int ya = std::max(0, static_cast<int>(std::floor(std::min(y0, y1) - half - 1)));
+  const int yb = std::min(h - 1, static_cast<int>(std::ceil(std::max(y0, y1) + half + 1)));
+  const double dx = x1 - x0, dy = y1 - y0, len2 = dx * dx + dy * dy;
+  for (int y = ya; y <= yb; ++y)
+    for (int x = xa; x <= xb; ++x) {
+      double t = len2 > 0 ? ((x - x0) * dx + (y - y0) * dy) / len2 : 0;
+      t = std::clamp(t, 0.0, 1.0);
+      const double ex = x0 + t * dx - x, ey = y0 + t * dy - y;
+      if (ex * ex + ey * ey <= half * half) (*slide)[static_cast<size_t>(y) * w + x] = 1.0f;
+    }
+}
+
+}  // namespace
+
+std::vector<float> MakeSlide(const SlideOptions& options) {
+  if (options.pattern == SlidePattern::kRandomDots) return MakeRandomDotSlide(options);
+  const int w = options.width, h = options.height;
+  std::vector<float> slide(static_cast<size_t>(w) * h, 0.0f);
+  const double width = options.dot_size;
+  if (options.pattern == SlidePattern::kLines) {
+    // From every corner, lines every 2 deg from 0 to 90 deg into the slide.
+    const double corners[4][3] = {{0, 0, 0}, {w - 1.0, 0, 90}, {w - 1.0, h - 1.0, 180}, {0, h - 1.0, 270}};
+    const double reach = std::hypot(w, h);
+    for (const auto& c : corners)
+      for (int a = 0; a <= 90; a += 2) {
+        const double angle = (c[2] + a) * kPi / 180;
+        DrawSegment(&slide, w, h, c[0], c[1], c[0] + reach * std::cos(angle), c[1] + reach * std::sin(angle), width);
+      }
+    return slide;
+  }
+  // Spaghetti: random walks with a smoothly turning heading, from the same generator.
+  uint32_t state = options.seed;
+  auto uniform = [&state] {
+    state = MinimalStandardNext(state);
+    return (state - 1) / 2147483646.0;
+  };
+  const int curves = std::max(1, w * h / 1500);
+  for (int k = 0; k < curves; ++k) {
+    double x = uniform() * w, y = uniform() * h, heading = uniform() * 2 * kPi, turn = 0;
+    for (int step = 0; step < 60; ++step) {
+      turn = 0.8 * turn + 0.25 * (uniform() - 0.5);
+      heading += turn;
+      const double nx = x + 3 * std::cos(heading), ny = y + 3 * std::sin(heading);
+      DrawSegment(&slide, w, h, x, y, nx, ny, width);
+      x = nx;
+      y = ny;
+    }
+  }
+  return slide;
+}
+
 Status RigOptions::Validate() const {
   if (units < 1 || units > 8) return InvalidArgument("rig units outside 1..8");
   if (!(distance_mm > 100 && distance_mm < 10000)) return InvalidArgument("rig distance outside 100..10000 mm");
@@ -186,7 +245,7 @@ Result<std::unique_ptr<RigSimulator>> RigSimulator::Create(const RigOptions& opt
                                          options.slide.width, options.slide.height, fp);
     rig->units_.push_back(unit);
   }
-  rig->slide_ = MakeRandomDotSlide(options.slide);
+  rig->slide_ = MakeSlide(options.slide);
   return rig;
 }
 
@@ -207,7 +266,10 @@ Result<FloatImage> RigSimulator::RenderDepth(const TriangleMesh& mesh, const Cam
   return depth;
 }
 
-Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh) const {
+Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) const {
+  if (only_unit >= static_cast<int>(units_.size()))
+    return InvalidArgument("render: unit " + std::to_string(only_unit) + " of a " + std::to_string(units_.size()) +
+                           "-unit rig");
   Result<std::unique_ptr<RayCaster>> caster_result = RayCaster::Create(mesh);
   if (!caster_result.ok()) return caster_result.status();
   const RayCaster& caster = **caster_result;
@@ -252,6 +314,10 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh) const {
 
   uint32_t camera_index = 0;
   for (size_t u = 0; u < units_.size(); ++u) {
+    if (only_unit >= 0 && static_cast<int>(u) != only_unit) {
+      camera_index += 2;
+      continue;
+    }
     for (int side = 0; side < 2; ++side, ++camera_index) {
       const CameraModel& camera = side == 0 ? units_[u].left : units_[u].right;
       std::vector<float> radiance(static_cast<size_t>(camera.width) * camera.height, 0.0f);

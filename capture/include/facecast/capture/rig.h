@@ -40,11 +40,18 @@ struct CameraModel {
                             const Eigen::Vector3d& up, int width, int height, double focal_px);
 };
 
+/// The projected patterns of Table 3.3: a random-dot slide, a structured line pattern
+/// (lines at 0..90 deg fanning out from all four corners) or a random "spaghetti" of curved
+/// lines.
+enum class SlidePattern { kRandomDots, kLines, kSpaghetti };
+
 /// The random-dot slide of §3.2.1: grey levels from the full-period multiplicative
 /// congruential generator x <- 16807 x mod (2^31 - 1) (Park-Miller, range 1..2^31-2),
 /// quantised to `grey_levels` levels uniform from black (0) to white (255), one value per
-/// dot_size x dot_size block.
+/// dot_size x dot_size block. The line patterns draw white lines `dot_size` slide px wide
+/// on black (grey_levels unused).
 struct SlideOptions {
+  SlidePattern pattern = SlidePattern::kRandomDots;
   int width = 675;        ///< slide pixels
   int height = 450;       ///< slide pixels
   int dot_size = 1;       ///< slide pixels per dot side
@@ -52,8 +59,10 @@ struct SlideOptions {
   uint32_t seed = 1;      ///< generator start, 1..2^31-2
   Status Validate() const;
 };
-/// Slide intensities in [0, 1], row-major width x height.
+/// Random-dot slide intensities in [0, 1], row-major width x height (ignores `pattern`).
 std::vector<float> MakeRandomDotSlide(const SlideOptions& options);
+/// The slide of `options.pattern`, intensities in [0, 1], row-major width x height.
+std::vector<float> MakeSlide(const SlideOptions& options);
 /// The generator itself (exposed for tests): next state from `state` in 1..2^31-2.
 uint32_t MinimalStandardNext(uint32_t state);
 
@@ -115,8 +124,10 @@ class RigSimulator {
   const RigOptions& options() const { return options_; }
   const std::vector<RigUnit>& units() const { return units_; }
 
-  /// Renders all IR and colour images of `mesh` with all projectors on at once.
-  Result<RigFrame> Render(const TriangleMesh& mesh) const;
+  /// Renders all IR and colour images of `mesh` with all projectors on at once. With
+  /// `only_unit` >= 0 only that unit's images are rendered (still lit by every projector);
+  /// the other units' images stay empty.
+  Result<RigFrame> Render(const TriangleMesh& mesh, int only_unit = -1) const;
   /// Ground-truth z (mm, 0 = background) of `mesh` seen from any camera.
   Result<FloatImage> RenderDepth(const TriangleMesh& mesh, const CameraModel& camera) const;
 
