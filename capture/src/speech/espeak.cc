@@ -93,7 +93,60 @@ int SynthCallback(short* wav, int count, espeak_EVENT* events) {
   return 0;
 }
 
+// Initialises the engine once and selects `voice`; the caller holds g_espeak_mutex.
+Status InitialiseLocked(const std::string& voice) {
+  if (g_espeak_rate == 0) {
+    const int rate = espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, nullptr,
+                                       espeakINITIALIZE_PHONEME_EVENTS |
+                                           espeakINITIALIZE_DONT_EXIT);
+    g_espeak_rate = rate > 0 ? rate : -1;
+    if (rate > 0) espeak_SetSynthCallback(&SynthCallback);
+  }
+  if (g_espeak_rate < 0) return Internal("espeak-ng failed to initialise (espeak-ng-data missing?)");
+  if (espeak_SetVoiceByName(voice.c_str()) != EE_OK) {
+    return Unsupported("espeak-ng voice '" + voice + "' is not installed");
+  }
+  return Status::Ok();
+}
+
 }  // namespace
+
+Result<std::vector<std::string>> EspeakPronunciation(std::string_view text,
+                                                     const std::string& voice) {
+  if (text.empty() || text.size() > 256) return InvalidArgument("text empty or over 256 bytes");
+  if (text.find('\0') != std::string_view::npos) return InvalidArgument("text contains NUL");
+  std::lock_guard<std::mutex> lock(g_espeak_mutex);
+  FACECAST_RETURN_IF_ERROR(InitialiseLocked(voice));
+  const std::string copy(text);
+  std::vector<std::string> mnemonics;
+  const void* cursor = copy.c_str();
+  // Mnemonics separated by spaces (bits 8-23 of phonememode); one clause per call.
+  for (int clauses = 0; cursor != nullptr && clauses < 256; ++clauses) {
+    const char* phonemes = espeak_TextToPhonemes(&cursor, espeakCHARS_UTF8, ' ' << 8);
+    if (phonemes == nullptr) break;
+    std::string token;
+    for (const char* c = phonemes;; ++c) {
+      if (*c == ' ' || *c == '\0') {
+        // Stress marks prefix the syllable's vowel.
+        size_t skip = token.find_first_not_of("',%=");
+        if (skip != std::string::npos) mnemonics.push_back(token.substr(skip));
+        token.clear();
+        if (*c == '\0') break;
+      } else {
+        token.push_back(*c);
+      }
+    }
+  }
+  std::vector<std::string> arpabet;
+  for (size_t i = 0; i < mnemonics.size(); ++i) {
+    bool known = true;
+    const std::string next = i + 1 < mnemonics.size() ? mnemonics[i + 1] : "";
+    for (auto& a : ArpabetForEspeak(mnemonics[i], next, &known)) {
+      if (a != "sil") arpabet.push_back(a);
+    }
+  }
+  return arpabet;
+}
 
 Status EspeakOptions::Validate() const {
   if (voice.empty() || voice.size() > 64) return InvalidArgument("voice name empty or too long");
@@ -136,17 +189,7 @@ Result<SpokenText> SpeakText(std::string_view text, const EspeakOptions& options
   if (text.find('\0') != std::string_view::npos) return InvalidArgument("text contains NUL");
 
   std::lock_guard<std::mutex> lock(g_espeak_mutex);
-  if (g_espeak_rate == 0) {
-    const int rate = espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, nullptr,
-                                       espeakINITIALIZE_PHONEME_EVENTS |
-                                           espeakINITIALIZE_DONT_EXIT);
-    g_espeak_rate = rate > 0 ? rate : -1;
-    if (rate > 0) espeak_SetSynthCallback(&SynthCallback);
-  }
-  if (g_espeak_rate < 0) return Internal("espeak-ng failed to initialise (espeak-ng-data missing?)");
-  if (espeak_SetVoiceByName(options.voice.c_str()) != EE_OK) {
-    return Unsupported("espeak-ng voice '" + options.voice + "' is not installed");
-  }
+  FACECAST_RETURN_IF_ERROR(InitialiseLocked(options.voice));
   espeak_SetParameter(espeakRATE, options.words_per_minute, 0);
   espeak_SetParameter(espeakPITCH, options.pitch, 0);
 

@@ -61,4 +61,10 @@ Result<SpokenText> SpeakText(std::string_view text, const EspeakOptions& options
 std::vector<std::string> ArpabetForEspeak(std::string_view mnemonic, std::string_view next,
                                           bool* known);
 
+/// The ARPAbet pronunciation of `text` by espeak-ng's letter-to-sound rules (for words a
+/// dictionary lacks), lower case, without pauses. Thread-safe. kInvalidArgument for empty or
+/// over-long (> 256 bytes) text, kUnsupported for a voice that is not installed.
+Result<std::vector<std::string>> EspeakPronunciation(std::string_view text,
+                                                     const std::string& voice = "en-us");
+
 }  // namespace facecast
