@@ -360,6 +360,7 @@ struct MethodResult {
   std::string name;
   double rms_px = 0, max_px = 0, seconds = 0;
   std::vector<double> per_frame_rms;
+  std::vector<double> per_feature_rms;
 };
 
 int EvalAlignment(int argc, char** argv) {
@@ -435,6 +436,15 @@ int EvalAlignment(int argc, char** argv) {
       r.per_frame_rms.push_back(std::sqrt(frame_sum / truth[t].size()));
     }
     r.rms_px = std::sqrt(sum / std::max(count, 1));
+    for (size_t f = 0; f < truth[0].size(); ++f) {
+      double fs = 0;
+      for (int t = 1; t < *frames; ++t) {
+        double u = 0, v = 0;
+        if (!to_first.empty()) to_first[t].Sample(truth[t][f].x(), truth[t][f].y(), &u, &v);
+        fs += (truth[t][f] + Eigen::Vector2d(u, v) - truth[0][f]).squaredNorm();
+      }
+      r.per_feature_rms.push_back(std::sqrt(fs / (*frames - 1)));
+    }
     return r;
   };
   std::vector<MethodResult> results;
@@ -532,9 +542,14 @@ int EvalAlignment(int argc, char** argv) {
               "0.735 px after alignment; target <= 0.7 px). Jaw-model check: colour at the tracked\n"
               "features differs from frame 0 by at most %.0f grey levels.\n\n",
               *frames, *texture, *texture, model_check);
-  std::printf("%-48s %10s %10s %10s\n", "method", "RMS px", "max px", "CPU s");
-  for (const MethodResult& r : results)
-    std::printf("%-48s %10.3f %10.3f %10.2f\n", r.name.c_str(), r.rms_px, r.max_px, r.seconds);
+  std::printf("%-48s %8s %8s %8s |", "method", "RMS px", "max px", "CPU s");
+  for (const LipFeature& f : kLipFeatures) std::printf(" %16s", f.name);
+  std::printf("\n");
+  for (const MethodResult& r : results) {
+    std::printf("%-48s %8.3f %8.3f %8.2f |", r.name.c_str(), r.rms_px, r.max_px, r.seconds);
+    for (double v : r.per_feature_rms) std::printf(" %16.3f", v);
+    std::printf("\n");
+  }
   return 0;
 }
 

@@ -483,17 +483,19 @@ Result<SequenceAlignment> AlignSequence(const std::vector<TextureMap>& textures,
       to_first = std::move(*direct);
     }
     if (options.final_direct_pass && options.recursive && t > 1) {
-      // Align the chained result to frame 0 once more and join the residual in.
+      // Align to frame 0 once more: frame 0 pulled onto frame t's grid by the chained flow
+      // (a backward warp: no gaps, no fold-overs from the opening mouth) is matched against
+      // frame t, and the residual R joined in front: F_{t,0}(x) = R(x) + F(x + R(x)).
       Result<FlowField> map_flow = ResizeFlow(to_first, mw, mh);
       if (!map_flow.ok()) return map_flow.status();
-      Result<TextureMap> warped_t = ForwardWarp(textures[t], to_first);
-      Result<DisplacementMap> warped_d = ForwardWarp(displacements[t], *map_flow);
-      if (!warped_t.ok()) return warped_t.status();
-      if (!warped_d.ok()) return warped_d.status();
+      Result<TextureMap> pulled_t = BackwardWarp(textures[0], to_first);
+      Result<DisplacementMap> pulled_d = BackwardWarp(displacements[0], *map_flow);
+      if (!pulled_t.ok()) return pulled_t.status();
+      if (!pulled_d.ok()) return pulled_d.status();
       Result<FlowField> residual =
-          EstimateFlow(*warped_t, *warped_d, textures[0], displacements[0], final_options);
+          EstimateFlow(textures[t], displacements[t], *pulled_t, *pulled_d, final_options);
       if (!residual.ok()) return residual.status();
-      Result<FlowField> refined = ComposeFlows(to_first, *residual);
+      Result<FlowField> refined = ComposeFlows(*residual, to_first);
       if (!refined.ok()) return refined.status();
       to_first = std::move(*refined);
     }

@@ -76,12 +76,14 @@ struct SequenceAlignmentOptions {
   /// Recursive: F_{t,0} = F_{t,t-1} joined with F_{t-1,0} (ComposeFlows); false = direct
   /// F_{t,0} = EstimateFlow(t, 0) only (the "direct alignment" of fig. 5.26).
   bool recursive = true;
-  /// Final direct pass: the recursively aligned frame is matched against frame 0 once more
-  /// and the residual joined in (removes the drift of the chain).
+  /// Final direct pass: frame t is aligned to frame 0 once more and the residual joined in
+  /// (removes the drift of the chain). Done against frame 0 backward-warped onto frame t's
+  /// grid by the chained flow, which is equivalent to matching the aligned frame against
+  /// frame 0 but free of the gaps and fold-overs (the opening mouth) of a forward warp.
   bool final_direct_pass = true;
   /// Search radius of the final pass (512-px units like search_radius): it corrects the small
-  /// drift of the chain only. 1..64, default 6.
-  int final_search_radius = 6;
+  /// drift of the chain only. 1..64, default 3.
+  int final_search_radius = 3;
 
   Status Validate() const;
 };
