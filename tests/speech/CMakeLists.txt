@@ -3,6 +3,7 @@
 facecast_add_test(speech_test
   SOURCES viseme_test.cc audio_test.cc espeak_test.cc phonemes_test.cc
   LIBS facecast::capture)
-# Accuracy bounds measured with `facecast eval phonemes` (docs/speech.md), with margin.
+# Accuracy bounds with margin over what was measured (docs/speech.md): thesis sentence aligned
+# 17.6 ms mean start error, viseme accuracy 0.64; "Please give me a tip." recognised 0.52.
 target_compile_definitions(speech_test PRIVATE
-  ALIGN_ERROR_BOUND_MS=45.0 ALIGN_VISEME_BOUND=0.45 RECOGNITION_VISEME_BOUND=0.2)
+  ALIGN_ERROR_BOUND_MS=30.0 ALIGN_VISEME_BOUND=0.55 RECOGNITION_VISEME_BOUND=0.35)

@@ -282,7 +282,7 @@ int RunPhonemes(int argc, char** argv) {
             {{"transcript", "TEXT", "what the audio says (forced alignment)", ""},
              {"json", "", "print JSON", ""},
              {"strict", "", "exit 1 when the result is flagged low-confidence", ""},
-             {"min-confidence", "C", "flag results whose mean confidence is below C", "0.45"}});
+             {"min-confidence", "C", "flag results whose mean confidence is below C", "0.46"}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;

@@ -3,9 +3,10 @@
 // Forced alignment: every phone of the model becomes a one-phone "word" (ph_aa, ph_b, ...),
 // and the transcript becomes a JSGF grammar that is the sequence of its words' dictionary
 // pronunciations spelled in those phone words, with the pronunciation variants as
-// alternatives. The FSG search (which inserts optional silence/noise fillers between
-// words) then returns one segment per phone, so the decoder's own segmentation gives the
-// phone boundaries. Recognition: the allphone search with the en-us phone trigram model.
+// alternatives and an optional silence word (ph_sil) between words only (the decoder's own
+// filler insertion, which also puts silences inside words, is off: it turned stop closures
+// into silences and cost 5 ms of mean boundary error). The FSG search then returns one
+// segment per phone, so the decoder's own segmentation gives the phone boundaries. Recognition: the allphone search with the en-us phone trigram model.
 #include "facecast/capture/phonemes.h"
 
 #include <pocketsphinx.h>
@@ -29,6 +30,9 @@ namespace facecast {
 namespace {
 
 constexpr double kFrameSeconds = 0.01;  // PocketSphinx: 100 frames per second
+// Frame i analyses the 25.625 ms window starting at i * 10 ms (en-us feat.params -wlen), so
+// it describes the sound around i * 10 ms + 12.8 ms: segment times are shifted by that.
+constexpr double kWindowCentreSeconds = 0.025625 / 2;
 // Confidence = exp(ascr per frame / kConfidenceScale). ascr is the segment's acoustic score
 // relative to the best senone of each frame (PocketSphinx normalises per frame), in the
 // decoder's integer log units; calibrated in docs/speech.md.
@@ -107,6 +111,7 @@ struct Segment {
 
 std::string PhoneOfSegmentWord(const char* word) {
   const std::string w = word == nullptr ? "" : word;
+  if (w == "ph_sil") return "sil";
   if (w.rfind("ph_", 0) == 0) return w.substr(3);
   // Fillers: <sil>, <s>, </s>, [NOISE], SIL, +NSN+, +SPN+, ...
   const std::string lower = Lower(w);
@@ -143,8 +148,8 @@ void ToPhonemes(const std::vector<Segment>& segments, double duration, PhonemeAn
   };
   double weighted = 0, speech_seconds = 0;
   for (const Segment& s : segments) {
-    const double start = s.start_frame * kFrameSeconds;
-    const double end = (s.end_frame + 1) * kFrameSeconds;
+    const double start = s.start_frame * kFrameSeconds + kWindowCentreSeconds;
+    const double end = (s.end_frame + 1) * kFrameSeconds + kWindowCentreSeconds;
     if (out->phonemes.empty() && start > 0) append("sil", 0.0, start, 1.0);
     if (!out->phonemes.empty() && start > out->phonemes.back().end_s + 1e-9) {
       append("sil", out->phonemes.back().end_s, start, 1.0);
@@ -281,7 +286,7 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
     auto dictionary = LookUp(options.dictionary_path, wanted);
     if (!dictionary.ok()) return dictionary.status();
     // The grammar: each word's pronunciations as alternatives, in transcript order.
-    jsgf = "#JSGF V1.0;\ngrammar align;\npublic <utterance> =";
+    jsgf = "#JSGF V1.0;\ngrammar align;\npublic <utterance> = [ ph_sil ]";
     for (const std::string& word : words) {
       std::vector<std::vector<std::string>> prons;
       auto it = dictionary->find(word);
@@ -306,12 +311,13 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
           jsgf += " ph_" + phone;
         }
       }
-      jsgf += " )";
+      jsgf += " ) [ ph_sil ]";
     }
     jsgf += " ;\n";
     auto make_aligner = [&](double beam) -> Result<DecoderPtr> {
       std::vector<std::string> a = args;
-      a.insert(a.end(), {"-beam", Number(beam), "-pbeam", Number(beam), "-wbeam", Number(beam)});
+      a.insert(a.end(), {"-beam", Number(beam), "-pbeam", Number(beam), "-wbeam", Number(beam),
+                         "-fsgusefiller", "no"});
       Result<DecoderPtr> made = MakeDecoder(a);
       if (!made.ok()) return made.status();
       DecoderPtr decoder = std::move(made).value();
@@ -322,6 +328,9 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
         if (ps_add_word(decoder.get(), word.c_str(), phone, update) < 0) {
           return Internal("cannot add the phone word " + word);
         }
+      }
+      if (ps_add_word(decoder.get(), "ph_sil", "SIL", TRUE) < 0) {
+        return Internal("cannot add the silence word");
       }
       if (ps_set_jsgf_string(decoder.get(), "align", jsgf.c_str()) < 0) {
         return Internal("PocketSphinx rejected the alignment grammar");

@@ -35,10 +35,11 @@ struct PhonemeOptions {
   /// Clips whose RMS is below this (full scale 1) are refused as silent. Default 1e-4 (-80 dBFS).
   double silence_rms = 1e-4;
   /// A result whose mean phoneme confidence is below this is flagged low-confidence.
-  /// Default 0.45, measured in docs/speech.md: espeak speech force-aligned with its own
-  /// transcript scored 0.485-0.584, with another sentence's transcript 0.383-0.413 (when
-  /// the search found a path at all); recognition scored 0.57-0.69 on speech, 0.0 on noise.
-  double low_confidence = 0.45;
+  /// Default 0.46, measured in docs/speech.md on 7 espeak sentences: force-aligned with
+  /// their own transcript they scored 0.479-0.610, with another sentence's transcript
+  /// 0.359-0.440 (3 of 7; the other 4 found no path and were refused); recognition scored
+  /// 0.57-0.69 on speech and 0.0 on white noise.
+  double low_confidence = 0.46;
   /// Longest transcript accepted, bytes. Default 4096.
   size_t max_transcript_bytes = 4096;
 
