@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "facecast/capture/calibration.h"
+#include "facecast/capture/procedural_head.h"
 #include "facecast/capture/reconstruction.h"
 #include "facecast/capture/rig.h"
 #include "facecast/capture/stereo.h"
@@ -110,6 +111,46 @@ TEST(Triangulation, StepDiscontinuityMeshing) {
   EXPECT_EQ(mesh.faces.size(), 2u);  // the 50 mm step is not bridged
   range.valid[4] = 0;
   EXPECT_EQ(MeshRangeImage(range, options).faces.size(), 1u);  // three-point constellation
+}
+
+}  // namespace
+}  // namespace facecast
+
+namespace facecast {
+namespace {
+
+// The fast sweep must reproduce the straightforward one exactly: same disparities, same
+// scores, same statistics, for the full range and the guided search, adaptive and fixed
+// windows, one and two threads.
+TEST(Stereo, FastSweepIsBitIdenticalToTheReference) {
+  ProceduralHead head{ProceduralHeadOptions()};
+  const Pair pair = RenderPair(MakeHeadMesh(head, 0, 160), 0.3);
+  StereoOptions options;
+  options.min_disparity = std::max(1, static_cast<int>(pair.rect.DisparityAtDepth(950)));
+  options.max_disparity = static_cast<int>(pair.rect.DisparityAtDepth(450)) + 1;
+  struct Variant {
+    int guided, threads;
+    bool adaptive;
+  };
+  for (const Variant v : {Variant{0, 1, true}, Variant{6, 1, true}, Variant{3, 2, true}, Variant{0, 2, false}}) {
+    StereoOptions o = options;
+    o.guided_radius = v.guided;
+    o.threads = v.threads;
+    o.adaptive_window = v.adaptive;
+    o.fast_sweep = false;
+    auto reference = MatchStereo(pair.left, pair.right, o);
+    o.fast_sweep = true;
+    auto fast = MatchStereo(pair.left, pair.right, o);
+    auto again = MatchStereo(pair.left, pair.right, o);  // reused workspace
+    ASSERT_TRUE(reference.ok() && fast.ok() && again.ok());
+    ASSERT_GT(reference->stats.valid, 1000) << "guided " << v.guided;
+    EXPECT_EQ(fast->stats.valid, reference->stats.valid);
+    EXPECT_EQ(fast->stats.seeds, reference->stats.seeds);
+    EXPECT_EQ(fast->stats.mean_best, reference->stats.mean_best);
+    EXPECT_EQ(fast->disparity.values, reference->disparity.values) << "guided " << v.guided << " threads " << v.threads;
+    EXPECT_EQ(fast->score.values, reference->score.values);
+    EXPECT_EQ(again->disparity.values, reference->disparity.values);
+  }
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <memory>
+#include <mutex>
 #include <cmath>
 #include <thread>
 #include <vector>
@@ -213,6 +215,241 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
   (void)max_w;
 }
 
+
+// ---------------------------------------------------------------------------------------------
+// The fast sweep: the same scores, peaks and best matches as RunSweep, bit for bit, computed
+// with one modular integral image per image for the window statistics, per-tile integral
+// images of the products for the cross sums (stored per pixel and disparity), and a tight
+// per-pixel pass over each pixel's own range. Buffers live in a reusable workspace so that
+// repeated calls neither zero nor fault in ~100 MB of fresh pages.
+
+// Modular uint32 integral image (box sums below 2^32 are exact).
+void Integral(const GrayImage& image, bool squares, std::vector<uint32_t>* out) {
+  const int W = image.width, H = image.height;
+  const size_t stride = W + 1;
+  out->resize(stride * (H + 1));
+  uint32_t* ii = out->data();
+  std::fill(ii, ii + stride, 0u);
+  for (int y = 0; y < H; ++y) {
+    const uint8_t* row = &image.pixels[static_cast<size_t>(y) * W];
+    uint32_t* o = ii + (y + 1) * stride;
+    const uint32_t* a = ii + y * stride;
+    o[0] = 0;
+    uint32_t run = 0;
+    for (int x = 0; x < W; ++x) {
+      const uint32_t v = row[x];
+      run += squares ? v * v : v;
+      o[x + 1] = a[x + 1] + run;
+    }
+  }
+}
+
+struct Workspace {
+  std::vector<uint32_t> sum_left, sq_left, sum_right, sq_right;
+  std::vector<float> mean_l, inv_l;
+  std::vector<float> right_sum[16], right_inv[16];
+  Sweep coarse, dense;
+};
+
+std::mutex g_workspace_mutex;
+std::vector<std::unique_ptr<Workspace>> g_workspaces;
+
+// RAII lease of a workspace from the process-wide pool.
+class WorkspaceLease {
+ public:
+  WorkspaceLease() {
+    std::lock_guard<std::mutex> lock(g_workspace_mutex);
+    if (!g_workspaces.empty()) {
+      ws_ = std::move(g_workspaces.back());
+      g_workspaces.pop_back();
+    } else {
+      ws_ = std::make_unique<Workspace>();
+    }
+  }
+  ~WorkspaceLease() {
+    std::lock_guard<std::mutex> lock(g_workspace_mutex);
+    if (g_workspaces.size() < 8) g_workspaces.push_back(std::move(ws_));
+  }
+  WorkspaceLease(const WorkspaceLease&) = delete;
+  WorkspaceLease& operator=(const WorkspaceLease&) = delete;
+  Workspace* operator->() { return ws_.get(); }
+  Workspace& operator*() { return *ws_; }
+
+ private:
+  std::unique_ptr<Workspace> ws_;
+};
+
+// Box statistics exactly as ComputeStats (same double expressions, same float results).
+inline void BoxStats(const uint32_t* s, const uint32_t* q, size_t stride, int x, int y, int w, double n,
+                     double min_var, float* sum_out, float* inv_out) {
+  const size_t a = (y - w) * stride, b = (y + w + 1) * stride;
+  const double sum = static_cast<double>(s[b + x + w + 1] - s[a + x + w + 1] - s[b + x - w] + s[a + x - w]);
+  const double sq = static_cast<double>(q[b + x + w + 1] - q[a + x + w + 1] - q[b + x - w] + q[a + x - w]);
+  const double var = sq - sum * sum / n;
+  *sum_out = static_cast<float>(sum);
+  *inv_out = var > min_var ? static_cast<float>(1.0 / std::sqrt(var)) : 0.0f;
+}
+
+void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int max_w, double min_texture,
+                  int tile, int threads, Workspace* ws, Sweep* sweep) {
+  const int W = left.width, H = left.height;
+  const size_t n = static_cast<size_t>(W) * H, stride = W + 1;
+  sweep->peaks.resize(n * kPeaks);  // no reset: npeaks says how many are valid
+  sweep->npeaks.assign(n, 0);
+  sweep->best.assign(n, kNone);
+  sweep->best_d.assign(n, 0);
+  sweep->best_r.assign(n, kNone);
+  sweep->best_r_d.assign(n, 0);
+  Integral(left, false, &ws->sum_left);
+  Integral(left, true, &ws->sq_left);
+  Integral(right, false, &ws->sum_right);
+  Integral(right, true, &ws->sq_right);
+  // Left statistics for each pixel's own window; right statistics for every window size.
+  ws->mean_l.assign(n, 0.0f);
+  ws->inv_l.assign(n, 0.0f);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t p = static_cast<size_t>(y) * W + x;
+      if (sweep->lo[p] > sweep->hi[p]) continue;
+      const int w = sweep->window[p];
+      if (y < w || y >= H - w || x < w || x >= W - w) continue;
+      const double count = (2.0 * w + 1) * (2.0 * w + 1);
+      float sum, inv;
+      BoxStats(ws->sum_left.data(), ws->sq_left.data(), stride, x, y, w, count, min_texture * min_texture * count,
+               &sum, &inv);
+      ws->mean_l[p] = sum / static_cast<float>((2 * w + 1) * (2 * w + 1));
+      ws->inv_l[p] = inv;
+    }
+  for (int w = min_w; w <= max_w; ++w) {
+    std::vector<float>& rs = ws->right_sum[w];
+    std::vector<float>& ri = ws->right_inv[w];
+    rs.assign(n, 0.0f);
+    ri.assign(n, 0.0f);
+    const double count = (2.0 * w + 1) * (2.0 * w + 1), min_var = min_texture * min_texture * count;
+    for (int y = w; y < H - w; ++y)
+      for (int x = w; x < W - w; ++x) {
+        const size_t p = static_cast<size_t>(y) * W + x;
+        BoxStats(ws->sum_right.data(), ws->sq_right.data(), stride, x, y, w, count, min_var, &rs[p], &ri[p]);
+      }
+  }
+  const float* mean_l = ws->mean_l.data();
+  const float* inv_l = ws->inv_l.data();
+  const int tiles_x = (W + tile - 1) / tile, tiles_y = (H + tile - 1) / tile;
+  std::atomic<int> next_row{0};
+  auto worker = [&] {
+    std::vector<uint32_t> ii, cross;
+    std::vector<int> active;  // pixel indices of the tile with a range and a textured window
+    std::vector<float> scores;
+    for (int ty = next_row++; ty < tiles_y; ty = next_row++) {
+      for (int tx = 0; tx < tiles_x; ++tx) {
+        const int x0 = tx * tile, x1 = std::min(W, x0 + tile), y0 = ty * tile, y1 = std::min(H, y0 + tile);
+        int dlo = 1 << 30, dhi = -(1 << 30), wmax = 0;
+        active.clear();
+        for (int y = y0; y < y1; ++y)
+          for (int x = x0; x < x1; ++x) {
+            const size_t p = static_cast<size_t>(y) * W + x;
+            if (sweep->lo[p] > sweep->hi[p] || inv_l[p] <= 0) continue;
+            active.push_back(static_cast<int>(p));
+            dlo = std::min<int>(dlo, sweep->lo[p]);
+            dhi = std::max<int>(dhi, sweep->hi[p]);
+            wmax = std::max<int>(wmax, sweep->window[p]);
+          }
+        if (active.empty()) continue;
+        const int nd = dhi - dlo + 1;
+        const int rx0 = std::max(0, x0 - wmax), rx1 = std::min(W, x1 + wmax);
+        const int ry0 = std::max(0, y0 - wmax), ry1 = std::min(H, y1 + wmax);
+        const int rw = rx1 - rx0;
+        const size_t istride = rw + 1;
+        ii.resize(istride * (ry1 - ry0 + 1));
+        std::fill(ii.begin(), ii.begin() + istride, 0u);
+        cross.resize(active.size() * static_cast<size_t>(nd));
+        // Phase A: cross sums per disparity from the integral image of the products.
+        for (int d = dlo; d <= dhi; ++d) {
+          // Columns whose right partner x - d lies outside the image contribute 0.
+          const int xa = std::clamp(d, rx0, rx1), xb = std::clamp(W + d, xa, rx1);
+          for (int y = ry0; y < ry1; ++y) {
+            const uint8_t* lrow = &left.pixels[static_cast<size_t>(y) * W];
+            const uint8_t* rrow = &right.pixels[static_cast<size_t>(y) * W];
+            uint32_t* out = &ii[(y - ry0 + 1) * istride];
+            const uint32_t* above = &ii[(y - ry0) * istride];
+            out[0] = 0;
+            uint32_t run = 0;
+            int x = rx0;
+            for (; x < xa; ++x) out[x - rx0 + 1] = above[x - rx0 + 1];
+            for (; x < xb; ++x) {
+              run += static_cast<uint32_t>(lrow[x]) * rrow[x - d];
+              out[x - rx0 + 1] = above[x - rx0 + 1] + run;
+            }
+            for (; x < rx1; ++x) out[x - rx0 + 1] = above[x - rx0 + 1] + run;
+          }
+          for (size_t a = 0; a < active.size(); ++a) {
+            const int p = active[a];
+            if (d < sweep->lo[p] || d > sweep->hi[p]) continue;
+            const int x = p % W, y = p / W, w = sweep->window[p];
+            const int ax = x - w - rx0, bx = x + w + 1 - rx0, ay = y - w - ry0, by = y + w + 1 - ry0;
+            cross[a * nd + (d - dlo)] = ii[by * istride + bx] - ii[ay * istride + bx] - ii[by * istride + ax] +
+                                        ii[ay * istride + ax];
+          }
+        }
+        // Phase B: scores, best matches and correlation peaks per pixel over its own range.
+        for (size_t a = 0; a < active.size(); ++a) {
+          const int p = active[a];
+          const int x = p % W, lo = sweep->lo[p], hi = sweep->hi[p], w = sweep->window[p];
+          const float* rsum = ws->right_sum[w].data();
+          const float* rinv = ws->right_inv[w].data();
+          const float ml = mean_l[p], il = inv_l[p];
+          const uint32_t* cr = cross.data() + a * nd;  // cr[d - dlo]
+          scores.assign(static_cast<size_t>(hi - lo + 5), kNone);  // d = lo-2 .. hi+2 at d - lo + 2
+          float* sc = scores.data();
+          float best = sweep->best[p];
+          int best_d = sweep->best_d[p];
+          for (int d = lo; d <= hi; ++d) {
+            const int xr = x - d;
+            if (xr - w < 0 || xr + w >= W) continue;
+            const int q = p - d;
+            if (rinv[q] > 0) {
+              const float s = (static_cast<float>(cr[d - dlo]) - ml * rsum[q]) * il * rinv[q];
+              sc[d - lo + 2] = s;
+              if (s > best) {
+                best = s;
+                best_d = d;
+              }
+              if (s > sweep->best_r[q]) {
+                sweep->best_r[q] = s;
+                sweep->best_r_d[q] = d;
+              }
+            }
+          }
+          sweep->best[p] = best;
+          sweep->best_d[p] = best_d;
+          Peak* list = &sweep->peaks[static_cast<size_t>(p) * kPeaks];
+          uint8_t& count = sweep->npeaks[p];
+          for (int c = lo; c <= hi; ++c) {
+            const float* around = sc + (c - lo);  // scores at c - 2 .. c + 2
+            const float s0 = around[2], sm = around[1], sp = around[3];
+            if (!(s0 > 0.0f && sm > kNone && sp > kNone && s0 > sm && s0 >= sp)) continue;
+            Peak peak;
+            peak.d = c;
+            for (int k = 0; k < 5; ++k) peak.s[k] = around[k];
+            if (count < kPeaks) {
+              list[count++] = peak;
+            } else {
+              int worst = 0;
+              for (int k = 1; k < kPeaks; ++k)
+                if (list[k].s[2] < list[worst].s[2]) worst = k;
+              if (list[worst].s[2] < s0) list[worst] = peak;
+            }
+          }
+        }
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int k = 1; k < threads; ++k) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+}
+
 std::vector<WindowStats> StatsFor(const GrayImage& image, int min_w, int max_w, double min_texture) {
   std::vector<WindowStats> stats;
   for (int w = min_w; w <= max_w; ++w) stats.push_back(ComputeStats(image, w, min_texture));
@@ -317,6 +554,7 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   const int W = left.width, H = left.height;
   if (W < 32 || H < 32) return InvalidArgument("stereo: images smaller than 32x32");
   const auto start = std::chrono::steady_clock::now();
+  WorkspaceLease workspace;
   StereoResult result;
   StereoStats& stats = result.stats;
   const int min_w = options.adaptive_window ? options.min_window : options.fixed_window;
@@ -329,9 +567,7 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   if (options.adaptive_window || options.guided_radius > 0) {
     const GrayImage hl = Downsample2(left), hr = Downsample2(right);
     const int cw = options.coarse_window;
-    const std::vector<WindowStats> cl = StatsFor(hl, cw, cw, options.min_texture);
-    const std::vector<WindowStats> cr = StatsFor(hr, cw, cw, options.min_texture);
-    Sweep sweep;
+    Sweep& sweep = workspace->coarse;
     sweep.Init(hl.width, hl.height);
     const int clo = std::max(0, options.min_disparity / 2), chi = (options.max_disparity + 1) / 2;
     for (int y = 0; y < hl.height; y += half_step)
@@ -341,8 +577,14 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
         sweep.hi[p] = static_cast<int16_t>(chi);
         sweep.window[p] = static_cast<uint8_t>(cw);
       }
-    RunSweep(hl, hr, cw, cw, cl, cr, std::max(16, (hl.height + options.threads - 1) / options.threads),
-             options.threads, &sweep);
+    if (options.fast_sweep) {
+      RunSweepFast(hl, hr, cw, cw, options.min_texture, 32, options.threads, &*workspace, &sweep);
+    } else {
+      const std::vector<WindowStats> cl = StatsFor(hl, cw, cw, options.min_texture);
+      const std::vector<WindowStats> cr = StatsFor(hr, cw, cw, options.min_texture);
+      RunSweep(hl, hr, cw, cw, cl, cr, std::max(16, (hl.height + options.threads - 1) / options.threads),
+               options.threads, &sweep);
+    }
     double mean, sigma;
     int64_t count;
     MeanSigma(sweep.best, &mean, &sigma, &count);
@@ -383,7 +625,7 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
         grid_window[static_cast<size_t>(gy) * gw + gx] = static_cast<uint8_t>(max_w - level);
       }
   }
-  Sweep sweep;
+  Sweep& sweep = workspace->dense;
   sweep.Init(W, H);
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
@@ -410,7 +652,10 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       sweep.window[p] = options.adaptive_window ? grid_window[static_cast<size_t>(gy) * gw + gx]
                                                 : static_cast<uint8_t>(options.fixed_window);
     }
-  {
+  if (options.fast_sweep) {
+    RunSweepFast(left, right, min_w, max_w, options.min_texture, options.guided_radius > 0 ? 24 : 32, options.threads,
+                 &*workspace, &sweep);
+  } else {
     const std::vector<WindowStats> ls = StatsFor(left, min_w, max_w, options.min_texture);
     const std::vector<WindowStats> rs = StatsFor(right, min_w, max_w, options.min_texture);
     const int tile = options.guided_radius > 0 ? 32 : std::max(16, (H + options.threads - 1) / options.threads);
@@ -450,15 +695,20 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   }
   for (size_t p = 0; p < n; ++p) stats.seeds += chosen[p] >= 0;
   if (options.neighbourhood_consistency) {
+    // The unresolved pixels with peaks, in raster order: each iteration visits them forwards
+    // or backwards exactly as a full raster scan would, without walking the rest.
+    std::vector<int> pending;
+    for (size_t p = 0; p < n; ++p)
+      if (chosen[p] < 0 && sweep.npeaks[p] > 0) pending.push_back(static_cast<int>(p));
     for (int iteration = 0; iteration < 2000; ++iteration) {
       int64_t changed = 0;
       const bool forward = iteration % 2 == 0;
-      for (int yy = 0; yy < H; ++yy) {
-        const int y = forward ? yy : H - 1 - yy;
-        for (int xx = 0; xx < W; ++xx) {
-          const int x = forward ? xx : W - 1 - xx;
-          const size_t p = static_cast<size_t>(y) * W + x;
-          if (chosen[p] >= 0 || sweep.npeaks[p] == 0) continue;
+      const int count_pending = static_cast<int>(pending.size());
+      for (int index = 0; index < count_pending; ++index) {
+        {
+          const size_t p = static_cast<size_t>(pending[forward ? index : count_pending - 1 - index]);
+          const int x = static_cast<int>(p % W), y = static_cast<int>(p / W);
+          if (chosen[p] >= 0) continue;
           double sum = 0;
           int count = 0;
           for (int dy = -1; dy <= 1; ++dy)
@@ -493,6 +743,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       stats.resolved += changed;
       stats.iterations = iteration + 1;
       if (changed == 0) break;
+      pending.erase(std::remove_if(pending.begin(), pending.end(), [&](int p) { return chosen[p] >= 0; }),
+                    pending.end());
     }
   }
   stats.consistency_ms = Ms(nc_start);

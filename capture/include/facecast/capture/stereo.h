@@ -58,6 +58,9 @@ struct StereoOptions {
   bool largest_component = true;
   double component_max_step = 2.0;
   int threads = 1;  ///< worker threads for the correlation sweeps
+  /// true: the fast correlation sweep (integral images per tile, reused buffers); false: the
+  /// straightforward reference sweep. Both give bit-identical disparities and scores.
+  bool fast_sweep = true;
 
   Status Validate() const;
 };
