@@ -171,6 +171,30 @@ void ToPhonemes(const std::vector<Segment>& segments, double duration, PhonemeAn
   out->mean_confidence = speech_seconds > 0 ? weighted / speech_seconds : 0.0;
 }
 
+// Fraction of the loud 10 ms frames (RMS above 1/10 of the loudest frame's) that lie in
+// phonemes labelled silence.
+double LoudFractionLabelledSilence(const AudioClip& audio, const std::vector<TimedPhoneme>& p) {
+  const size_t frame = static_cast<size_t>(audio.sample_rate_hz * kFrameSeconds);
+  std::vector<double> rms;
+  for (size_t at = 0; at + frame <= audio.samples.size(); at += frame) {
+    double sum = 0;
+    for (size_t i = at; i < at + frame; ++i) sum += double(audio.samples[i]) * audio.samples[i];
+    rms.push_back(std::sqrt(sum / frame));
+  }
+  if (rms.empty()) return 0;
+  const double loud = 0.1 * *std::max_element(rms.begin(), rms.end());
+  int loud_frames = 0, silent_loud = 0;
+  size_t k = 0;
+  for (size_t f = 0; f < rms.size(); ++f) {
+    if (rms[f] <= loud) continue;
+    ++loud_frames;
+    const double t = (f + 0.5) * kFrameSeconds;
+    while (k + 1 < p.size() && p[k].end_s <= t) ++k;
+    if (p[k].phoneme == "sil") ++silent_loud;
+  }
+  return loud_frames ? static_cast<double>(silent_loud) / loud_frames : 0;
+}
+
 Result<DecoderPtr> MakeDecoder(const std::vector<std::string>& args) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
@@ -207,6 +231,9 @@ Status PhonemeOptions::Validate() const {
   }
   if (!(silence_rms >= 0 && silence_rms < 0.5)) {
     return InvalidArgument("silence_rms must be in [0, 0.5)");
+  }
+  if (!(max_loud_silence >= 0 && max_loud_silence <= 1)) {
+    return InvalidArgument("max_loud_silence must be in [0, 1]");
   }
   if (!(low_confidence >= 0 && low_confidence <= 1)) {
     return InvalidArgument("low_confidence must be in [0, 1]");
@@ -384,6 +411,15 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
   const std::vector<Segment> segments = Segments(ps.get());
   ToPhonemes(segments, duration, &analysis);
   analysis.visemes = VisemesFromPhonemes(analysis.phonemes);
+  if (analysis.mode == PhonemeMode::kAligned) {
+    // A transcript that does not match the audio leaves loud stretches aligned to silence.
+    const double loud_silence = LoudFractionLabelledSilence(audio, analysis.phonemes);
+    if (loud_silence > options.max_loud_silence) {
+      analysis.warnings.push_back(
+          Number(100 * loud_silence) +
+          " % of the loud audio is aligned to silence: the transcript does not seem to match");
+    }
+  }
   if (analysis.mean_confidence < options.low_confidence) {
     analysis.warnings.push_back("low confidence (" + Number(analysis.mean_confidence) +
                                 " < " + Number(options.low_confidence) +

@@ -40,6 +40,10 @@ struct PhonemeOptions {
   /// 0.359-0.440 (3 of 7; the other 4 found no path and were refused); recognition scored
   /// 0.57-0.69 on speech and 0.0 on white noise.
   double low_confidence = 0.46;
+  /// An alignment that puts more than this fraction of the loud 10 ms frames (RMS above a
+  /// tenth of the loudest frame's) into silence is flagged: the transcript does not match.
+  /// Default 0.15 (docs/speech.md has the measured fractions).
+  double max_loud_silence = 0.15;
   /// Longest transcript accepted, bytes. Default 4096.
   size_t max_transcript_bytes = 4096;
 
