@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -26,6 +27,13 @@ namespace facecast::tools {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+
+// CPU seconds of the whole process (all threads): benchmark figures on a shared machine.
+double CpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
 
 Result<GrayImage> ReadGray(const std::string& path) {
   Result<ImageRgb8> rgb = ReadPng(path);
@@ -256,6 +264,9 @@ int RunCalibrate(int argc, char** argv) {
       {"output", "FILE", "calibration file to write (also -o)", ""},
       {"simulate", "DIR", "render simulated chart pairs of the rig's middle unit into DIR and write LISTs there", ""},
       {"views", "N", "simulated chart views", "12"},
+      {"all-units", "", "with --simulate: calibrate every unit and write one file with all pairs (each pair placed "
+       "in the world by its left camera's mounting)", ""},
+      {"scale", "S", "with --simulate: rig image scale (1 = 768x576)", "1"},
   };
   Args args("calibrate", "--left LIST --right LIST --board 9x6 --square MM -o FILE",
             "Zhang chart calibration (OpenCV) of a stereo pair from chessboard images: each camera\n"
@@ -273,6 +284,35 @@ int RunCalibrate(int argc, char** argv) {
   board.square_mm = *square;
   if (Status s = board.Validate(); !s.ok()) return Fail("calibrate", s);
   std::string left_list = args.Get("left"), right_list = args.Get("right");
+  if (args.Has("all-units")) {
+    if (args.Get("simulate").empty()) return Fail("calibrate", InvalidArgument("--all-units needs --simulate DIR"));
+    if (args.Get("output").empty()) return Fail("calibrate", InvalidArgument("-o FILE is required"));
+    Result<int> views = args.GetInt("views", 3, 100);
+    Result<double> scale = args.GetDouble("scale", 0.1, 2);
+    if (!views.ok() || !scale.ok()) return Fail("calibrate", !views.ok() ? views.status() : scale.status());
+    RigOptions rig_options;
+    rig_options.scale = *scale;
+    Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(rig_options);
+    if (!rig.ok()) return Fail("calibrate", rig.status());
+    std::vector<StereoCalibration> pairs;
+    for (size_t u = 0; u < (*rig)->units().size(); ++u) {
+      const RigUnit& unit = (*rig)->units()[u];
+      std::vector<GrayImage> left, right;
+      for (const Eigen::Isometry3d& pose :
+           CalibrationBoardPoses(unit, *views, board.cols, board.rows, board.square_mm, 25.0, 11 + static_cast<uint32_t>(u))) {
+        left.push_back((*rig)->RenderChessboard(unit.left, board.cols, board.rows, board.square_mm, pose));
+        right.push_back((*rig)->RenderChessboard(unit.right, board.cols, board.rows, board.square_mm, pose));
+      }
+      Result<StereoCalibration> c = CalibrateStereoPair(left, right, board);
+      if (!c.ok()) return Fail("calibrate", c.status().WithContext("unit " + std::to_string(u)));
+      std::printf("unit %zu: left RMS %.3f px, right RMS %.3f px, stereo RMS: %.3f px, baseline %.2f mm\n", u,
+                  c->left_rms, c->right_rms, c->stereo_rms, c->right.t.norm());
+      pairs.push_back(PlaceInWorld(*c, unit.left));
+    }
+    Status s = SaveCalibration(args.Get("output"), pairs);
+    if (!s.ok()) return Fail("calibrate", s);
+    return 0;
+  }
   if (!args.Get("simulate").empty()) {
     Result<int> views = args.GetInt("views", 3, 100);
     if (!views.ok()) return Fail("calibrate", views.status());
@@ -334,6 +374,8 @@ int RunCapture(int argc, char** argv) {
       {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range)", "6"},
       {"output", "ARCHIVE", "archive to write for the foundation decoder (also -o)", ""},
       {"dump", "DIR", "also write IR/colour images, disparities and maps of frame 0 here", ""},
+      {"calibration", "FILE", "reconstruct with this saved calibration (one pair per unit, e.g. from `calibrate "
+       "--simulate DIR --all-units`) instead of the simulator's exact cameras", ""},
   };
   Args args("capture", "[--source head|plane|sphere|FILE.ply] --frames N -o ARCHIVE",
             "Simulates the three-unit IR stereo rig on a scene, reconstructs every frame (rectify,\n"
@@ -358,6 +400,27 @@ int RunCapture(int argc, char** argv) {
   rec_options.stereo.guided_radius = *guided;
   Result<Scene> scene = MakeScene(rig_options, rec_options);
   if (!scene.ok()) return Fail("capture", scene.status());
+  if (!args.Get("calibration").empty()) {
+    Result<std::vector<StereoCalibration>> pairs = LoadCalibration(args.Get("calibration"));
+    if (!pairs.ok()) return Fail("capture", pairs.status());
+    if (pairs->size() != scene->rig->units().size())
+      return Fail("capture", InvalidData(args.Get("calibration") + ": " + std::to_string(pairs->size()) +
+                                         " calibrated pair(s) for a rig of " + std::to_string(scene->rig->units().size()) +
+                                         " units"));
+    std::vector<CameraModel> colour;
+    for (size_t u = 0; u < pairs->size(); ++u) {
+      const CameraModel& l = (*pairs)[u].left;
+      if (l.width != rig_options.ScaledWidth() || l.height != rig_options.ScaledHeight())
+        return Fail("capture", InvalidData(args.Get("calibration") + ": pair " + std::to_string(u) + " is calibrated for " +
+                                           std::to_string(l.width) + "x" + std::to_string(l.height) + " images, the rig "
+                                           "renders " + std::to_string(rig_options.ScaledWidth()) + "x" +
+                                           std::to_string(rig_options.ScaledHeight())));
+      colour.push_back(scene->rig->units()[u].colour);
+    }
+    Result<std::unique_ptr<Reconstructor>> rec = Reconstructor::Create(*pairs, colour, rec_options);
+    if (!rec.ok()) return Fail("capture", rec.status());
+    scene->reconstructor = std::move(rec.value());
+  }
   ProceduralHeadOptions head_options;
   head_options.map = rec_options.map;
   ProceduralHead head(head_options);
@@ -426,6 +489,7 @@ int BenchStereo(int argc, char** argv) {
       {"scale", "S", "rig image scale (1 = 768x576)", "1"},
       {"source", "SCENE", "head, plane, sphere or a PLY mesh", "head"},
       {"dump", "DIR", "also write the rectified pair (left.png, right.png) and the ground-truth disparity (truth.pfm)", ""},
+      {"repeat", "N", "time every matcher as the fastest of N runs", "3"},
       {"json", "", "print JSON", ""},
   };
   AppendStereoFlags(&flags);
@@ -476,32 +540,43 @@ int BenchStereo(int argc, char** argv) {
   std::vector<std::string> rows;
   std::printf("bench stereo: %dx%d rectified pair, disparities %d..%d, %d thread(s)\n", l.width, l.height, lo, hi,
               base.threads);
-  std::printf("%-28s %9s %9s %8s %9s\n", "matcher", "ms", "cover %", "bad %", "rms px");
+  std::printf("%-28s %9s %9s %8s %9s\n", "matcher", "CPU ms", "cover %", "bad %", "rms px");
   auto report = [&](const std::string& name, double ms, const FloatImage& d) {
     const DisparityScore s = ScoreDisparity(d, *gt, rect);
     std::printf("%-28s %9.1f %9.1f %8.2f %9.3f\n", name.c_str(), ms, s.coverage, s.bad, s.rms);
     rows.push_back(JsonObject().Add("matcher", name).Add("ms", ms).Add("coverage_percent", s.coverage)
                        .Add("bad_percent", s.bad).Add("rms_px", s.rms).str());
   };
+  Result<int> repeat = args.GetInt("repeat", 1, 100);
+  if (!repeat.ok()) return Fail("bench", repeat.status());
   for (int guided : {0, 6}) {
     StereoOptions o = base;
     if (!args.Has("guided")) o.guided_radius = guided;
     else if (guided) continue;
-    const double t0 = NowSeconds();
-    Result<StereoResult> res = MatchStereo(l, r, o);
-    if (!res.ok()) return Fail("bench", res.status());
+    double best_ms = 1e30;
+    Result<StereoResult> res = InvalidArgument("not run");
+    for (int k = 0; k < *repeat; ++k) {
+      const double t0 = CpuSeconds();
+      res = MatchStereo(l, r, o);
+      if (!res.ok()) return Fail("bench", res.status());
+      best_ms = std::min(best_ms, 1000 * (CpuSeconds() - t0));
+    }
     report(o.guided_radius ? "ncc (guided +-" + std::to_string(o.guided_radius) + ")" : "ncc (full range, thesis)",
-           1000 * (NowSeconds() - t0), res->disparity);
+           best_ms, res->disparity);
     const StereoStats& st = res->stats;
     std::printf("  stages ms: coarse %.1f, dense %.1f, consistency %.1f, post %.1f\n", st.coarse_ms, st.dense_ms,
                 st.consistency_ms, st.post_ms);
   }
   for (int kind = 0; kind < 2; ++kind) {
-    const double t0 = NowSeconds();
-    Result<FloatImage> d = MatchStereoOpenCv(l, r, lo, hi, kind ? OpenCvStereo::kSgbm : OpenCvStereo::kBlockMatching,
-                                             kind ? 5 : 11);
-    if (!d.ok()) return Fail("bench", d.status());
-    report(kind ? "opencv StereoSGBM (5x5)" : "opencv StereoBM (11x11)", 1000 * (NowSeconds() - t0), *d);
+    double best_ms = 1e30;
+    Result<FloatImage> d = InvalidArgument("not run");
+    for (int k = 0; k < *repeat; ++k) {
+      const double t0 = CpuSeconds();
+      d = MatchStereoOpenCv(l, r, lo, hi, kind ? OpenCvStereo::kSgbm : OpenCvStereo::kBlockMatching, kind ? 5 : 11);
+      if (!d.ok()) return Fail("bench", d.status());
+      best_ms = std::min(best_ms, 1000 * (CpuSeconds() - t0));
+    }
+    report(kind ? "opencv StereoSGBM (5x5)" : "opencv StereoBM (11x11)", best_ms, *d);
   }
   if (args.Has("json")) std::cout << JsonObject().AddRaw("matchers", JsonArray(rows)).str() << "\n";
   return 0;
@@ -540,7 +615,7 @@ int BenchRig(int argc, char** argv) {
   ProceduralHeadOptions head_options;
   ProceduralHead head(head_options);
   JsonObject json;
-  double render_s = 0, rec_s = 0;
+  double render_s = 0, rec_s = 0, rec_cpu_s = 0;
   ReconstructionStats sum;
   for (int k = 0; k < *frames; ++k) {
     TriangleMesh mesh = MakeHeadMesh(head, static_cast<uint32_t>(k), 400);
@@ -550,8 +625,10 @@ int BenchRig(int argc, char** argv) {
     if (!images.ok()) return Fail("bench", images.status());
     const Ellipsoid e = head.FrameEllipsoid(static_cast<uint32_t>(k));
     t0 = NowSeconds();
+    const double c0 = CpuSeconds();
     Result<Reconstruction> rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k), 0);
     rec_s += NowSeconds() - t0;
+    rec_cpu_s += CpuSeconds() - c0;
     if (!rec.ok()) return Fail("bench", rec.status());
     const ReconstructionStats& s = rec->stats;
     sum.rectify_ms += s.rectify_ms;
@@ -574,17 +651,19 @@ int BenchRig(int argc, char** argv) {
   std::printf("rig simulator: %dx%d, %d units, supersample %d: %.2f images/s (%.2f s per frame of %d images)\n",
               rig_options.ScaledWidth(), rig_options.ScaledHeight(), rig_options.units, rig_options.supersample,
               images_per_frame * n / render_s, render_s / n, images_per_frame);
-  std::printf("reconstruction (%d thread(s), guided %d): %.2f frames/s, %.1f ms per frame [target >= 5 frames/s]\n",
-              *threads, *guided, n / rec_s, 1000 * rec_s / n);
-  std::printf("per-stage ms per frame, summed over the units:\n"
-              "  rectify %.1f | stereo %.1f (coarse %.1f, dense %.1f, consistency %.1f, post %.1f) | triangulate+mesh %.1f\n"
+  std::printf("reconstruction (%d thread(s), guided %d): %.2f frames per CPU-second (%.1f CPU ms per frame), "
+              "%.2f frames/s wall clock [target >= 5 frames/s]\n",
+              *threads, *guided, n / rec_cpu_s, 1000 * rec_cpu_s / n, n / rec_s);
+  std::printf("per-stage wall-clock ms per frame (inflated on a loaded machine by wall/CPU = %.2f), summed over units:\n",
+              rec_s / rec_cpu_s * std::max(1, *threads));
+  std::printf("  rectify %.1f | stereo %.1f (coarse %.1f, dense %.1f, consistency %.1f, post %.1f) | triangulate+mesh %.1f\n"
               "  ellipsoidal mapping %.1f | fusion %.1f | hole filling %.1f | texture %.1f\n",
               sum.rectify_ms / n, sum.stereo_ms / n, sum.stereo.empty() ? 0 : sum.stereo[0].coarse_ms / n,
               sum.stereo.empty() ? 0 : sum.stereo[0].dense_ms / n, sum.stereo.empty() ? 0 : sum.stereo[0].consistency_ms / n,
               sum.stereo.empty() ? 0 : sum.stereo[0].post_ms / n, sum.triangulate_ms / n, sum.map_ms / n, sum.fuse_ms / n,
               sum.holes_ms / n, sum.texture_ms / n);
   json.Add("images_per_second", images_per_frame * n / render_s).Add("frames_per_second", n / rec_s)
-      .Add("threads", static_cast<int64_t>(*threads)).Add("rectify_ms", sum.rectify_ms / n)
+      .Add("frames_per_cpu_second", n / rec_cpu_s).Add("threads", static_cast<int64_t>(*threads)).Add("rectify_ms", sum.rectify_ms / n)
       .Add("stereo_ms", sum.stereo_ms / n).Add("triangulate_ms", sum.triangulate_ms / n).Add("map_ms", sum.map_ms / n)
       .Add("fuse_ms", sum.fuse_ms / n).Add("holes_ms", sum.holes_ms / n).Add("texture_ms", sum.texture_ms / n);
   if (args.Has("json")) std::cout << json.str() << "\n";

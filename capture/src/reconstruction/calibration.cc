@@ -116,6 +116,18 @@ Result<StereoCalibration> CalibrateStereoPair(const std::vector<GrayImage>& left
   return result;
 }
 
+StereoCalibration PlaceInWorld(const StereoCalibration& pair, const CameraModel& left_in_world) {
+  StereoCalibration out = pair;
+  // x_left = R_l x_cal + t_l in the pair's own frame; the world pose replaces the left one.
+  const Eigen::Matrix3d r_lr = pair.right.R * pair.left.R.transpose();
+  const Eigen::Vector3d t_lr = pair.right.t - r_lr * pair.left.t;
+  out.left.R = left_in_world.R;
+  out.left.t = left_in_world.t;
+  out.right.R = r_lr * left_in_world.R;
+  out.right.t = r_lr * left_in_world.t + t_lr;
+  return out;
+}
+
 StereoCalibration CalibrationFromRig(const RigUnit& unit) {
   StereoCalibration calibration;
   calibration.left = unit.left;

@@ -54,6 +54,11 @@ struct Rectification {
 
 Result<Rectification> ComputeRectification(const StereoCalibration& calibration);
 
+/// Places a pair calibrated in its left camera's frame (CalibrateStereoPair) into the world:
+/// the left camera takes `left_in_world`'s pose (R, t); intrinsics, distortion, the
+/// left-to-right pose and the RMS figures are kept.
+StereoCalibration PlaceInWorld(const StereoCalibration& pair, const CameraModel& left_in_world);
+
 /// The exact calibration of a simulated unit.
 StereoCalibration CalibrationFromRig(const RigUnit& unit);
 
