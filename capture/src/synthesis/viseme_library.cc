@@ -12,6 +12,7 @@
 #include <fstream>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
 namespace facecast {
@@ -94,10 +95,14 @@ FlowEstimator DisFlowEstimator() {
     if (a.width != b.width || a.height != b.height || a.empty())
       return InvalidArgument("flow: texture sizes differ or are empty");
     if (a.width < 8 || a.height < 8) return InvalidArgument("flow: texture smaller than 8x8");
-    cv::Ptr<cv::DISOpticalFlow> dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
+    // Fast preset, then a Gaussian of sigma = 6 px per 256 px of texture: chosen by
+    // facecast eval speech (docs/synthesis.md) over the medium preset without smoothing,
+    // whose patchy vectors distort the skin around the mouth.
+    cv::Ptr<cv::DISOpticalFlow> dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_FAST);
     cv::Mat flow;
     // DIS: I0(x) ~ I1(x + flow(x)), with I0 the neutral viseme: exactly F_i,0.
     dis->calc(Luma(a), Luma(b), flow);
+    cv::GaussianBlur(flow, flow, cv::Size(0, 0), 6.0 * a.width / 256.0);
     VisemeFlow out(a.width, a.height);
     for (int y = 0; y < a.height; ++y) {
       const cv::Vec2f* row = flow.ptr<cv::Vec2f>(y);

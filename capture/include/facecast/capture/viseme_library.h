@@ -28,8 +28,9 @@ using VisemeFlow = FlowField;
 using FlowEstimator =
     std::function<Result<VisemeFlow>(const EllipsoidFrame& neutral, const EllipsoidFrame& viseme)>;
 
-/// OpenCV's DIS optical flow (medium preset) on the texture luminance: the estimator used
-/// until the thesis's non-rigid alignment (§5.3) provides flow fields.
+/// OpenCV's DIS optical flow (fast preset) on the texture luminance, smoothed with a
+/// Gaussian of sigma = 6 px per 256 px of texture width (the setting eval speech measured
+/// best, docs/synthesis.md).
 FlowEstimator DisFlowEstimator();
 
 /// The thesis's own non-rigid alignment (§5.3, alignment.h: eq. 5.8 block matching of
