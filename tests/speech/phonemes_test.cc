@@ -163,6 +163,18 @@ TEST(PhonemesTest, MismatchedTranscriptIsFlaggedOrRefused) {
   }
 }
 
+// A short wrong transcript on a long sentence: the search finds a path (with confidence
+// 0.47, above the threshold), but most of the speech ends up aligned to silence.
+TEST(PhonemesTest, ShortWrongTranscriptOnLongSpeechIsFlagged) {
+  Result<SpokenText> spoken = SpeakText(kThesisSentence);
+  ASSERT_TRUE(spoken.ok());
+  Result<PhonemeAnalysis> a = AnalyzePhonemes(spoken->audio, "Rice is often served in round bowls.");
+  ASSERT_TRUE(a.ok()) << a.status().message();
+  EXPECT_TRUE(a->low_confidence);
+  ASSERT_FALSE(a->warnings.empty());
+  EXPECT_NE(a->warnings[0].find("does not seem to match"), std::string::npos) << a->warnings[0];
+}
+
 TEST(PhonemesTest, OutOfVocabularyWordsArePronouncedByEspeak) {
   Result<SpokenText> spoken = SpeakText("Ypsilos gave me a tip.");
   ASSERT_TRUE(spoken.ok());
