@@ -7,3 +7,7 @@ facecast_add_test(speech_test
 # 17.6 ms mean start error, viseme accuracy 0.64; "Please give me a tip." recognised 0.52.
 target_compile_definitions(speech_test PRIVATE
   ALIGN_ERROR_BOUND_MS=30.0 ALIGN_VISEME_BOUND=0.55 RECOGNITION_VISEME_BOUND=0.35)
+if(TARGET facecast)
+  add_test(NAME speech_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:facecast>)
+  set_tests_properties(speech_cli PROPERTIES TIMEOUT 300)
+endif()

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -208,7 +209,9 @@ int EvalPhonemes(int argc, char** argv) {
             {{"json", "", "print the figures as JSON", ""},
              {"sentences", "N", "how many sentences (1 = the thesis sentence only)", "6"},
              {"rate", "WPM", "espeak-ng speaking rate, words per minute", "175"},
-             {"no-recognition", "", "skip the (slower) recognition without transcript", ""}});
+             {"no-recognition", "", "skip the (slower) recognition without transcript", ""},
+             {"save", "DIR", "also write sentenceN.wav, sentenceN.txt (text) and "
+                             "sentenceN.truth.tsv (espeak phonemes: start end phoneme) to DIR", ""}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -227,6 +230,16 @@ int EvalPhonemes(int argc, char** argv) {
     Result<SpokenText> spoken = SpeakText(kEvalSentences[k], speak);
     if (!spoken.ok()) return Fail("eval phonemes", spoken.status());
     const double duration = spoken->audio.DurationSeconds();
+    if (args.Has("save")) {
+      const std::string stem = args.Get("save") + "/sentence" + std::to_string(k + 1);
+      Status saved = WriteWav(stem + ".wav", spoken->audio);
+      std::ofstream text(stem + ".txt"), truth(stem + ".truth.tsv");
+      text << kEvalSentences[k] << "\n";
+      for (const auto& p : spoken->phonemes)
+        truth << p.start_s << "\t" << p.end_s << "\t" << p.phoneme << "\n";
+      if (saved.ok() && (!text || !truth)) saved = IoError("cannot write to " + args.Get("save"));
+      if (!saved.ok()) return Fail("eval phonemes", saved);
+    }
     JsonObject row;
     row.Add("text", kEvalSentences[k]).Add("seconds", duration);
     for (int mode = 0; mode < (recognition ? 2 : 1); ++mode) {
@@ -287,7 +300,8 @@ int RunPhonemes(int argc, char** argv) {
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
   if (args.positionals().size() != 1) {
-    return Fail("phonemes", InvalidArgument("expected one audio file"));
+    std::cerr << "facecast phonemes: expected one audio file\n\n" << args.Help();
+    return 2;
   }
   PhonemeOptions options;
   Result<double> min_confidence = args.GetDouble("min-confidence", 0, 1);
