@@ -14,6 +14,7 @@
 #include "encoder_flags.h"
 #include "facecast/capture/audio.h"
 #include "facecast/capture/espeak.h"
+#include "facecast/capture/phonemes.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/speech_synthesis.h"
 #include "facecast/capture/viseme_library.h"
@@ -225,19 +226,17 @@ int RunSpeak(int argc, char** argv) {
             "visemes, blended after flow alignment (eq. 6.2-6.4), 25 frames per second over the\n"
             "audio. The frames go through the codec into OUT.mkv; the audio is written beside\n"
             "it as OUT.wav (16 kHz mono PCM; the archive has no audio track in this build).\n"
-            "Viseme timing comes from --visemes FILE; phoneme recognition of the WAV itself\n"
-            "(PocketSphinx, facecast phonemes) is not wired into speak yet, so --visemes is\n"
-            "required. Exit 1 on bad input (unreadable WAV or library, timing that does not\n"
-            "fit the audio), 2 on usage errors.",
+            "Viseme timing comes from --visemes FILE, or else from PocketSphinx on the WAV\n"
+            "(forced alignment of --transcript TEXT, phone recognition without it; a\n"
+            "low-confidence result is reported with its warnings). Exit 1 on bad input\n"
+            "(unreadable WAV or library, silent or mismatched audio, timing that does not fit\n"
+            "the audio), 2 on usage errors.",
             flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
   if (args.positionals().size() != 1 || args.Get("library").empty() || args.Get("output").empty())
     return Fail("speak", InvalidArgument("expected WAV, --library LIB and -o OUT.mkv"));
-  if (args.Get("visemes").empty())
-    return Fail("speak", Unsupported("phoneme recognition is not wired into speak yet: pass "
-                                     "--visemes FILE (facecast phonemes prints the timing)"));
   Result<EncoderOptions> encoder_options = EncoderOptionsFromArgs(args);
   if (!encoder_options.ok()) return Fail("speak", encoder_options.status());
   std::string wav = args.Get("output");
@@ -251,7 +250,18 @@ int RunSpeak(int argc, char** argv) {
   Result<AudioClip> audio = ReadAudioFile(args.positionals()[0]);
   if (!audio.ok()) return Fail("speak", audio.status().WithContext(args.positionals()[0]));
   if (audio->samples.empty()) return Fail("speak", InvalidData("the audio has no samples"));
-  Result<VisemeTimeline> timeline = ReadVisemeFile(args.Get("visemes"));
+  Result<VisemeTimeline> timeline = InvalidArgument("no timing");
+  bool low_confidence = false;
+  if (!args.Get("visemes").empty()) {
+    timeline = ReadVisemeFile(args.Get("visemes"));
+  } else {
+    Result<PhonemeAnalysis> analysis = AnalyzePhonemes(*audio, args.Get("transcript"));
+    if (!analysis.ok()) return Fail("speak", analysis.status().WithContext("phoneme analysis"));
+    low_confidence = analysis->low_confidence;
+    for (const std::string& w : analysis->warnings) std::cerr << "facecast speak: warning: " << w << "\n";
+    if (analysis->visemes.empty()) return Fail("speak", InvalidData("no phonemes found in the audio"));
+    timeline = analysis->visemes;
+  }
   if (!timeline.ok()) return Fail("speak", timeline.status());
   const double audio_s = audio->DurationSeconds();
   if (timeline->back().end_s > audio_s + 0.5)
@@ -328,6 +338,8 @@ int RunSpeak(int argc, char** argv) {
                      .Add("kbit_per_s", kbps)
                      .Add("synthesis_fps", count / std::max(synth_cpu, 1e-9))
                      .Add("library_fallbacks", synthesiser->fallbacks())
+                     .Add("timing", args.Get("visemes").empty() ? "pocketsphinx" : "file")
+                     .Add("low_confidence", low_confidence)
                      .Add("meshes", meshes)
                      .Add("wall_seconds", NowSeconds() - start)
                      .str()
@@ -338,6 +350,7 @@ int RunSpeak(int argc, char** argv) {
                 count / std::max(synth_cpu, 1e-9),
                 synthesiser->fallbacks() ? " (some visemes missing from the library: V_0 used)" : "");
     if (meshes) std::printf("wrote %d meshes to %s\n", meshes, mesh_dir.c_str());
+    if (low_confidence) std::printf("warning: the phoneme timing is low-confidence\n");
   }
   return 0;
 }
