@@ -707,6 +707,10 @@ int RunEvalCapture(int argc, char** argv) {
       {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range, thesis)", "6"},
       {"patterns", "LIST", "Table 3.3 patterns: all, or a comma list of lines,spaghetti,d1l2,d1l10,d2l10,d5l10,d5l2",
        "all"},
+      {"supersample", "N", "IR rays per pixel side in the simulator (pixel integration)", "2"},
+      {"subpixel", "N", "sub-pixel parabola over 3 or 5 samples", "3"},
+      {"skip-map", "", "skip the fig. 4.15 part", ""},
+      {"skip-calibration", "", "skip the calibration part", ""},
       {"json", "", "print JSON", ""},
   };
   Args args("eval capture", "[--json] [options]",
@@ -724,19 +728,23 @@ int RunEvalCapture(int argc, char** argv) {
   Result<double> scale = args.GetDouble("scale", 0.1, 2);
   Result<int> views = args.GetInt("views", 3, 100);
   Result<int> guided = args.GetInt("guided", 0, 1000);
-  for (const Status& s : {scale.status(), views.status(), guided.status()})
+  Result<int> supersample = args.GetInt("supersample", 1, 8);
+  Result<int> subpixel = args.GetInt("subpixel", 0, 5);
+  for (const Status& s : {scale.status(), views.status(), guided.status(), supersample.status(), subpixel.status()})
     if (!s.ok()) return Fail("eval capture", s);
   const double start = NowSeconds();
   RigOptions rig_options;
   rig_options.scale = *scale;
+  rig_options.supersample = *supersample;
   ReconstructionOptions rec_options;
   rec_options.stereo.guided_radius = *guided;
+  rec_options.stereo.subpixel_samples = *subpixel;
   rec_options.stereo.threads = 2;
   JsonObject json;
   json.Add("scale", *scale).Add("guided_radius", static_cast<int64_t>(*guided));
 
   // --- Calibration on simulated charts (middle unit). ---
-  {
+  if (!args.Has("skip-calibration")) {
     Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(rig_options);
     if (!rig.ok()) return Fail("eval capture", rig.status());
     const RigUnit& unit = (*rig)->units()[(*rig)->units().size() / 2];
@@ -813,13 +821,14 @@ int RunEvalCapture(int argc, char** argv) {
               "non-inj. %", "vs stereo");
   const double thesis[3] = {2.14, 1.63, 1.35};
   std::vector<std::string> fig;
+  const int map_sizes = args.Has("skip-map") ? 0 : 3;
   ProceduralHead head0{ProceduralHeadOptions()};
   const TriangleMesh head_mesh = MakeHeadMesh(head0, 0, 400);
   Result<Scene> scene = MakeScene(rig_options, rec_options);
   if (!scene.ok()) return Fail("eval capture", scene.status());
-  Result<RigFrame> images = scene->rig->Render(head_mesh);
+  Result<RigFrame> images = map_sizes ? scene->rig->Render(head_mesh) : Result<RigFrame>(RigFrame());
   if (!images.ok()) return Fail("eval capture", images.status());
-  for (int size_index = 0; size_index < 3; ++size_index) {
+  for (int size_index = 0; size_index < map_sizes; ++size_index) {
     const int size = 100 * (size_index + 1);
     ReconstructionOptions o = rec_options;
     o.map.width = o.map.height = size;
