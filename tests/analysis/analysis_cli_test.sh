@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# CLI checks of facecast register|filter|align: a small synthesised archive goes through each
+# command; bad input (missing file, truncated archive, one frame, no output) fails with exit 1/2.
+set -u
+FACECAST="$1"
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+"$FACECAST" synth --frames 4 --map-size 64 --texture-size 128 -o "$WORK/seq" >/dev/null 2>&1 || fail synth
+"$FACECAST" encode "$WORK/seq" -o "$WORK/in.mkv" >/dev/null 2>&1 || fail encode
+"$FACECAST" register "$WORK/in.mkv" -o "$WORK/reg.mkv" --json > "$WORK/reg.json" || fail register
+grep -q '"poses"' "$WORK/reg.json" || fail "register json"
+"$FACECAST" filter "$WORK/reg.mkv" -o "$WORK/filt.mkv" >/dev/null || fail filter
+"$FACECAST" align "$WORK/filt.mkv" -o "$WORK/al.mkv" --flows "$WORK/flows" >/dev/null 2>&1 || fail align
+[ -s "$WORK/flows/flow_00003.flo" ] || fail "flow file"
+"$FACECAST" inspect "$WORK/al.mkv" >/dev/null 2>&1 || fail "aligned archive unreadable"
+# Bad input.
+"$FACECAST" register "$WORK/missing.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "missing file"
+head -c 3000 "$WORK/in.mkv" > "$WORK/cut.mkv"
+"$FACECAST" filter "$WORK/cut.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "truncated"
+"$FACECAST" synth --frames 1 --map-size 64 --texture-size 128 -o "$WORK/one" >/dev/null 2>&1 || fail synth1
+"$FACECAST" encode "$WORK/one" -o "$WORK/one.mkv" >/dev/null 2>&1 || fail encode1
+"$FACECAST" align "$WORK/one.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "one frame"
+"$FACECAST" register "$WORK/in.mkv" 2>/dev/null; [ $? -ne 0 ] || fail "no output"
+echo "analysis CLI checks passed"
