@@ -137,3 +137,60 @@ TEST(Mesh, LoadsSharedFacesWhenPresent) {
 
 }  // namespace
 }  // namespace facecast
+
+namespace facecast {
+namespace {
+
+TEST(Slide, LineAndSpaghettiPatternsOfTable33) {
+  SlideOptions options;
+  for (SlidePattern pattern : {SlidePattern::kLines, SlidePattern::kSpaghetti}) {
+    options.pattern = pattern;
+    const std::vector<float> slide = MakeSlide(options);
+    ASSERT_EQ(slide.size(), 675u * 450u);
+    double lit = 0;
+    for (float v : slide) {
+      ASSERT_TRUE(v == 0.0f || v == 1.0f);
+      lit += v;
+    }
+    // Lines cover part of the slide, not all of it.
+    EXPECT_GT(lit / slide.size(), 0.03);
+    EXPECT_LT(lit / slide.size(), 0.5);
+  }
+  options.pattern = SlidePattern::kLines;
+  EXPECT_EQ(MakeSlide(options)[0], 1.0f);  // every corner is a fan origin
+  EXPECT_EQ(MakeSlide(options)[675 * 450 - 1], 1.0f);
+}
+
+TEST(Calibration, PlaceInWorldRestoresTheMountedPair) {
+  auto rig = RigSimulator::Create(RigOptions());
+  ASSERT_TRUE(rig.ok());
+  const RigUnit& unit = (*rig)->units()[0];
+  // The exact pair expressed in its left camera's frame, as CalibrateStereoPair returns it.
+  StereoCalibration own = CalibrationFromRig(unit);
+  const Eigen::Matrix3d r_lr = unit.right.R * unit.left.R.transpose();
+  own.right.R = r_lr;
+  own.right.t = unit.right.t - r_lr * unit.left.t;
+  own.left.R = Eigen::Matrix3d::Identity();
+  own.left.t = Eigen::Vector3d::Zero();
+  const StereoCalibration placed = PlaceInWorld(own, unit.left);
+  EXPECT_LT((placed.right.R - unit.right.R).norm(), 1e-12);
+  EXPECT_LT((placed.right.t - unit.right.t).norm(), 1e-9);
+  EXPECT_LT((placed.left.Centre() - unit.left.Centre()).norm(), 1e-9);
+}
+
+TEST(Rig, RendersOneUnitOnly) {
+  RigOptions options;
+  options.scale = 0.2;
+  auto rig = RigSimulator::Create(options);
+  ASSERT_TRUE(rig.ok());
+  const TriangleMesh sphere = MakeSphere(Eigen::Vector3d::Zero(), 100, 40);
+  auto one = (*rig)->Render(sphere, 1);
+  auto all = (*rig)->Render(sphere);
+  ASSERT_TRUE(one.ok() && all.ok());
+  EXPECT_TRUE(one->units[0].left.empty());
+  EXPECT_EQ(one->units[1].left.pixels, all->units[1].left.pixels);  // same noise seeds
+  EXPECT_FALSE((*rig)->Render(sphere, 3).ok());
+}
+
+}  // namespace
+}  // namespace facecast
