@@ -3,3 +3,7 @@
 facecast_add_test(synthesis_head_test SOURCES viseme_head_test.cc LIBS facecast::capture)
 facecast_add_test(synthesis_library_test SOURCES viseme_library_test.cc LIBS facecast::capture)
 facecast_add_test(synthesis_blend_test SOURCES speech_synthesis_test.cc LIBS facecast::capture)
+if(TARGET facecast)
+  add_test(NAME synthesis_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/speak_cli_test.sh $<TARGET_FILE:facecast>)
+  set_tests_properties(synthesis_cli PROPERTIES TIMEOUT 300)
+endif()

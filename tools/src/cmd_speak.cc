@@ -235,8 +235,10 @@ int RunSpeak(int argc, char** argv) {
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
-  if (args.positionals().size() != 1 || args.Get("library").empty() || args.Get("output").empty())
-    return Fail("speak", InvalidArgument("expected WAV, --library LIB and -o OUT.mkv"));
+  if (args.positionals().size() != 1 || args.Get("library").empty() || args.Get("output").empty()) {
+    std::cerr << "facecast speak: error: expected WAV, --library LIB and -o OUT.mkv (see --help)\n";
+    return 2;  // usage error
+  }
   Result<EncoderOptions> encoder_options = EncoderOptionsFromArgs(args);
   if (!encoder_options.ok()) return Fail("speak", encoder_options.status());
   std::string wav = args.Get("output");
