@@ -19,7 +19,7 @@ namespace facecast {
 namespace {
 
 constexpr char kMagic[4] = {'F', 'C', 'V', 'L'};
-constexpr uint16_t kVersion = 1;
+constexpr uint16_t kVersion = 2;
 constexpr double kFlowScale = 32.0;  // flow stored in 1/32 px
 
 // Texture luminance (8 bit) as an OpenCV matrix.
@@ -243,8 +243,13 @@ Result<std::vector<uint8_t>> EncodeVisemeLibrary(const VisemeLibrary& library) {
                                    &library.ellipsoid.axis2, &library.ellipsoid.axis3})
     for (int k = 0; k < 3; ++k) w.F64((*v)[k]);
   const DisplacementQuantiser quantiser(library.range_mm);
-  std::vector<uint8_t> raw;
-  for (const VisemeEntry& e : library.entries) {
+  std::vector<const VisemeEntry*> order;  // V_0 first: the others are stored relative to it
+  for (const VisemeEntry& e : library.entries) order.push_back(&e);
+  std::sort(order.begin(), order.end(),
+            [](const VisemeEntry* a, const VisemeEntry* b) { return a->viseme < b->viseme; });
+  std::vector<uint8_t> raw, neutral_raw;
+  for (const VisemeEntry* entry : order) {
+    const VisemeEntry& e = *entry;
     raw.clear();
     raw.reserve(EntryBytes(library));
     const ImageRgb8 packed = quantiser.Pack(e.displacement);
@@ -256,6 +261,13 @@ Result<std::vector<uint8_t>> EncodeVisemeLibrary(const VisemeLibrary& library) {
         raw.push_back(static_cast<uint8_t>(q & 0xff));
         raw.push_back(static_cast<uint8_t>((static_cast<uint16_t>(q) >> 8) & 0xff));
       }
+    }
+    // Entries after V_0 are stored as byte differences (mod 256) from V_0: outside the
+    // mouth they are zero and deflate to almost nothing.
+    if (e.viseme == Viseme::kSilence) {
+      neutral_raw = raw;
+    } else {
+      for (size_t n = 0; n < raw.size(); ++n) raw[n] = static_cast<uint8_t>(raw[n] - neutral_raw[n]);
     }
     uLongf compressed_size = compressBound(raw.size());
     std::vector<uint8_t> compressed(compressed_size);
@@ -278,7 +290,7 @@ Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
   uint16_t version = 0, count = 0;
   if (!r.U16(&version) || !r.U16(&count)) return InvalidData("viseme library: truncated header");
   if (version != kVersion)
-    return Unsupported("viseme library version " + std::to_string(version) + " (expected 1)");
+    return Unsupported("viseme library version " + std::to_string(version) + " (expected 2)");
   if (count == 0 || count > kVisemeCount) return InvalidData("viseme library: entry count outside 1..17");
   VisemeLibrary library;
   uint32_t mw = 0, mh = 0, tw = 0, th = 0;
@@ -306,7 +318,7 @@ Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
   const size_t tex_pixels = static_cast<size_t>(tw) * th;
   const size_t expected = EntryBytes(library);
   const DisplacementQuantiser quantiser(library.range_mm);
-  std::vector<uint8_t> raw;
+  std::vector<uint8_t> raw, neutral_raw;
   for (int n = 0; n < count; ++n) {
     uint8_t id = 0;
     double time = 0;
@@ -314,6 +326,7 @@ Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
     if (!r.U8(&id) || !r.F64(&time) || !r.U32(&compressed_size))
       return InvalidData("viseme library: truncated entry header");
     if (id >= kVisemeCount) return InvalidData("viseme library: viseme id outside 0..16");
+    if ((n == 0) != (id == 0)) return InvalidData("viseme library: V_0 must be the first entry");
     const uint8_t* compressed = r.Take(compressed_size);
     if (!compressed) return InvalidData("viseme library: truncated entry");
     // A deflate stream expands at most ~1032x: refuse claims the input cannot back before
@@ -323,6 +336,11 @@ Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
     uLongf out_size = expected;
     if (uncompress(raw.data(), &out_size, compressed, compressed_size) != Z_OK || out_size != expected)
       return InvalidData("viseme library: corrupt entry data");
+    if (n == 0) {
+      neutral_raw = raw;
+    } else {
+      for (size_t k = 0; k < raw.size(); ++k) raw[k] = static_cast<uint8_t>(raw[k] + neutral_raw[k]);
+    }
     VisemeEntry e;
     e.viseme = static_cast<Viseme>(id);
     e.source_time_s = time;
