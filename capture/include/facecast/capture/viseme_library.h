@@ -87,7 +87,8 @@ struct VisemeLibraryLimits {
   static constexpr uint64_t kMaxFileBytes = 256u << 20;  ///< whole file
 };
 
-/// Serialises a library: magic "FCVL", version 1, geometry, then per entry a zlib-
+/// Serialises a library: magic "FCVL", version 2, geometry, then (V_0 first, the others as
+/// byte differences from it) per entry a zlib-
 /// compressed block of packed 24-bit displacement codes, RGB texture and flow in 1/32 px
 /// (int16); little-endian; layout in docs/synthesis.md.
 Result<std::vector<uint8_t>> EncodeVisemeLibrary(const VisemeLibrary& library);
