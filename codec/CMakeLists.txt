@@ -8,6 +8,7 @@ add_library(facecast_codec STATIC
   src/experiments.cc
   src/encoder.cc
   src/decoder.cc
+  src/audio.cc
   src/archive.cc
   src/framing.cc
   src/triangulate.cc

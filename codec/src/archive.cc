@@ -1,6 +1,7 @@
 #include "facecast/codec/archive.h"
 
 extern "C" {
+#include <libavutil/channel_layout.h>
 #include <libavutil/intreadwrite.h>
 #include <libavutil/pixdesc.h>
 #include <libavutil/mem.h>
@@ -18,6 +19,8 @@ constexpr const char* kHeaderAttachmentName = "facecast-stream-header.pb";
 constexpr const char* kHeaderMimeType = "application/x-protobuf";
 constexpr size_t kMaxHeaderBytes = 1u << 20;
 constexpr uint64_t kFrameHeaderAdditionId = 1;  // BlockAddID of the FrameHeader
+// 60 ms Opus packets at 1 fps would be 17 per frame; more is corruption or abuse.
+constexpr size_t kMaxAudioPacketsPerFrame = 64;
 
 AVCodecID CodecIdOf(proto::Codec codec) {
   switch (codec) {
@@ -81,6 +84,22 @@ class ArchiveWriterImpl final : public ArchiveWriter {
                                               : "facecast displacement (24-bit packed, mm)";
       av_dict_set(&stream->metadata, "title", title, 0);
     }
+    if (header.has_audio()) {
+      const proto::AudioTrack& track = header.audio();
+      AVStream* stream = avformat_new_stream(raw, nullptr);
+      if (!stream) return ResourceExhausted("cannot add audio stream");
+      AVCodecParameters* par = stream->codecpar;
+      par->codec_type = AVMEDIA_TYPE_AUDIO;
+      par->codec_id = AV_CODEC_ID_OPUS;
+      par->sample_rate = static_cast<int>(track.sample_rate());
+      av_channel_layout_default(&par->ch_layout, static_cast<int>(track.channels()));
+      FACECAST_RETURN_IF_ERROR(SetExtradata(par, track.extradata()));
+      // The pre-skip travels in OpusHead only: Matroska's CodecDelay has millisecond
+      // resolution and would shift the demuxed timestamps off the 48 kHz grid.
+      stream->time_base = AVRational{1, static_cast<int>(track.sample_rate())};
+      av_dict_set(&stream->metadata, "title", "facecast audio", 0);
+      audio_stream_ = static_cast<int>(raw->nb_streams) - 1;
+    }
     std::string serialized;
     if (!header.SerializeToString(&serialized)) return Internal("cannot serialise stream header");
     AVStream* attachment = avformat_new_stream(raw, nullptr);
@@ -118,6 +137,18 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     if (frame.displacement.empty() || frame.texture.empty() ||
         header_.has_mask() != !frame.mask.empty())
       return InvalidArgument("frame lacks a packet of one of the stream's tracks");
+    if (!frame.audio.empty() && audio_stream_ < 0)
+      return InvalidArgument("frame carries audio but the stream header has no audio track");
+    if (frame.audio.size() > kMaxAudioPacketsPerFrame)
+      return InvalidArgument("frame carries more than " + std::to_string(kMaxAudioPacketsPerFrame) +
+                             " audio packets");
+    // Audio first: a reader collects audio packets until the displacement block that opens
+    // the frame they travel with.
+    for (size_t k = 0; k < frame.audio.size(); ++k) {
+      const int64_t pts = frame.header.audio_pts() +
+                          static_cast<int64_t>(k) * header_.audio().frame_samples();
+      FACECAST_RETURN_IF_ERROR(WriteAudioPacket(frame.audio[k].data, pts));
+    }
     std::string serialized;
     if (!frame.header.SerializeToString(&serialized)) return Internal("cannot serialise frame header");
     FACECAST_RETURN_IF_ERROR(WritePacket(0, frame, frame.displacement, &serialized));
@@ -173,8 +204,27 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     return Status::Ok();
   }
 
+  Status WriteAudioPacket(const std::vector<uint8_t>& data, int64_t pts) {
+    if (data.empty()) return InvalidArgument("empty audio packet");
+    AVPacket* p = packet_.get();
+    if (const int e = av_new_packet(p, static_cast<int>(data.size())); e < 0)
+      return av::ToStatus(e, "audio packet");
+    std::memcpy(p->data, data.data(), data.size());
+    p->stream_index = audio_stream_;
+    const AVRational sample_time{1, static_cast<int>(header_.audio().sample_rate())};
+    AVStream* stream = context_->streams[audio_stream_];
+    p->pts = p->dts = av_rescale_q(pts, sample_time, stream->time_base);
+    p->duration = av_rescale_q(header_.audio().frame_samples(), sample_time, stream->time_base);
+    p->flags |= AV_PKT_FLAG_KEY;
+    const int error = av_write_frame(context_.get(), p);
+    av_packet_unref(p);
+    if (error < 0) return av::ToStatus(error, "writing audio packet");
+    return Status::Ok();
+  }
+
   std::unique_ptr<AVFormatContext, OutputContextDeleter> context_;
   av::PacketPtr packet_;
+  int audio_stream_ = -1;
   ArchiveWriterOptions options_;
   proto::StreamHeader header_;
   AVRational frame_time_{1, 25};
@@ -263,6 +313,9 @@ class ArchiveReaderImpl final : public ArchiveReader {
         if (displacement_stream_ < 0) displacement_stream_ = static_cast<int>(k);
         else if (texture_stream_ < 0) texture_stream_ = static_cast<int>(k);
         else if (mask_stream_ < 0) mask_stream_ = static_cast<int>(k);
+      } else if (s->codecpar->codec_type == AVMEDIA_TYPE_AUDIO && audio_stream_ < 0 &&
+                 s->codecpar->codec_id == AV_CODEC_ID_OPUS) {
+        audio_stream_ = static_cast<int>(k);
       }
     }
     if (!attachment)
@@ -279,6 +332,9 @@ class ArchiveReaderImpl final : public ArchiveReader {
     if (displacement_stream_ < 0 || texture_stream_ < 0 || (header_.has_mask() && mask_stream_ < 0))
       return InvalidData(name + ": archive lacks one of the tracks its stream header announces");
     if (!header_.has_mask()) mask_stream_ = -1;
+    if (header_.has_audio() && audio_stream_ < 0)
+      return InvalidData(name + ": archive lacks the audio track its stream header announces");
+    if (!header_.has_audio()) audio_stream_ = -1;
     for (int index : {displacement_stream_, texture_stream_, mask_stream_}) {
       if (index < 0) continue;
       const AVCodecParameters* par = raw->streams[index]->codecpar;
@@ -321,12 +377,20 @@ class ArchiveReaderImpl final : public ArchiveReader {
         ~Unref() { av_packet_unref(p); }
       } unref{p};
       if (p->stream_index != displacement_stream_ && p->stream_index != texture_stream_ &&
-          p->stream_index != mask_stream_)
+          p->stream_index != mask_stream_ && p->stream_index != audio_stream_)
         continue;
       if (p->size <= 0 || p->size > options_.max_packet_bytes)
         return InvalidData("archive packet of " + std::to_string(p->size) +
                            " bytes outside the accepted size");
       const AVStream* stream = context_->streams[p->stream_index];
+      if (p->stream_index == audio_stream_) {
+        Count(&audio_stats_, p);
+        if (pending_audio_.size() >= kMaxAudioPacketsPerFrame)
+          return InvalidData("more than " + std::to_string(kMaxAudioPacketsPerFrame) +
+                             " audio packets without a video frame");
+        pending_audio_.push_back(AudioPacket{std::vector<uint8_t>(p->data, p->data + p->size), 0});
+        continue;
+      }
       const int64_t pts = p->pts == AV_NOPTS_VALUE
                               ? -1
                               : av_rescale_q_rnd(p->pts, stream->time_base, frame_time_,
@@ -344,6 +408,12 @@ class ArchiveReaderImpl final : public ArchiveReader {
           return InvalidData("frame header pts " + std::to_string(pending_.header.pts()) +
                              " contradicts the block timestamp");
         pending_.displacement.assign(p->data, p->data + p->size);
+        pending_.audio = std::move(pending_audio_);
+        pending_audio_.clear();
+        // Like the live framing: packet k starts at audio_pts + k * frame_samples.
+        for (size_t k = 0; k < pending_.audio.size(); ++k)
+          pending_.audio[k].pts = pending_.header.audio_pts() +
+                                  static_cast<int64_t>(k) * header_.audio().frame_samples();
         pending_pts_ = pts;
         has_pending_ = true;
         Count(&displacement_stats_, p);
@@ -369,12 +439,14 @@ class ArchiveReaderImpl final : public ArchiveReader {
     const int error = av_seek_frame(context_.get(), displacement_stream_, ts, AVSEEK_FLAG_BACKWARD);
     if (error < 0) return av::ToStatus(error, "seeking");
     has_pending_ = false;
+    pending_audio_.clear();
     return Status::Ok();
   }
 
   ArchiveTrackStats displacement_stats() const override { return displacement_stats_; }
   ArchiveTrackStats texture_stats() const override { return texture_stats_; }
   ArchiveTrackStats mask_stats() const override { return mask_stats_; }
+  ArchiveTrackStats audio_stats() const override { return audio_stats_; }
   double duration_seconds() const override {
     if (context_->duration > 0) return context_->duration / static_cast<double>(AV_TIME_BASE);
     return last_pts_ < 0 ? 0 : (last_pts_ + 1) * av_q2d(frame_time_);
@@ -393,13 +465,14 @@ class ArchiveReaderImpl final : public ArchiveReader {
   std::unique_ptr<AVFormatContext, InputContextDeleter> context_;
   av::PacketPtr packet_;
   proto::StreamHeader header_;
-  int displacement_stream_ = -1, texture_stream_ = -1, mask_stream_ = -1;
+  int displacement_stream_ = -1, texture_stream_ = -1, mask_stream_ = -1, audio_stream_ = -1;
+  std::vector<AudioPacket> pending_audio_;  // audio read ahead of its frame's displacement
   AVRational frame_time_{1, 25};
   EncodedFrame pending_;
   int64_t pending_pts_ = -1;
   bool has_pending_ = false;
   int64_t last_pts_ = -1;
-  ArchiveTrackStats displacement_stats_, texture_stats_, mask_stats_;
+  ArchiveTrackStats displacement_stats_, texture_stats_, mask_stats_, audio_stats_;
 };
 
 }  // namespace

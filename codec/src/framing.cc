@@ -66,6 +66,7 @@ proto::Envelope MakeFrameEnvelope(const EncodedFrame& frame) {
   packet->set_displacement(frame.displacement.data(), frame.displacement.size());
   packet->set_texture(frame.texture.data(), frame.texture.size());
   if (!frame.mask.empty()) packet->set_mask(frame.mask.data(), frame.mask.size());
+  for (const AudioPacket& audio : frame.audio) packet->add_audio(audio.data.data(), audio.data.size());
   return envelope;
 }
 
@@ -75,7 +76,7 @@ proto::Envelope MakeHeaderEnvelope(const proto::StreamHeader& header) {
   return envelope;
 }
 
-EncodedFrame TakeEncodedFrame(proto::FramePacket* packet) {
+EncodedFrame TakeEncodedFrame(proto::FramePacket* packet, uint32_t audio_frame_samples) {
   EncodedFrame frame;
   frame.header = std::move(*packet->mutable_header());
   const std::string& d = packet->displacement();
@@ -83,6 +84,12 @@ EncodedFrame TakeEncodedFrame(proto::FramePacket* packet) {
   frame.displacement.assign(d.begin(), d.end());
   frame.texture.assign(t.begin(), t.end());
   frame.mask.assign(packet->mask().begin(), packet->mask().end());
+  frame.audio.reserve(static_cast<size_t>(packet->audio_size()));
+  for (int k = 0; k < packet->audio_size(); ++k) {
+    const std::string& bytes = packet->audio(k);
+    frame.audio.push_back(AudioPacket{std::vector<uint8_t>(bytes.begin(), bytes.end()),
+                                      frame.header.audio_pts() + k * int64_t{audio_frame_samples}});
+  }
   return frame;
 }
 

@@ -1,5 +1,7 @@
 #include "facecast/codec/options.h"
 
+#include "facecast/codec/audio.h"
+
 #include <cmath>
 #include <string>
 
@@ -241,6 +243,10 @@ Status ValidateStreamHeader(const proto::StreamHeader& header) {
   if (header.gop_size() < 1 || header.gop_size() > 10000) return InvalidData("bad GOP size");
   if (!(header.mesh().max_edge_mm() > 0 && header.mesh().max_edge_mm() < 1000))
     return InvalidData("mesh max edge must be in (0, 1000) mm");
+  if (header.has_audio()) {
+    Status audio = ValidateAudioTrack(header.audio());
+    if (!audio.ok()) return audio.WithContext("stream header audio");
+  }
   return Status::Ok();
 }
 

@@ -4,3 +4,4 @@ facecast_add_test(codec_archive_test SOURCES archive_test.cc LIBS facecast::code
 facecast_add_test(codec_bad_input_test SOURCES bad_input_test.cc LIBS facecast::codec)
 facecast_add_test(codec_framing_test SOURCES framing_test.cc LIBS facecast::codec)
 facecast_add_test(codec_triangulate_test SOURCES triangulate_test.cc LIBS facecast::codec)
+facecast_add_test(codec_audio_test SOURCES audio_test.cc LIBS facecast::codec)

@@ -1,7 +1,8 @@
 // The archive: a Matroska file written and read through libavformat.
 //
 // Track 1 is the displacement video, track 2 the texture video (ffplay plays it), track 3
-// (lossy streams only) the lossless validity mask; each
+// (lossy streams only) the lossless validity mask, then (streams with audio) the Opus audio,
+// whose packets precede the displacement block of the frame they travel with; each
 // frame's FrameHeader travels as a BlockAdditional (id 1) of its displacement block, and the
 // StreamHeader is an attachment named facecast-stream-header.pb. Every frame closes a
 // cluster and is flushed, so a writer killed at any moment leaves a file that reads up to
@@ -67,6 +68,7 @@ class ArchiveReader {
   virtual ArchiveTrackStats displacement_stats() const = 0;
   virtual ArchiveTrackStats texture_stats() const = 0;
   virtual ArchiveTrackStats mask_stats() const = 0;
+  virtual ArchiveTrackStats audio_stats() const = 0;
   /// Duration of the archive in seconds as far as read (or from the container).
   virtual double duration_seconds() const = 0;
 };

@@ -8,6 +8,7 @@
 
 #include "facecast/capture/maps.h"
 #include "facecast/capture/status.h"
+#include "facecast/codec/audio.h"
 #include "facecast/codec/options.h"
 #include "facecast/proto/stream.pb.h"
 
@@ -20,6 +21,9 @@ struct EncodedFrame {
   std::vector<uint8_t> displacement;  ///< one libavcodec packet of the displacement track
   std::vector<uint8_t> texture;       ///< one libavcodec packet of the texture track
   std::vector<uint8_t> mask;          ///< lossy mode: one packet of the lossless mask track
+  /// Audio packets starting within this frame's interval, in order; their pts are
+  /// header.audio_pts + k * frame_samples (the archive and the live framing keep them so).
+  std::vector<AudioPacket> audio;
 };
 
 /// Figures an encoder reports about itself.

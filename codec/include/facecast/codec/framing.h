@@ -42,7 +42,8 @@ class EnvelopeParser {
 /// Conversions between coded frames and their live-stream message.
 proto::Envelope MakeFrameEnvelope(const EncodedFrame& frame);
 proto::Envelope MakeHeaderEnvelope(const proto::StreamHeader& header);
-/// Moves a FramePacket's content into an EncodedFrame.
-EncodedFrame TakeEncodedFrame(proto::FramePacket* packet);
+/// Moves a FramePacket's content into an EncodedFrame. `audio_frame_samples` is the stream
+/// header's audio.frame_samples: audio packet k gets pts = header.audio_pts + k * it.
+EncodedFrame TakeEncodedFrame(proto::FramePacket* packet, uint32_t audio_frame_samples = 0);
 
 }  // namespace facecast
