@@ -5,6 +5,7 @@
 
 #include "args.h"
 #include "commands.h"
+#include "facecast/capture/audio.h"
 #include "facecast/capture/sequence.h"
 #include "facecast/codec/options.h"
 #include "pipeline.h"
@@ -20,6 +21,7 @@ int RunDecode(int argc, char** argv) {
              {"format", "FMT", "mesh format: ply, obj (+mtl+png) or drc (Draco)", "ply"},
              {"maps", "", "also write the decoded displacement and texture maps as PNG", ""},
              {"max-edge", "MM", "override the stream's step-discontinuity threshold", ""},
+             {"audio", "FILE.wav", "decode the Opus audio track (if any) to a 48 kHz WAV", ""},
              {"json", "", "print the figures as JSON", ""}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
@@ -40,6 +42,7 @@ int RunDecode(int argc, char** argv) {
   if (error) return Fail("decode", IoError("cannot create " + out + ": " + error.message()));
   int frames = 0;
   int64_t vertices = 0, faces = 0;
+  std::vector<int16_t> audio_pcm;
   double decode_seconds = 0, mesh_seconds = 0;
   Status status = DecodeArchive(
       args.positionals()[0],
@@ -66,8 +69,16 @@ int RunDecode(int argc, char** argv) {
         }
         return Status::Ok();
       },
-      &frames, &decode_seconds);
+      &frames, &decode_seconds, args.Has("audio") ? &audio_pcm : nullptr);
   if (!status.ok()) return Fail("decode", status);
+  if (args.Has("audio")) {
+    if (audio_pcm.empty())
+      return Fail("decode", InvalidData(args.positionals()[0] + " has no audio track"));
+    AudioClip clip;
+    clip.samples = std::move(audio_pcm);
+    clip.sample_rate_hz = kAudioSampleRateHz;
+    if (Status s = WriteWav(args.Get("audio"), clip); !s.ok()) return Fail("decode", s);
+  }
   const double fps = frames / std::max(decode_seconds + mesh_seconds, 1e-9);
   if (args.Has("json")) {
     std::cout << JsonObject()

@@ -1,5 +1,7 @@
 // facecast encode: a sequence folder to a Matroska archive.
 #include <cstdio>
+#include <filesystem>
+#include <optional>
 #include <iostream>
 
 #include "args.h"
@@ -11,8 +13,13 @@
 namespace facecast::tools {
 
 int RunEncode(int argc, char** argv) {
-  std::vector<FlagSpec> flags = {{"output", "FILE.mkv", "archive to write (also -o)", ""},
-                                 {"json", "", "print the figures as JSON", ""}};
+  std::vector<FlagSpec> flags = {
+      {"output", "FILE.mkv", "archive to write (also -o)", ""},
+      {"audio", "FILE", "audio to mux as an Opus track (WAV or any format FFmpeg reads); "
+                        "default SEQ/audio.wav when present", ""},
+      {"no-audio", "", "ignore SEQ/audio.wav", ""},
+      {"audio-kbps", "N", "Opus bit rate, kbit/s", "16"},
+      {"json", "", "print the figures as JSON", ""}};
   AppendEncoderFlags(&flags);
   Args args("encode", "SEQ -o FILE.mkv [--lossless] [options]",
             "Encodes a sequence folder (from facecast synth or capture) into a Matroska archive:\n"
@@ -36,16 +43,31 @@ int RunEncode(int argc, char** argv) {
   params.frame_rate_num = info.frame_rate_num;
   params.frame_rate_den = info.frame_rate_den;
   if (sequence->frame_count() == 0) return Fail("encode", InvalidData("sequence has no frames"));
+  std::string audio_path = args.Get("audio");
+  const std::string default_audio = args.positionals()[0] + "/audio.wav";
+  if (audio_path.empty() && !args.Has("no-audio") && std::filesystem::exists(default_audio))
+    audio_path = default_audio;
+  std::optional<AudioSource> audio;
+  if (!audio_path.empty()) {
+    AudioEncoderOptions audio_options;
+    Result<int> kbps = args.GetInt("audio-kbps", 6, 510);
+    if (!kbps.ok()) return Fail("encode", kbps.status());
+    audio_options.bitrate_bps = *kbps * 1000;
+    Result<AudioSource> coded = EncodeAudioFile(audio_path, audio_options);
+    if (!coded.ok()) return Fail("encode", coded.status());
+    audio = std::move(*coded);
+  }
   EncodeStats stats;
   const double start = NowSeconds();
   Status status = EncodeToArchive(
       params, *options, sequence->frame_count(),
-      [&](int k) { return sequence->ReadFrame(k); }, args.Get("output"), &stats);
+      [&](int k) { return sequence->ReadFrame(k); }, args.Get("output"), &stats,
+      audio ? &*audio : nullptr);
   if (!status.ok()) return Fail("encode", status);
   const double seconds = stats.frames * static_cast<double>(params.frame_rate_den) /
                          params.frame_rate_num;
   const double kbps = (stats.displacement_bytes + stats.texture_bytes + stats.mask_bytes +
-                       stats.metadata_bytes) * 8 / seconds / 1000;
+                       stats.metadata_bytes + stats.audio_bytes) * 8 / seconds / 1000;
   if (args.Has("json")) {
     std::cout << JsonObject()
                      .Add("output", args.Get("output"))
@@ -55,6 +77,7 @@ int RunEncode(int argc, char** argv) {
                      .Add("texture_bytes", stats.texture_bytes)
                      .Add("mask_bytes", stats.mask_bytes)
                      .Add("metadata_bytes", stats.metadata_bytes)
+                     .Add("audio_bytes", stats.audio_bytes)
                      .Add("kbit_per_s", kbps)
                      .Add("encode_fps", stats.frames / std::max(stats.encode_seconds, 1e-9))
                      .Add("wall_seconds", NowSeconds() - start)
@@ -62,10 +85,10 @@ int RunEncode(int argc, char** argv) {
               << "\n";
   } else {
     std::printf("wrote %s: %d frames, %.0f kbit/s (displacement %.1f KiB/frame, texture %.1f "
-                "KiB/frame), encoder %.1f fps\n",
+                "KiB/frame, audio %.1f kbit/s), encoder %.1f fps\n",
                 args.Get("output").c_str(), stats.frames, kbps,
                 stats.displacement_bytes / 1024.0 / stats.frames,
-                stats.texture_bytes / 1024.0 / stats.frames,
+                stats.texture_bytes / 1024.0 / stats.frames, stats.audio_bytes * 8 / seconds / 1000,
                 stats.frames / std::max(stats.encode_seconds, 1e-9));
   }
   return 0;

@@ -55,7 +55,7 @@ int RunInspect(int argc, char** argv) {
   const double seconds = frames * static_cast<double>(header.frame_rate().den()) /
                          header.frame_rate().num();
   const ArchiveTrackStats d = (*reader)->displacement_stats(), t = (*reader)->texture_stats();
-  const ArchiveTrackStats m = (*reader)->mask_stats();
+  const ArchiveTrackStats m = (*reader)->mask_stats(), a = (*reader)->audio_stats();
   if (args.Has("json")) {
     const proto::MapGeometry& map = header.map();
     std::cout << JsonObject()
@@ -78,8 +78,10 @@ int RunInspect(int argc, char** argv) {
                      .Add("range_mm", header.quantisation().range_mm())
                      .AddRaw("displacement", TrackJson(header.displacement(), d, seconds))
                      .AddRaw("texture", TrackJson(header.texture(), t, seconds))
+                     .Add("audio_packets", a.packets)
+                     .Add("audio_kbit_per_s", seconds > 0 ? a.bytes * 8 / seconds / 1000 : 0)
                      .Add("kbit_per_s",
-                          seconds > 0 ? (d.bytes + t.bytes + m.bytes) * 8 / seconds / 1000 : 0)
+                          seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000 : 0)
                      .str()
               << "\n";
     return 0;
@@ -87,6 +89,8 @@ int RunInspect(int argc, char** argv) {
   proto::StreamHeader printable = header;
   printable.mutable_displacement()->set_extradata("<" + std::to_string(header.displacement().extradata().size()) + " bytes>");
   printable.mutable_texture()->set_extradata("<" + std::to_string(header.texture().extradata().size()) + " bytes>");
+  if (header.has_audio())
+    printable.mutable_audio()->set_extradata("<" + std::to_string(header.audio().extradata().size()) + " bytes>");
   std::string text;
   google::protobuf::TextFormat::PrintToString(printable, &text);
   std::cout << "stream header:\n" << text;
@@ -98,9 +102,10 @@ int RunInspect(int argc, char** argv) {
   };
   line("displacement", d);
   line("texture", t);
-  if (header.has_mask()) line("mask", (*reader)->mask_stats());
+  if (header.has_mask()) line("mask", m);
+  if (header.has_audio()) line("audio (Opus)", a);
   std::printf("total         %.1f kbit/s (container overhead excluded)\n",
-              seconds > 0 ? (d.bytes + t.bytes + m.bytes) * 8 / seconds / 1000 : 0);
+              seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000 : 0);
   return 0;
 }
 

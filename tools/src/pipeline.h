@@ -8,6 +8,7 @@
 #include "facecast/capture/maps.h"
 #include "facecast/capture/status.h"
 #include "facecast/codec/archive.h"
+#include "facecast/codec/audio.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/mesh.h"
@@ -21,21 +22,36 @@ struct EncodeStats {
   int64_t texture_bytes = 0;
   int64_t mask_bytes = 0;      ///< lossy mode: the lossless mask track
   int64_t metadata_bytes = 0;  ///< serialised frame headers
+  int64_t audio_bytes = 0;     ///< Opus packets (streams with audio)
   EncoderStats final;          ///< the encoder's own figures at the end
   double encode_seconds = 0;  ///< time spent inside the encoder (excludes frame production)
 };
 
-/// Encodes `count` frames produced by `next(index)` into `archive_path`.
+/// Coded audio to mux with the frames (see codec/audio.h).
+struct AudioSource {
+  proto::AudioTrack track;
+  std::vector<AudioPacket> packets;  ///< consecutive, from pts 0
+};
+
+/// Reads an audio file (WAV or anything libavformat reads) and codes it with Opus.
+Result<AudioSource> EncodeAudioFile(const std::string& path, const AudioEncoderOptions& options);
+
+/// Encodes `count` frames produced by `next(index)` into `archive_path`, with `audio` (may be
+/// null) muxed in: every packet travels with the frame it starts in, packets past the last
+/// frame with the last one.
 Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options, int count,
                        const std::function<Result<EllipsoidFrame>(int)>& next,
-                       const std::string& archive_path, EncodeStats* stats);
+                       const std::string& archive_path, EncodeStats* stats,
+                       const AudioSource* audio = nullptr);
 
 /// Calls `on_frame` for every decoded frame of an archive; stops at the first error that
-/// the callback returns.
+/// the callback returns. With `audio_pcm`, the audio track (if any) is decoded into it
+/// (interleaved, 48 kHz); a corrupted audio packet is replaced by silence.
 Status DecodeArchive(const std::string& archive_path,
                      const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>&
                          on_frame,
-                     int* frames, double* decode_seconds);
+                     int* frames, double* decode_seconds,
+                     std::vector<int16_t>* audio_pcm = nullptr);
 
 enum class MeshFormat { kPly, kObj, kDrc };
 Result<MeshFormat> ParseMeshFormat(const std::string& name);
