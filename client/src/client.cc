@@ -363,6 +363,17 @@ Status Publisher::SendFramePacket(const proto::FramePacket& frame) {
   return impl_->SendFramed(FrameMessage(envelope));
 }
 
+Status Publisher::SendEndOfStream(const std::string& reason, int64_t last_pts) {
+  proto::Envelope envelope;
+  envelope.mutable_end_of_stream()->set_reason(reason.substr(0, 128));
+  envelope.mutable_end_of_stream()->set_last_pts(last_pts);
+  Status s = impl_->Ensure();
+  if (s.ok()) s = impl_->Drain();
+  if (s.ok()) s = impl_->connection->Write(FrameMessage(envelope), impl_->options.write_timeout_ms);
+  if (!s.ok() && impl_->connection && !impl_->connection->is_open()) impl_->Lost();
+  return s;
+}
+
 bool Publisher::TakeKeyframeRequest() {
   const bool requested = impl_->keyframe_requested;
   impl_->keyframe_requested = false;
@@ -476,6 +487,12 @@ struct Subscriber::Impl {
         if (callbacks.on_header) callbacks.on_header(m.stream_header());
       } else if (m.has_frame()) {
         if (have_header) OnFrame(&c, *m.mutable_frame());
+      } else if (m.has_end_of_stream()) {
+        have_header = false;
+        waiting_keyframe = true;
+        last_index = -1;
+        ++stats.streams_ended;
+        if (callbacks.on_end) callbacks.on_end(m.end_of_stream());
       } else if (m.has_error()) {
         SetError(m.error());
         return StatusFromServerError(m.error());

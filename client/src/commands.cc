@@ -55,7 +55,10 @@ constexpr char kSubscribeUsage[] =
     "  --out DIR         decode every frame into DIR/frame_NNNNNN.ply (textured mesh)\n"
     "  --archive FILE    re-mux the coded frames into a Matroska archive\n"
     "  --stats           print one key=value line per second: fps, kbit/s, latency (default)\n"
-    "  --seconds N       stop after N seconds (default: until the stream ends or fails)\n";
+    "  --seconds N       stop after N seconds (default: until the stream ends or fails)\n"
+    "  --until-end       with --seconds: also stop when the publisher ends its stream\n"
+    "Without --seconds it exits 0 when the publisher ends its stream (EndOfStream) or\n"
+    "disconnects; with --seconds it keeps waiting for the room's next stream.\n";
 
 struct Args {
   std::map<std::string, std::string> values;
@@ -217,12 +220,14 @@ int RunPublishCommand(int argc, char** argv) {
   const int64_t max_frames =
       seconds < 0 ? std::numeric_limits<int64_t>::max() : static_cast<int64_t>(std::llround(seconds * fps));
   int64_t sent = 0;
+  int64_t last_pts = -1;
   bool warned_file_keyframe = false;
   Status failure;
   auto send = [&](EncodedFrame& frame) -> bool {
     frame.header.set_timestamp_us(UnixMicros());  // live capture time, for receive latency
     Status s = publisher.SendFrame(frame);
     ++sent;
+    if (s.ok()) last_pts = frame.header.pts();
     if (!s.ok() && !publisher.server_error().message.empty() &&
         IsPermanent(publisher.server_error().code)) {
       failure = s;
@@ -263,6 +268,11 @@ int RunPublishCommand(int argc, char** argv) {
         if (!send(coded)) break;
     }
   }
+  if (failure.ok()) {
+    const char* reason = encoder ? "source finished" : "end of archive";
+    if (Status s = publisher.SendEndOfStream(reason, last_pts); !s.ok())
+      std::fprintf(stderr, "facecast publish: end of stream not sent: %s\n", s.message().c_str());
+  }
   const PublisherStats& st = publisher.stats();
   std::fprintf(stderr,
                "facecast publish: frames_sent=%llu bytes_sent=%llu dropped=%llu "
@@ -280,7 +290,7 @@ int RunSubscribeCommand(int argc, char** argv) {
   Args args;
   if (Status s = ParseArgs(argc, argv,
                            {"--server", "--room", "--token", "--seconds", "--out", "--archive"},
-                           {"--stats"}, &args);
+                           {"--stats", "--until-end"}, &args);
       !s.ok())
     return Usage("subscribe", kSubscribeUsage, s.message());
   if (args.help) {
@@ -364,7 +374,7 @@ int RunSubscribeCommand(int argc, char** argv) {
     }
     ++window_frames;
     if (writer) {
-      if (Status s = writer->Write(TakeEncodedFrame(&packet)); !s.ok()) {
+      if (Status s = writer->Write(TakeEncodedFrame(&packet, current_header.audio().frame_samples())); !s.ok()) {
         failure = s;
         subscriber->Stop();
       }
@@ -413,6 +423,12 @@ int RunSubscribeCommand(int argc, char** argv) {
       window_latency_sum = window_latency_max = 0;
       window_latency_n = 0;
     }
+  };
+  const bool stop_at_end = seconds < 0 || args.Has("--until-end");
+  callbacks.on_end = [&](const proto::EndOfStream& end) {
+    std::fprintf(stderr, "facecast subscribe: stream ended (%s) after pts %lld\n",
+                 end.reason().c_str(), static_cast<long long>(end.last_pts()));
+    if (stop_at_end) subscriber->Stop();
   };
   callbacks.on_disconnect = [&](const Status& status, bool will_retry) {
     if (will_retry)

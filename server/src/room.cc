@@ -55,6 +55,32 @@ void Room::PublishFrame(const Session* publisher, const SharedBuffer& frame, boo
   for (auto& [id, subscriber] : subscribers_) subscriber->Deliver(item);
 }
 
+void Room::PublishEnd(const Session* publisher, const SharedBuffer& message,
+                      Clock::time_point now) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (publisher_.get() != publisher) return;
+  EndStreamLocked(message, now);
+}
+
+void Room::EndStreamLocked(const SharedBuffer& message, Clock::time_point now) {
+  header_.reset();
+  gop_.clear();
+  gop_bytes_ = 0;
+  gop_valid_ = false;
+  QueueItem item;
+  item.buffer = message;
+  item.kind = QueueItem::Kind::kEnd;
+  item.received = now;
+  for (auto& [id, subscriber] : subscribers_) subscriber->Deliver(item);
+}
+
+SharedBuffer EndOfStreamMessage(const std::string& reason, int64_t last_pts) {
+  proto::Envelope envelope;
+  envelope.mutable_end_of_stream()->set_reason(reason);
+  envelope.mutable_end_of_stream()->set_last_pts(last_pts);
+  return std::make_shared<const std::vector<uint8_t>>(FrameMessage(envelope));
+}
+
 bool Room::RequestKeyframe(const std::string& reason) {
   std::lock_guard<std::mutex> lock(mutex_);
   const Clock::time_point now = Clock::now();
@@ -133,10 +159,9 @@ void ServerState::LeaveRoom(const std::shared_ptr<Room>& room, uint64_t session_
     if (role == proto::ROLE_PUBLISH) {
       if (room->publisher_ && room->publisher_->id() == session_id) {
         room->publisher_.reset();
-        room->header_.reset();
-        room->gop_.clear();
-        room->gop_bytes_ = 0;
-        room->gop_valid_ = false;
+        // A stream still open ends here: its subscribers learn why instead of waiting.
+        if (room->header_)
+          room->EndStreamLocked(EndOfStreamMessage("publisher disconnected", -1), Clock::now());
         metrics.publishers.fetch_sub(1, std::memory_order_relaxed);
       }
     } else if (room->subscribers_.erase(session_id) > 0) {

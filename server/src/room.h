@@ -23,7 +23,9 @@ using Clock = std::chrono::steady_clock;
 
 /// One message waiting to be written to a connection.
 struct QueueItem {
-  enum class Kind : uint8_t { kControl, kHeader, kFrame };
+  /// kEnd: an EndOfStream; never dropped, written after the frames queued before it; the
+  /// subscriber then waits for the next stream's header and keyframe.
+  enum class Kind : uint8_t { kControl, kHeader, kFrame, kEnd };
   SharedBuffer buffer;
   Kind kind = Kind::kControl;
   bool keyframe = false;
@@ -42,6 +44,9 @@ struct JoinSnapshot {
   std::vector<QueueItem> gop;      ///< starts with a keyframe, or is empty
 };
 
+/// A framed EndOfStream envelope.
+SharedBuffer EndOfStreamMessage(const std::string& reason, int64_t last_pts);
+
 class Room {
  public:
   Room(std::string name, ServerState* state) : name_(std::move(name)), state_(state) {}
@@ -52,12 +57,16 @@ class Room {
   /// Caches (if it belongs to the current GOP) and forwards a frame to every subscriber.
   void PublishFrame(const Session* publisher, const SharedBuffer& frame, bool keyframe,
                     Clock::time_point now);
+  /// Ends the current stream: forwards `message` (a framed EndOfStream) to every subscriber
+  /// and drops the header and GOP, so late joiners wait for the next stream.
+  void PublishEnd(const Session* publisher, const SharedBuffer& message, Clock::time_point now);
   /// Forwards a keyframe request to the publisher unless one was forwarded less than
   /// keyframe_request_interval_ms ago. Returns true when forwarded.
   bool RequestKeyframe(const std::string& reason);
 
  private:
   friend class ServerState;
+  void EndStreamLocked(const SharedBuffer& message, Clock::time_point now);  // mutex_ held
   bool empty() const { return !publisher_ && subscribers_.empty(); }
 
   const std::string name_;

@@ -284,12 +284,25 @@ void Session::OnPublisherMessage(proto::Envelope& envelope, std::vector<uint8_t>
     const bool keyframe = envelope.frame().header().keyframe();
     room_->PublishFrame(this, std::make_shared<const std::vector<uint8_t>>(std::move(framed)),
                         keyframe, now);
+  } else if (envelope.has_end_of_stream()) {
+    if (!have_header_) {
+      Fail(proto::Error::CODE_BAD_MESSAGE, "EndOfStream before StreamHeader");
+      return;
+    }
+    have_header_ = false;
+    const proto::EndOfStream& end = envelope.end_of_stream();
+    Log(LogLevel::kInfo, "stream_end",
+        {{"session", std::to_string(id_)}, {"room", room_->name()},
+         {"reason", end.reason().substr(0, 128)}});
+    // Re-framed with the reason capped, not relayed byte for byte.
+    room_->PublishEnd(this, EndOfStreamMessage(end.reason().substr(0, 128), end.last_pts()), now);
   } else if (envelope.has_error()) {
     Log(LogLevel::kInfo, "peer_error",
         {{"session", std::to_string(id_)}, {"message", envelope.error().message()}});
     Close("publisher sent an error");
   } else {
-    Fail(proto::Error::CODE_BAD_MESSAGE, "a publisher may only send StreamHeader and FramePacket");
+    Fail(proto::Error::CODE_BAD_MESSAGE,
+         "a publisher may only send StreamHeader, FramePacket and EndOfStream");
   }
 }
 
@@ -366,6 +379,11 @@ void Session::Enqueue(QueueItem item) {
   const ServerOptions& o = state_->options;
   switch (item.kind) {
     case QueueItem::Kind::kControl:
+      break;
+    case QueueItem::Kind::kEnd:
+      // Frames still queued are delivered first; nothing after it belongs to the stream.
+      awaiting_keyframe_ = true;
+      dropping_ = false;
       break;
     case QueueItem::Kind::kHeader:
       // A new stream: frames of the old one are useless now.

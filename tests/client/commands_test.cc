@@ -6,7 +6,10 @@
 #include <filesystem>
 #include <thread>
 
+#include "facecast/capture/procedural_head.h"
 #include "facecast/codec/archive.h"
+#include "facecast/codec/audio.h"
+#include "facecast/codec/encoder.h"
 #include "facecast/server/server.h"
 #include "test_support.h"
 
@@ -99,12 +102,12 @@ TEST_F(CommandsTest, SynthPublishDecodesIntoMeshesAndArchive) {
   std::thread meshes([&] {
     out_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live",
                                        "--token", Token("live", proto::ROLE_SUBSCRIBE),
-                                       "--seconds", "15", "--out", dir.string()});
+                                       "--seconds", "30", "--until-end", "--out", dir.string()});
   });
   std::thread muxer([&] {
     archive_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live",
                                            "--token", Token("live", proto::ROLE_SUBSCRIBE),
-                                           "--seconds", "15", "--archive", archive});
+                                           "--seconds", "30", "--until-end", "--archive", archive});
   });
   ASSERT_TRUE(WaitUntil([&] {
     return MetricValue(server_->MetricsText(), "facecast_subscribers") == 2;
@@ -121,7 +124,7 @@ TEST_F(CommandsTest, SynthPublishDecodesIntoMeshesAndArchive) {
   EXPECT_TRUE(WaitUntil([&] {
     return MetricValue(server_->MetricsText(), "facecast_sent_frames_total") == 2 * frames;
   }, 60000));
-  // The stream has no end message: the subscribers run until --seconds.
+  // The publisher ends its stream; --until-end makes the subscribers exit then.
   meshes.join();
   muxer.join();
   EXPECT_EQ(out_rc, 0);
@@ -136,6 +139,78 @@ TEST_F(CommandsTest, SynthPublishDecodesIntoMeshesAndArchive) {
   int read = 0;
   while ((*reader)->Read(&frame).ok()) ++read;
   EXPECT_EQ(read, 25);
+}
+
+// An archive with an Opus track, published as a file: the audio reaches the subscriber's
+// re-muxed archive packet for packet, and the subscriber exits at the end of the stream.
+TEST_F(CommandsTest, ArchiveAudioTravelsWithTheFramesAndTheStreamEnds) {
+  const std::filesystem::path tmp(::testing::TempDir());
+  const std::string source = (tmp / "facecast_audio_source.mkv").string();
+  const std::string received = (tmp / "facecast_audio_received.mkv").string();
+  std::filesystem::remove(received);
+  ProceduralHeadOptions head;
+  head.map.width = head.map.height = 32;
+  head.texture_width = head.texture_height = 64;
+  ASSERT_TRUE(head.Validate().ok());
+  ProceduralHead generator(head);
+  StreamParams params;
+  params.map = head.map;
+  params.range_mm = head.range_mm;
+  params.texture_width = head.texture_width;
+  params.texture_height = head.texture_height;
+  auto encoder = FrameEncoder::Create(params, EncoderOptions());
+  ASSERT_TRUE(encoder.ok()) << encoder.status().message();
+  std::vector<EncodedFrame> frames;
+  for (uint32_t i = 0; i <= 10; ++i) {
+    EllipsoidFrame frame = generator.Frame(i);
+    ASSERT_TRUE((*encoder)->SendFrame(i < 10 ? &frame : nullptr).ok());
+    EncodedFrame coded;
+    while ((*encoder)->ReceiveFrame(&coded).ok()) frames.push_back(std::move(coded));
+  }
+  ASSERT_EQ(frames.size(), 10u);
+  std::vector<int16_t> pcm(16000 * 10 / 25);
+  for (size_t n = 0; n < pcm.size(); ++n) pcm[n] = static_cast<int16_t>(((n * 7919) % 2000) * 4 - 4000);
+  proto::StreamHeader header = (*encoder)->header();
+  auto packets = EncodeAudioClip(pcm.data(), pcm.size(), 16000, 1, {}, header.mutable_audio());
+  ASSERT_TRUE(packets.ok()) << packets.status().message();
+  ASSERT_TRUE(AttachAudioToFrames(*packets, 25, 1, &frames).ok());
+  {
+    auto writer = ArchiveWriter::Open(source, header);
+    ASSERT_TRUE(writer.ok()) << writer.status().message();
+    for (const EncodedFrame& f : frames) ASSERT_TRUE((*writer)->Write(f).ok());
+    ASSERT_TRUE((*writer)->Close().ok());
+  }
+
+  int subscribe_rc = -1;
+  std::thread subscriber([&] {
+    // No --seconds: it runs until the publisher ends the stream.
+    subscribe_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "audio",
+                                             "--token", Token("audio", proto::ROLE_SUBSCRIBE),
+                                             "--archive", received});
+  });
+  ASSERT_TRUE(WaitUntil([&] {
+    return MetricValue(server_->MetricsText(), "facecast_subscribers") == 1;
+  }));
+  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "audio", "--token",
+                                    Token("audio", proto::ROLE_PUBLISH), "--source", source}),
+            0);
+  subscriber.join();
+  EXPECT_EQ(subscribe_rc, 0);
+  auto reader = ArchiveReader::Open(received);
+  ASSERT_TRUE(reader.ok()) << reader.status().message();
+  ASSERT_TRUE((*reader)->header().has_audio());
+  size_t index = 0;
+  EncodedFrame frame;
+  while ((*reader)->Read(&frame).ok()) {
+    ASSERT_LT(index, frames.size());
+    ASSERT_EQ(frame.audio.size(), frames[index].audio.size()) << "frame " << index;
+    for (size_t k = 0; k < frame.audio.size(); ++k) {
+      EXPECT_EQ(frame.audio[k].data, frames[index].audio[k].data);
+      EXPECT_EQ(frame.audio[k].pts, frames[index].audio[k].pts);
+    }
+    ++index;
+  }
+  EXPECT_EQ(index, frames.size());
 }
 
 }  // namespace

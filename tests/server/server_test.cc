@@ -436,6 +436,10 @@ TEST_F(ServerTest, PublisherVanishingMidFrameLeavesTheRoomUsable) {
   ASSERT_EQ(subscriber.Read(&e), ReadResult::kOk);
   EXPECT_EQ(e.frame().header().frame_index(), 0u);
   ASSERT_TRUE(WaitUntil([&] { return Metric("facecast_publishers") == 0; }));
+  // The open stream ends with the reason, not in silence.
+  ASSERT_EQ(subscriber.Read(&e), ReadResult::kOk);
+  ASSERT_TRUE(e.has_end_of_stream()) << e.DebugString();
+  EXPECT_EQ(e.end_of_stream().reason(), "publisher disconnected");
 
   RawClient again;  // the room takes a new publisher (reconnect) and the subscriber resumes
   ASSERT_NO_FATAL_FAILURE(Join(&again, "v", proto::ROLE_PUBLISH));
@@ -445,6 +449,43 @@ TEST_F(ServerTest, PublisherVanishingMidFrameLeavesTheRoomUsable) {
   EXPECT_TRUE(e.has_stream_header());
   ASSERT_EQ(subscriber.Read(&e), ReadResult::kOk);
   EXPECT_EQ(e.frame().header().frame_index(), 50u);
+}
+
+TEST_F(ServerTest, EndOfStreamReachesEverySubscriberAfterItsFrames) {
+  ASSERT_NO_FATAL_FAILURE(StartServer(TestOptions()));
+  RawClient publisher;
+  ASSERT_NO_FATAL_FAILURE(Join(&publisher, "eos", proto::ROLE_PUBLISH));
+  std::vector<RawClient> subscribers(2);
+  for (RawClient& c : subscribers) ASSERT_NO_FATAL_FAILURE(Join(&c, "eos", proto::ROLE_SUBSCRIBE));
+  ASSERT_TRUE(publisher.Send(HeaderMessage()));
+  for (uint32_t i = 0; i < 5; ++i) ASSERT_TRUE(publisher.Send(FrameMessageFor(i, i == 0)));
+  proto::Envelope end;
+  end.mutable_end_of_stream()->set_reason("source finished" + std::string(500, '!'));
+  end.mutable_end_of_stream()->set_last_pts(4);
+  ASSERT_TRUE(publisher.Send(end));
+  for (RawClient& c : subscribers) {
+    proto::Envelope e;
+    ASSERT_EQ(c.Read(&e), ReadResult::kOk);
+    ASSERT_TRUE(e.has_stream_header());
+    for (uint32_t i = 0; i < 5; ++i) {
+      ASSERT_EQ(c.Read(&e), ReadResult::kOk);
+      ASSERT_TRUE(e.has_frame()) << e.DebugString();
+      EXPECT_EQ(e.frame().header().frame_index(), i);
+    }
+    ASSERT_EQ(c.Read(&e), ReadResult::kOk);
+    ASSERT_TRUE(e.has_end_of_stream()) << e.DebugString();
+    EXPECT_EQ(e.end_of_stream().last_pts(), 4);
+    EXPECT_EQ(e.end_of_stream().reason().size(), 128u);  // capped by the server
+    EXPECT_EQ(e.end_of_stream().reason().rfind("source finished", 0), 0u);
+  }
+  // A late joiner gets no frames of the ended stream, and a frame without a new header is
+  // refused.
+  RawClient late;
+  ASSERT_NO_FATAL_FAILURE(Join(&late, "eos", proto::ROLE_SUBSCRIBE));
+  proto::Envelope e;
+  EXPECT_EQ(late.Read(&e, 300), ReadResult::kTimeout);
+  ASSERT_TRUE(publisher.Send(FrameMessageFor(5, true)));
+  ExpectError(&publisher, proto::Error::CODE_BAD_MESSAGE, "before StreamHeader");
 }
 
 TEST_F(ServerTest, MetricsEndpointServesPrometheusText) {

@@ -74,6 +74,9 @@ class Publisher {
   /// reconnect is tried once the backoff has passed; a permanent refusal is returned as is.
   Status SendFrame(const EncodedFrame& frame);
   Status SendFramePacket(const proto::FramePacket& frame);
+  /// Ends the stream: subscribers get an EndOfStream with `reason` (at most 128 bytes kept)
+  /// and the pts of the last frame sent (-1 if none). A new SendHeader starts a new stream.
+  Status SendEndOfStream(const std::string& reason, int64_t last_pts);
   /// True once after the server forwarded a keyframe request, or after a reconnect (the
   /// server's GOP cache is gone): the caller should make its next frame a keyframe.
   bool TakeKeyframeRequest();
@@ -99,6 +102,7 @@ struct SubscriberStats {
   std::atomic<uint64_t> skipped{0};     ///< frames skipped while waiting for a keyframe
   std::atomic<uint64_t> keyframe_requests{0};
   std::atomic<uint64_t> reconnects{0};
+  std::atomic<uint64_t> streams_ended{0};  ///< EndOfStream messages received
 };
 
 struct SubscriberCallbacks {
@@ -106,6 +110,9 @@ struct SubscriberCallbacks {
   std::function<void(const proto::StreamHeader&)> on_header;
   /// A frame in decodable order: the first after a header or a gap is a keyframe.
   std::function<void(proto::FramePacket& frame)> on_frame;
+  /// The publisher ended its stream (or the server saw it disconnect without ending it:
+  /// reason "publisher disconnected"). Frames resume with the next header.
+  std::function<void(const proto::EndOfStream&)> on_end;
   /// The connection was lost or refused; `will_retry` tells whether Run() reconnects.
   std::function<void(const Status& status, bool will_retry)> on_disconnect;
 };
