@@ -27,6 +27,7 @@ target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto fac
 facecast_target_defaults(facecast)
 
 if(FACECAST_NETWORK)
-  target_link_libraries(facecast PRIVATE facecast::client)
+  target_sources(facecast PRIVATE src/cmd_loadtest.cc)
+  target_link_libraries(facecast PRIVATE facecast::client facecast::server)
   target_compile_definitions(facecast PRIVATE FACECAST_HAVE_CLIENT)
 endif()

@@ -35,4 +35,6 @@ int RunAlign(int argc, char** argv);
 // Speech (thesis ch. 6): tools/src/cmd_phonemes.cc and tools/src/cmd_speak.cc.
 int RunPhonemes(int argc, char** argv);
 int RunSpeak(int argc, char** argv);
+// Server load test (network builds only), tools/src/cmd_loadtest.cc.
+int RunLoadtest(int argc, char** argv);
 }  // namespace facecast::tools

@@ -37,6 +37,7 @@ const Command kCommands[] = {
     {"token", facecast::client::RunTokenCommand, "mint a room-scoped access token"},
     {"publish", facecast::client::RunPublishCommand, "publish a live stream to a server"},
     {"subscribe", facecast::client::RunSubscribeCommand, "receive a live stream from a server"},
+    {"loadtest", facecast::tools::RunLoadtest, "fan-out server under load vs raw loopback TCP"},
 #endif
 };
 
