@@ -7,7 +7,7 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 jobs=$(nproc 2>/dev/null || echo 2)
-fuzz_seconds=${FACECAST_FUZZ_SECONDS:-60}
+fuzz_seconds=${FACECAST_FUZZ_SECONDS:-45}
 
 step() { printf '\n==== %s ====\n' "$*"; }
 
@@ -32,7 +32,7 @@ if [ -f "$root/tests/fuzz/CMakeLists.txt" ] && [ "$fuzz_seconds" -gt 0 ]; then
       -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBUILD_TESTING=ON -DFACECAST_FUZZ=ON \
       -DFACECAST_NETWORK=OFF >/dev/null
   fi
-  for target in fuzz_archive fuzz_framing fuzz_wav; do
+  for target in fuzz_archive fuzz_framing fuzz_wav fuzz_viseme_library; do
     cmake --build "$root/build-fuzz" -j "$jobs" --target "$target"
     corpus=$(mktemp -d)
     cp "$root/tests/fuzz/corpus/${target#fuzz_}"/* "$corpus"/

@@ -38,7 +38,13 @@ expect 0 "speak with a viseme file" \
   -o "$WORK/out.mkv" --meshes "$WORK/meshes" --json
 [ -s "$WORK/out.mkv" ] && [ -s "$WORK/out.wav" ] && [ "$(ls "$WORK/meshes" | wc -l)" = 40 ] ||
   { echo "FAIL: speak outputs missing"; failures=$((failures + 1)); }
-expect 0 "the archive decodes" "$FACECAST" decode "$WORK/out.mkv" --out "$WORK/decoded"
+expect 0 "the archive decodes" "$FACECAST" decode "$WORK/out.mkv" --out "$WORK/decoded" \
+  --audio "$WORK/decoded.wav"
+# The audio is the archive's Opus track, in sync with the 40 frames (1.6 s, 80 packets of
+# 20 ms, the rest of the 2 s clip trimmed to half a second past the last frame).
+packets=$("$FACECAST" inspect "$WORK/out.mkv" --json | sed -n 's/.*"audio_packets": \([0-9]*\).*/\1/p')
+[ -n "$packets" ] && [ "$packets" -ge 80 ] && [ "$packets" -le 106 ] && [ -s "$WORK/decoded.wav" ] ||
+  { echo "FAIL: archive audio track ($packets packets)"; failures=$((failures + 1)); }
 expect 0 "speak --crossfade" "$FACECAST" speak "$WORK/in.wav" --library "$WORK/lib.fcvl" \
   --visemes "$WORK/ok.vis" -o "$WORK/cf.mkv" --crossfade
 

@@ -218,14 +218,16 @@ int RunSpeak(int argc, char** argv) {
       {"meshes", "DIR", "also write one mesh per frame into DIR", ""},
       {"format", "FMT", "mesh format with --meshes: ply, obj or drc", "ply"},
       {"crossfade", "", "plain cross-fade instead of flow-aligned blending (baseline)", ""},
+      {"audio-kbps", "N", "Opus bit rate of the archive's audio track, kbit/s", "16"},
       {"json", "", "print the figures as JSON", ""}};
   AppendEncoderFlags(&flags);
   Args args("speak", "WAV --library LIB -o OUT.mkv [--visemes FILE] [--meshes DIR]",
             "Synthesises a talking 3D face from speech (thesis 6.2): the viseme timing of the\n"
             "audio drives piecewise-linear weights W(t) (eq. 6.1) between the library's static\n"
             "visemes, blended after flow alignment (eq. 6.2-6.4), 25 frames per second over the\n"
-            "audio. The frames go through the codec into OUT.mkv; the audio is written beside\n"
-            "it as OUT.wav (16 kHz mono PCM; the archive has no audio track in this build).\n"
+            "audio. The frames go through the codec into OUT.mkv with the audio as its Opus\n"
+            "track (--audio-kbps, default 16), in sync; the audio is also written beside it as\n"
+            "OUT.wav (16 kHz mono PCM).\n"
             "Viseme timing comes from --visemes FILE, or else from PocketSphinx on the WAV\n"
             "(forced alignment of --transcript TEXT, phone recognition without it; a\n"
             "low-confidence result is reported with its warnings). Exit 1 on bad input\n"
@@ -296,6 +298,21 @@ int RunSpeak(int argc, char** argv) {
   params.texture_width = texture_width;
   params.texture_height = texture_height;
   params.frame_rate_num = 25;
+  // The audio track: the clip up to half a second past the last frame (the frames span the
+  // viseme middles t_0..t_{n-1}; what lies beyond is trailing silence).
+  AudioEncoderOptions audio_options;
+  Result<int> audio_kbps = args.GetInt("audio-kbps", 6, 510);
+  if (!audio_kbps.ok()) return Fail("speak", audio_kbps.status());
+  audio_options.bitrate_bps = *audio_kbps * 1000;
+  const size_t audio_samples =
+      std::min(audio->samples.size(),
+               static_cast<size_t>((count / 25.0 + 0.5) * audio->sample_rate_hz));
+  AudioSource audio_track;
+  Result<std::vector<AudioPacket>> audio_packets =
+      EncodeAudioClip(audio->samples.data(), audio_samples, audio->sample_rate_hz, 1,
+                      audio_options, &audio_track.track);
+  if (!audio_packets.ok()) return Fail("speak", audio_packets.status().WithContext("audio track"));
+  audio_track.packets = std::move(*audio_packets);
   EncodeStats stats;
   const double start = NowSeconds();
   double synth_cpu = 0;
@@ -320,7 +337,7 @@ int RunSpeak(int argc, char** argv) {
         progress.Update(k + 1);
         return frame;
       },
-      args.Get("output"), &stats);
+      args.Get("output"), &stats, &audio_track);
   progress.Finish();
   if (!status.ok()) return Fail("speak", status);
   Result<AudioClip> speech = ResampleAudio(*audio, kSpeechSampleRateHz);
@@ -329,11 +346,12 @@ int RunSpeak(int argc, char** argv) {
   if (!status.ok()) return Fail("speak", status);
   const double seconds = count / 25.0;
   const double kbps = (stats.displacement_bytes + stats.texture_bytes + stats.mask_bytes +
-                       stats.metadata_bytes) * 8 / seconds / 1000;
+                       stats.metadata_bytes + stats.audio_bytes) * 8 / seconds / 1000;
   if (args.Has("json")) {
     std::cout << JsonObject()
                      .Add("output", args.Get("output"))
                      .Add("audio", wav)
+                     .Add("audio_kbit_per_s", stats.audio_bytes * 8 / seconds / 1000)
                      .Add("frames", count)
                      .Add("visemes", static_cast<int64_t>(timeline->size()))
                      .Add("audio_seconds", audio_s)
@@ -366,7 +384,7 @@ int RunEvalSpeech(int argc, char** argv) {
       {"save-library", "FILE", "also write the trained viseme library", ""},
       {"flow", "NAME", "estimator of F_i,0: dis (OpenCV DIS) or alignment (thesis 5.3)", "dis"},
       {"frames", "", "print the per-frame table (Fig. 6.6 style)", ""},
-      {"audio-kbps", "K", "Opus bit rate assumed for the viseme mode, kbit/s", "16"},
+      {"audio-kbps", "K", "Opus bit rate of the viseme mode's audio, kbit/s", "16"},
       {"json", "", "print the figures as JSON", ""}};
   Args args("eval speech", "[--text TEXT] [--json]",
             "Thesis 6.3: trains a viseme library from the procedural head saying the thesis\n"
@@ -517,7 +535,16 @@ int RunEvalSpeech(int argc, char** argv) {
   const double video_kbps = (video.displacement_bytes + video.texture_bytes + video.mask_bytes +
                              video.metadata_bytes) * 8 / seconds / 1000;
   const double visemes_kbps = packet_bytes * 8 / seconds / 1000;
-  const double total_kbps = visemes_kbps + *audio_kbps;
+  // The audio the publisher sends: the test sentence through the Opus encoder, measured.
+  AudioEncoderOptions opus;
+  opus.bitrate_bps = static_cast<int>(*audio_kbps * 1000);
+  Result<std::vector<AudioPacket>> opus_packets = EncodeAudioClip(
+      test_audio.samples.data(), test_audio.samples.size(), test_audio.sample_rate_hz, 1, opus, nullptr);
+  if (!opus_packets.ok()) return Fail("eval speech", opus_packets.status().WithContext("Opus"));
+  double opus_bytes = 0;
+  for (const AudioPacket& p : *opus_packets) opus_bytes += static_cast<double>(p.data.size());
+  const double measured_audio_kbps = opus_bytes * 8 / test_audio.DurationSeconds() / 1000;
+  const double total_kbps = visemes_kbps + measured_audio_kbps;
 
   if (args.Has("json")) {
     std::vector<std::string> rows;
@@ -549,7 +576,8 @@ int RunEvalSpeech(int argc, char** argv) {
                 JsonObject()
                     .Add("library_bytes", static_cast<int64_t>(library_bytes->size()))
                     .Add("visemes_pose_kbit_per_s", visemes_kbps)
-                    .Add("audio_kbit_per_s", *audio_kbps)
+                    .Add("audio_kbit_per_s", measured_audio_kbps)
+                    .Add("audio_target_kbit_per_s", *audio_kbps)
                     .Add("audio_measured", false)
                     .Add("total_kbit_per_s", total_kbps)
                     .Add("target_kbit_per_s", 32.0)
@@ -590,7 +618,8 @@ int RunEvalSpeech(int argc, char** argv) {
               library_bytes->size() / 1024.0);
   std::printf("    viseme ids/times + pose   %.2f kbit/s (%lld bytes in %.2f s)\n", visemes_kbps,
               static_cast<long long>(packet_bytes), seconds);
-  std::printf("    audio (Opus, configured)  %.1f kbit/s\n", *audio_kbps);
+  std::printf("    audio (Opus, measured)    %.1f kbit/s (target %.0f)\n", measured_audio_kbps,
+              *audio_kbps);
   std::printf("    total                     %.2f kbit/s (target <= 32)\n", total_kbps);
   std::printf("    full 3D video (lossless)  %.0f kbit/s\n", video_kbps);
   std::printf("    error vs full 3D video    face %.3f mm, mouth %.3f mm, PSNR %.2f dB (mouth %.2f dB)\n",
