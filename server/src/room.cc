@@ -11,13 +11,18 @@ void Room::PublishHeader(const Session* publisher, const SharedBuffer& header,
                          Clock::time_point now) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (publisher_.get() != publisher) return;  // a publisher that already left
-  header_ = header;
+  StartStreamLocked(header, QueueItem::Kind::kHeader, now);
+}
+
+void Room::StartStreamLocked(const SharedBuffer& header_or_end, QueueItem::Kind kind,
+                             Clock::time_point now) {
+  header_ = kind == QueueItem::Kind::kHeader ? header_or_end : nullptr;
   gop_.clear();
   gop_bytes_ = 0;
   gop_valid_ = false;
   QueueItem item;
-  item.buffer = header;
-  item.kind = QueueItem::Kind::kHeader;
+  item.buffer = header_or_end;
+  item.kind = kind;
   item.received = now;
   for (auto& [id, subscriber] : subscribers_) subscriber->Deliver(item);
 }
@@ -63,15 +68,7 @@ void Room::PublishEnd(const Session* publisher, const SharedBuffer& message,
 }
 
 void Room::EndStreamLocked(const SharedBuffer& message, Clock::time_point now) {
-  header_.reset();
-  gop_.clear();
-  gop_bytes_ = 0;
-  gop_valid_ = false;
-  QueueItem item;
-  item.buffer = message;
-  item.kind = QueueItem::Kind::kEnd;
-  item.received = now;
-  for (auto& [id, subscriber] : subscribers_) subscriber->Deliver(item);
+  StartStreamLocked(message, QueueItem::Kind::kEnd, now);
 }
 
 SharedBuffer EndOfStreamMessage(const std::string& reason, int64_t last_pts) {

@@ -67,6 +67,10 @@ class Room {
  private:
   friend class ServerState;
   void EndStreamLocked(const SharedBuffer& message, Clock::time_point now);  // mutex_ held
+  /// mutex_ held: a new stream (kHeader: `header_or_end` becomes the header) or none (kEnd):
+  /// the GOP cache restarts and every subscriber gets the message.
+  void StartStreamLocked(const SharedBuffer& header_or_end, QueueItem::Kind kind,
+                         Clock::time_point now);
   bool empty() const { return !publisher_ && subscribers_.empty(); }
 
   const std::string name_;
