@@ -237,7 +237,9 @@ Result<SpokenText> SpeakText(std::string_view text, const EspeakOptions& options
                            ? std::min(duration, events[i + 1].second / double(g_espeak_rate))
                            : duration;
     spoken.events.push_back({events[i].first, start});
-    const std::string_view next = i + 1 < events.size() ? events[i + 1].first : "";
+    // Both branches a string_view: a std::string/"" ternary would bind to a temporary.
+    const std::string_view next =
+        i + 1 < events.size() ? std::string_view(events[i + 1].first) : std::string_view();
     bool known = true;
     const std::vector<std::string> arpabet = ArpabetForEspeak(events[i].first, next, &known);
     if (!known) ++spoken.unmapped_events;
