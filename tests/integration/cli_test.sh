@@ -86,6 +86,20 @@ expect_error "bad gop" "gop" "$facecast" encode "$work/seq" -o "$work/b.mkv" --g
 expect_error "unknown option" "unknown option" "$facecast" decode --bogus
 expect_error "unknown command" "unknown command" "$facecast" frobnicate
 expect_error "sequence folder missing" "not a sequence folder" "$facecast" encode "$work/none" -o "$work/b.mkv"
+# Audio: an Opus track from any audio file, in sync with the frames, decoded back to WAV.
+ffmpeg -v error -f lavfi -i "anoisesrc=d=0.5:c=pink:a=0.3" -ar 22050 "$work/a.wav" 2>/dev/null
+check "encode --audio" "$facecast" encode "$work/seq" -o "$work/audio.mkv" --audio "$work/a.wav"
+check "inspect shows the audio packets" bash -c "'$facecast' inspect '$work/audio.mkv' --json | grep -qE '\"audio_packets\": (2[4-9]|[3-9][0-9])'"
+check "ffprobe sees an Opus track" bash -c "ffprobe -v error -show_entries stream=codec_name '$work/audio.mkv' | grep -q opus"
+check "decode --audio" "$facecast" decode "$work/audio.mkv" --out "$work/dec_audio" --audio "$work/back.wav"
+check "decoded audio is 48 kHz WAV" bash -c "ffprobe -v error -show_entries stream=sample_rate '$work/back.wav' | grep -q 48000"
+expect_error "text file as audio" "audio|invalid|not" "$facecast" encode "$work/seq" -o "$work/b.mkv" --audio "$work/seq/sequence.txt"
+expect_error "decode --audio of a silent archive" "no audio track" "$facecast" decode "$work/a.mkv" --out "$work/x" --audio "$work/x.wav"
+# The load test (network builds): a short run gives figures; impossible settings are refused.
+if "$facecast" --help | grep -q loadtest; then
+  check "loadtest runs" bash -c "'$facecast' loadtest --subscribers 8 --stalled 1 --seconds 1 --json | grep -q '\"delivered_fps\"'"
+  expect_error "loadtest with every subscriber stalled" "stalled" "$facecast" loadtest --subscribers 4 --stalled 4 --seconds 1
+fi
 sed -i 's/format_version: 1/format_version: 99/' "$work/seq/sequence.txt"
 expect_error "sequence of unknown version" "version" "$facecast" encode "$work/seq" -o "$work/b.mkv"
 check "--help exits 0" "$facecast" encode --help

@@ -84,11 +84,15 @@ int RunEncode(int argc, char** argv) {
                      .str()
               << "\n";
   } else {
+    char audio_note[64] = "";
+    if (stats.audio_bytes > 0)
+      std::snprintf(audio_note, sizeof(audio_note), ", audio %.1f kbit/s",
+                    stats.audio_bytes * 8 / seconds / 1000);
     std::printf("wrote %s: %d frames, %.0f kbit/s (displacement %.1f KiB/frame, texture %.1f "
-                "KiB/frame, audio %.1f kbit/s), encoder %.1f fps\n",
+                "KiB/frame%s), encoder %.1f fps\n",
                 args.Get("output").c_str(), stats.frames, kbps,
                 stats.displacement_bytes / 1024.0 / stats.frames,
-                stats.texture_bytes / 1024.0 / stats.frames, stats.audio_bytes * 8 / seconds / 1000,
+                stats.texture_bytes / 1024.0 / stats.frames, audio_note,
                 stats.frames / std::max(stats.encode_seconds, 1e-9));
   }
   return 0;
