@@ -45,6 +45,8 @@ constexpr char kPublishUsage[] =
     "  --source synth  the procedural head, encoded live (default 10 s)\n"
     "  --source FILE   a facecast archive (whole file unless --seconds)\n"
     "  --seconds N     stop after N seconds of stream\n"
+    "The server is HOST:PORT or tcp://, tls://, ws://, wss://HOST:PORT[/PATH] (TLS: --ca FILE\n"
+    "trusts that PEM CA file instead of the system store; --insecure skips verification).\n"
     "Keyframe requests from subscribers make the live encoder emit a keyframe.\n";
 
 constexpr char kSubscribeUsage[] =
@@ -58,7 +60,9 @@ constexpr char kSubscribeUsage[] =
     "  --seconds N       stop after N seconds (default: until the stream ends or fails)\n"
     "  --until-end       with --seconds: also stop when the publisher ends its stream\n"
     "Without --seconds it exits 0 when the publisher ends its stream (EndOfStream) or\n"
-    "disconnects; with --seconds it keeps waiting for the room's next stream.\n";
+    "disconnects; with --seconds it keeps waiting for the room's next stream.\n"
+    "The server is HOST:PORT or tcp://, tls://, ws://, wss://HOST:PORT[/PATH] (TLS: --ca FILE\n"
+    "trusts that PEM CA file instead of the system store; --insecure skips verification).\n";
 
 struct Args {
   std::map<std::string, std::string> values;
@@ -121,6 +125,8 @@ int ClientOptionsFromArgs(const char* command, const char* usage, const Args& ar
   options->server = args.Get("--server");
   options->room = args.Get("--room");
   options->token = args.Get("--token");
+  options->tls_ca_file = args.Get("--ca");
+  options->tls_insecure = args.Has("--insecure");
   options->client_name = std::string("facecast ") + command;
   if (Status s = server::ValidateRoomName(options->room); !s.ok())
     return Usage(command, usage, s.message());
@@ -164,8 +170,8 @@ int RunTokenCommand(int argc, char** argv) {
 
 int RunPublishCommand(int argc, char** argv) {
   Args args;
-  if (Status s = ParseArgs(argc, argv, {"--server", "--room", "--token", "--source", "--seconds"},
-                           {}, &args);
+  if (Status s = ParseArgs(argc, argv, {"--server", "--room", "--token", "--source", "--seconds", "--ca"},
+                           {"--insecure"}, &args);
       !s.ok())
     return Usage("publish", kPublishUsage, s.message());
   if (args.help) {
@@ -289,8 +295,8 @@ int RunPublishCommand(int argc, char** argv) {
 int RunSubscribeCommand(int argc, char** argv) {
   Args args;
   if (Status s = ParseArgs(argc, argv,
-                           {"--server", "--room", "--token", "--seconds", "--out", "--archive"},
-                           {"--stats", "--until-end"}, &args);
+                           {"--server", "--room", "--token", "--seconds", "--out", "--archive", "--ca"},
+                           {"--stats", "--until-end", "--insecure"}, &args);
       !s.ok())
     return Usage("subscribe", kSubscribeUsage, s.message());
   if (args.help) {

@@ -21,8 +21,16 @@
 namespace facecast::client {
 
 struct ClientOptions {
-  /// "HOST:PORT" of the server's stream listener. Default "127.0.0.1:7700".
+  /// The server's stream listener: "HOST:PORT" or "tcp://HOST:PORT" (plain TCP),
+  /// "tls://HOST:PORT" (TCP with TLS), "ws://HOST:PORT[/PATH]" (WebSocket, binary messages)
+  /// or "wss://HOST:PORT[/PATH]" (WebSocket over TLS). Default "127.0.0.1:7700".
   std::string server = "127.0.0.1:7700";
+  /// TLS (tls://, wss://): PEM file of the certificate authorities to trust; empty = the
+  /// system's default store. The server certificate must also match the host name.
+  std::string tls_ca_file;
+  /// TLS: accept any server certificate (for tests and self-signed set-ups only; the
+  /// connection is then encrypted but not authenticated). Default false.
+  bool tls_insecure = false;
   std::string room;          ///< room to join (required)
   std::string token;         ///< token for `room` and the role (see `facecast token`)
   std::string client_name = "facecast";  ///< sent in Hello, shows in the server's log
