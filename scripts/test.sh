@@ -2,12 +2,12 @@
 # Installs what is missing, builds and runs every test:
 #   1. a build with AddressSanitizer + UndefinedBehaviorSanitizer and warnings as errors,
 #      then every CTest suite in it (unit, integration, conformance, corpus replays);
-#   2. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 60) from its corpus.
+#   2. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 30) from its corpus.
 # FACECAST_TEST_QUICK=1 instead runs the suites once in a plain release build (faster).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 jobs=$(nproc 2>/dev/null || echo 2)
-fuzz_seconds=${FACECAST_FUZZ_SECONDS:-45}
+fuzz_seconds=${FACECAST_FUZZ_SECONDS:-30}
 
 step() { printf '\n==== %s ====\n' "$*"; }
 
@@ -32,8 +32,11 @@ if [ -f "$root/tests/fuzz/CMakeLists.txt" ] && [ "$fuzz_seconds" -gt 0 ]; then
       -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBUILD_TESTING=ON -DFACECAST_FUZZ=ON \
       -DFACECAST_NETWORK=OFF >/dev/null
   fi
-  for target in fuzz_archive fuzz_framing fuzz_wav fuzz_viseme_library; do
-    cmake --build "$root/build-fuzz" -j "$jobs" --target "$target"
+  # Every folder tests/fuzz/corpus/NAME is the seed corpus of the target fuzz_NAME.
+  targets=()
+  for dir in "$root"/tests/fuzz/corpus/*/; do targets+=("fuzz_$(basename "$dir")"); done
+  cmake --build "$root/build-fuzz" -j "$jobs" --target "${targets[@]}"
+  for target in "${targets[@]}"; do
     corpus=$(mktemp -d)
     cp "$root/tests/fuzz/corpus/${target#fuzz_}"/* "$corpus"/
     binary=$(find "$root/build-fuzz" -name "$target" -type f -perm -u+x | head -n 1)

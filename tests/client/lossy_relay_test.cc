@@ -1,0 +1,1 @@
+// lossy_relay_test: tests to come (issue work in progress).

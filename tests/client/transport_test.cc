@@ -1,0 +1,1 @@
+// transport_test: tests to come (issue work in progress).

@@ -1,0 +1,1 @@
+// viseme_mode_test: tests to come (issue work in progress).
