@@ -15,6 +15,7 @@
 
 #include "facecast/capture/procedural_head.h"
 #include "facecast/client/client.h"
+#include "facecast/client/viseme_mode.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/encoder.h"
@@ -40,14 +41,25 @@ constexpr char kTokenUsage[] =
 constexpr char kPublishUsage[] =
     "usage: facecast publish --server HOST:PORT --room R --token T --source synth|FILE.mkv\n"
     "                        [--seconds N]\n"
+    "       facecast publish --server HOST:PORT --room R --token T --source visemes\n"
+    "                        --audio WAV --library LIB [--transcript TEXT] [--audio-kbps K]\n"
+    "                        [--still-head] [--seconds N]\n"
     "\n"
     "Publishes a live stream at its native frame rate.\n"
     "  --source synth  the procedural head, encoded live (default 10 s)\n"
     "  --source FILE   a facecast archive (whole file unless --seconds)\n"
+    "  --source visemes  viseme mode: the library LIB (from facecast eval speech\n"
+    "                  --save-library) once in the stream header, then per 40 ms frame the\n"
+    "                  viseme events and head pose, with the audio of WAV as Opus (--audio-kbps,\n"
+    "                  default 16); subscribers synthesise the face. The visemes come from\n"
+    "                  PocketSphinx on WAV (forced alignment of --transcript TEXT, phone\n"
+    "                  recognition without it). The pose is the procedural head's slow motion\n"
+    "                  (standing in for a head tracker), or the identity with --still-head.\n"
     "  --seconds N     stop after N seconds of stream\n"
     "The server is HOST:PORT or tcp://, tls://, ws://, wss://HOST:PORT[/PATH] (TLS: --ca FILE\n"
     "trusts that PEM CA file instead of the system store; --insecure skips verification).\n"
-    "Keyframe requests from subscribers make the live encoder emit a keyframe.\n";
+    "Keyframe requests from subscribers make the live encoder (or the viseme packetiser) emit a\n"
+    "keyframe.\n";
 
 constexpr char kSubscribeUsage[] =
     "usage: facecast subscribe --server HOST:PORT --room R --token T [--seconds N]\n"
@@ -57,6 +69,10 @@ constexpr char kSubscribeUsage[] =
     "  --out DIR         decode every frame into DIR/frame_NNNNNN.ply (textured mesh)\n"
     "  --archive FILE    re-mux the coded frames into a Matroska archive\n"
     "  --stats           print one key=value line per second: fps, kbit/s, latency (default)\n"
+    "A viseme-mode stream (publish --source visemes) is synthesised from its viseme library:\n"
+    "--out writes the synthesised meshes, --archive encodes the synthesised frames losslessly\n"
+    "with the audio track into a normal archive, and at the end a line gives the stream's\n"
+    "steady-state rate (frame messages after the header, kbit/s).\n"
     "  --seconds N       stop after N seconds (default: until the stream ends or fails)\n"
     "  --until-end       with --seconds: also stop when the publisher ends its stream\n"
     "Without --seconds it exits 0 when the publisher ends its stream (EndOfStream) or\n"
@@ -170,8 +186,10 @@ int RunTokenCommand(int argc, char** argv) {
 
 int RunPublishCommand(int argc, char** argv) {
   Args args;
-  if (Status s = ParseArgs(argc, argv, {"--server", "--room", "--token", "--source", "--seconds", "--ca"},
-                           {"--insecure"}, &args);
+  if (Status s = ParseArgs(argc, argv,
+                           {"--server", "--room", "--token", "--source", "--seconds", "--ca", "--audio",
+                            "--library", "--transcript", "--audio-kbps"},
+                           {"--insecure", "--still-head"}, &args);
       !s.ok())
     return Usage("publish", kPublishUsage, s.message());
   if (args.help) {
@@ -185,13 +203,42 @@ int RunPublishCommand(int argc, char** argv) {
   double seconds = -1;
   if (args.Has("--seconds") && !ParseNumber(args.Get("--seconds"), 0, 1e7, &seconds))
     return Usage("publish", kPublishUsage, "--seconds must be a number >= 0");
+  const bool viseme_mode = source == "visemes";
+  for (const char* flag : {"--audio", "--library", "--transcript", "--audio-kbps", "--still-head"})
+    if (!viseme_mode && args.Has(flag))
+      return Usage("publish", kPublishUsage, std::string(flag) + " is for --source visemes");
 
-  // The source: the live procedural head through the encoder, or an archive.
+  // The source: the live procedural head through the encoder, an archive, or viseme mode.
   std::unique_ptr<ProceduralHead> head;
   std::unique_ptr<FrameEncoder> encoder;
   std::unique_ptr<ArchiveReader> reader;
+  std::unique_ptr<VisemeStreamSource> visemes;
   proto::StreamHeader header;
-  if (source == "synth") {
+  if (viseme_mode) {
+    if (!args.Has("--audio") || !args.Has("--library"))
+      return Usage("publish", kPublishUsage, "--source visemes needs --audio WAV and --library LIB");
+    VisemeSourceOptions viseme_options;
+    if (args.Has("--audio-kbps")) {
+      double kbps = 0;
+      if (!ParseNumber(args.Get("--audio-kbps"), 6, 510, &kbps))
+        return Usage("publish", kPublishUsage, "--audio-kbps must be a number in [6, 510]");
+      viseme_options.audio.bitrate_bps = static_cast<int>(std::lround(kbps * 1000));
+    }
+    std::vector<std::string> warnings;
+    Result<VisemePerformance> performance =
+        LoadVisemePerformance(args.Get("--audio"), args.Get("--library"), args.Get("--transcript"),
+                              !args.Has("--still-head"), &warnings);
+    for (const std::string& w : warnings) std::fprintf(stderr, "facecast publish: warning: %s\n", w.c_str());
+    if (!performance.ok()) return Fail("publish", performance.status().message());
+    Result<std::unique_ptr<VisemeStreamSource>> v =
+        VisemeStreamSource::Create(std::move(*performance), viseme_options);
+    if (!v.ok()) return Fail("publish", v.status().message());
+    visemes = std::move(*v);
+    header = visemes->header();
+    std::fprintf(stderr, "facecast publish: viseme mode: %zu visemes, %d frames, library %zu bytes\n",
+                 visemes->timeline().size(), visemes->frame_count(),
+                 header.visemes().library().size());
+  } else if (source == "synth") {
     ProceduralHeadOptions head_options;
     if (Status s = head_options.Validate(); !s.ok()) return Fail("publish", s.message());
     head = std::make_unique<ProceduralHead>(head_options);
@@ -248,7 +295,22 @@ int RunPublishCommand(int argc, char** argv) {
     std::this_thread::sleep_until(start + std::chrono::microseconds(
                                               static_cast<int64_t>(1e6 * static_cast<double>(i) / fps)));
     const bool keyframe_wanted = publisher.TakeKeyframeRequest();
-    if (encoder) {
+    if (visemes) {
+      Result<proto::FramePacket> packet = visemes->Next(keyframe_wanted);
+      if (!packet.ok() && packet.status().code() == StatusCode::kEndOfStream) break;
+      if (!packet.ok()) return Fail("publish", packet.status().message());
+      packet->mutable_header()->set_timestamp_us(UnixMicros());
+      Status s = publisher.SendFramePacket(*packet);
+      ++sent;
+      if (s.ok()) last_pts = packet->header().pts();
+      if (!s.ok() && !publisher.server_error().message.empty() &&
+          IsPermanent(publisher.server_error().code)) {
+        failure = s;
+        break;
+      }
+      if (!s.ok()) std::fprintf(stderr, "facecast publish: frame %lld not sent: %s\n",
+                                static_cast<long long>(sent - 1), s.message().c_str());
+    } else if (encoder) {
       if (keyframe_wanted) encoder->RequestKeyframe();
       EllipsoidFrame frame = head->Frame(static_cast<uint32_t>(i));
       if (Status s = encoder->SendFrame(&frame); !s.ok()) return Fail("publish", s.message());
@@ -275,7 +337,7 @@ int RunPublishCommand(int argc, char** argv) {
     }
   }
   if (failure.ok()) {
-    const char* reason = encoder ? "source finished" : "end of archive";
+    const char* reason = encoder || visemes ? "source finished" : "end of archive";
     if (Status s = publisher.SendEndOfStream(reason, last_pts); !s.ok())
       std::fprintf(stderr, "facecast publish: end of stream not sent: %s\n", s.message().c_str());
   }
@@ -326,6 +388,47 @@ int RunSubscribeCommand(int argc, char** argv) {
   TriangulationOptions triangulation;
   proto::StreamHeader current_header;
   uint64_t meshes = 0;
+  // Viseme mode: the receiver of the current stream, and with --archive the lossless encoder
+  // of the synthesised frames (audio held by encoder pts until its coded frame comes out).
+  const bool stats_only = out_dir.empty() && archive_path.empty();
+  std::unique_ptr<VisemeReceiver> visemes;
+  std::unique_ptr<FrameEncoder> viseme_encoder;
+  std::map<int64_t, std::pair<int64_t, std::vector<AudioPacket>>> viseme_audio;
+  int64_t viseme_encoder_pts = 0;
+  double viseme_samples_per_frame = 0;
+  uint64_t viseme_bytes_at_header = 0, viseme_bytes_at_frame = 0, viseme_frames = 0;
+  size_t viseme_library_bytes = 0;
+  // Writes the mesh of a decoded or synthesised frame; false when writing failed.
+  auto write_mesh = [&](const EllipsoidFrame& frame) -> bool {
+    Result<Mesh> mesh = TriangulateFrame(frame, params.map,
+                                         DisplacementQuantiser(params.range_mm), triangulation);
+    if (!mesh.ok()) {
+      std::fprintf(stderr, "facecast subscribe: %s\n", mesh.status().message().c_str());
+      return true;
+    }
+    char name[64];
+    std::snprintf(name, sizeof(name), "frame_%06u.ply", frame.index);
+    if (Status w = WritePly((std::filesystem::path(out_dir) / name).string(), *mesh); !w.ok()) {
+      failure = w;
+      return false;
+    }
+    ++meshes;
+    return true;
+  };
+  // Viseme --archive: drains the encoder into the archive, each frame with its audio.
+  auto drain_viseme_encoder = [&]() -> Status {
+    EncodedFrame coded;
+    while (viseme_encoder->ReceiveFrame(&coded).ok()) {
+      auto audio = viseme_audio.find(coded.header.pts());
+      if (audio != viseme_audio.end()) {
+        if (!audio->second.second.empty()) coded.header.set_audio_pts(audio->second.first);
+        coded.audio = std::move(audio->second.second);
+        viseme_audio.erase(audio);
+      }
+      FACECAST_RETURN_IF_ERROR(writer->Write(coded));
+    }
+    return Status::Ok();
+  };
   // Per-second statistics.
   Clock::time_point window_start = Clock::now();
   uint64_t window_frames = 0, window_bytes_base = 0;
@@ -336,6 +439,59 @@ int RunSubscribeCommand(int argc, char** argv) {
   std::unique_ptr<Subscriber> subscriber;
   SubscriberCallbacks callbacks;
   callbacks.on_header = [&](const proto::StreamHeader& header) {
+    if (IsVisemeModeHeader(header)) {
+      if (writer && header.SerializeAsString() != current_header.SerializeAsString()) {
+        failure = Unsupported("the stream header changed; an archive holds one stream");
+        subscriber->Stop();
+        return;
+      }
+      Result<std::unique_ptr<VisemeReceiver>> r = VisemeReceiver::Create(header);
+      if (!r.ok()) {
+        failure = r.status().WithContext("stream header");
+        subscriber->Stop();
+        return;
+      }
+      visemes = std::move(*r);
+      decoder.reset();
+      const VisemeLibrary& library = visemes->library();
+      params.map = library.map;
+      params.range_mm = library.range_mm;
+      params.texture_width = library.texture_width;
+      params.texture_height = library.texture_height;
+      params.frame_rate_num = header.frame_rate().num();
+      params.frame_rate_den = header.frame_rate().den();
+      triangulation.max_edge_mm = header.mesh().max_edge_mm();
+      viseme_samples_per_frame = kAudioSampleRateHz / visemes->frame_rate();
+      if (!archive_path.empty() && !writer) {
+        // The synthesised frames, coded losslessly, with the stream's audio track.
+        EncoderOptions encoder_options;
+        encoder_options.gop_size = static_cast<int>(header.gop_size());
+        encoder_options.mesh_max_edge_mm = header.mesh().max_edge_mm();
+        Result<std::unique_ptr<FrameEncoder>> e = FrameEncoder::Create(params, encoder_options);
+        if (!e.ok()) {
+          failure = e.status().WithContext("viseme mode archive");
+          subscriber->Stop();
+          return;
+        }
+        viseme_encoder = std::move(*e);
+        proto::StreamHeader archive_header = viseme_encoder->header();
+        if (header.has_audio()) *archive_header.mutable_audio() = header.audio();
+        Result<std::unique_ptr<ArchiveWriter>> w = ArchiveWriter::Open(archive_path, archive_header);
+        if (!w.ok()) {
+          failure = w.status();
+          subscriber->Stop();
+          return;
+        }
+        writer = std::move(*w);
+      }
+      current_header = header;
+      viseme_library_bytes = header.visemes().library().size();
+      viseme_bytes_at_header = viseme_bytes_at_frame = subscriber->stats().bytes.load();
+      viseme_frames = 0;
+      return;
+    }
+    visemes.reset();
+    viseme_library_bytes = 0;  // a video stream: no viseme summary
     if (Status s = ValidateStreamHeader(header); !s.ok()) {
       failure = s.WithContext("stream header");
       subscriber->Stop();
@@ -379,7 +535,44 @@ int RunSubscribeCommand(int argc, char** argv) {
       ++window_latency_n;
     }
     ++window_frames;
-    if (writer) {
+    if (visemes) {
+      VisemeFrameInfo info;
+      const Status s = visemes->Accept(packet, &info);
+      if (!s.ok() && s.code() != StatusCode::kNeedMoreInput) {
+        std::fprintf(stderr, "facecast subscribe: frame %u not decoded: %s\n",
+                     packet.header().frame_index(), s.message().c_str());
+      } else if (s.ok()) {
+        ++viseme_frames;
+        viseme_bytes_at_frame = subscriber->stats().bytes.load();
+        if (!stats_only) {
+          Result<EllipsoidFrame> frame = visemes->Synthesise(info);
+          if (!frame.ok()) {
+            failure = frame.status().WithContext("viseme synthesis");
+            subscriber->Stop();
+            return;
+          }
+          if (!out_dir.empty() && !write_mesh(*frame)) {
+            subscriber->Stop();
+            return;
+          }
+          if (viseme_encoder) {
+            // The archive's frames count from 0: audio keeps its place relative to its frame.
+            const int64_t shift = std::llround(
+                static_cast<double>(info.pts - viseme_encoder_pts) * viseme_samples_per_frame);
+            for (AudioPacket& a : info.audio) a.pts -= shift;
+            const int64_t audio_pts = info.audio.empty() ? 0 : info.audio.front().pts;
+            viseme_audio[viseme_encoder_pts++] = {audio_pts, std::move(info.audio)};
+            Status e = viseme_encoder->SendFrame(&*frame);
+            if (e.ok()) e = drain_viseme_encoder();
+            if (!e.ok()) {
+              failure = e.WithContext("viseme mode archive");
+              subscriber->Stop();
+              return;
+            }
+          }
+        }
+      }
+    } else if (writer) {
       if (Status s = writer->Write(TakeEncodedFrame(&packet, current_header.audio().frame_samples())); !s.ok()) {
         failure = s;
         subscriber->Stop();
@@ -392,24 +585,14 @@ int RunSubscribeCommand(int argc, char** argv) {
       }
       EllipsoidFrame frame;
       while (decoder->ReceiveFrame(&frame).ok()) {
-        Result<Mesh> mesh = TriangulateFrame(frame, params.map,
-                                             DisplacementQuantiser(params.range_mm), triangulation);
-        if (!mesh.ok()) {
-          std::fprintf(stderr, "facecast subscribe: %s\n", mesh.status().message().c_str());
-          continue;
-        }
-        char name[64];
-        std::snprintf(name, sizeof(name), "frame_%06u.ply", frame.index);
-        if (Status w = WritePly((std::filesystem::path(out_dir) / name).string(), *mesh); !w.ok()) {
-          failure = w;
+        if (!write_mesh(frame)) {
           subscriber->Stop();
           return;
         }
-        ++meshes;
       }
     }
     const Clock::time_point now = Clock::now();
-    if (!writer && !decoder && now - window_start >= std::chrono::seconds(1)) {
+    if ((visemes ? stats_only : !writer && !decoder) && now - window_start >= std::chrono::seconds(1)) {
       const double dt = std::chrono::duration<double>(now - window_start).count();
       const uint64_t bytes = subscriber->stats().bytes.load();
       std::printf(
@@ -445,6 +628,11 @@ int RunSubscribeCommand(int argc, char** argv) {
       seconds < 0 ? Clock::time_point::max()
                   : Clock::now() + std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6));
   Status s = subscriber->Run(until);
+  if (viseme_encoder && failure.ok()) {
+    Status e = viseme_encoder->SendFrame(nullptr);
+    if (e.ok()) e = drain_viseme_encoder();
+    if (!e.ok()) failure = e.WithContext("viseme mode archive");
+  }
   if (writer) {
     if (Status c = writer->Close(); !c.ok() && failure.ok()) failure = c;
   }
@@ -459,6 +647,17 @@ int RunSubscribeCommand(int argc, char** argv) {
                static_cast<unsigned long long>(st.keyframe_requests.load()),
                static_cast<unsigned long long>(st.reconnects.load()),
                static_cast<unsigned long long>(meshes));
+  if (viseme_library_bytes > 0) {
+    // Steady state: the frame messages after the (last) header, over the frames' duration.
+    const double stream_s = static_cast<double>(viseme_frames) / (visemes ? visemes->frame_rate() : 25.0);
+    const uint64_t bytes = viseme_bytes_at_frame - viseme_bytes_at_header;
+    std::fprintf(stderr,
+                 "facecast subscribe: viseme mode: library_bytes=%zu frames=%llu frame_bytes=%llu "
+                 "seconds=%.2f kbit_s=%.2f\n",
+                 viseme_library_bytes, static_cast<unsigned long long>(viseme_frames),
+                 static_cast<unsigned long long>(bytes), stream_s,
+                 stream_s > 0 ? 8.0 * static_cast<double>(bytes) / stream_s / 1000.0 : 0.0);
+  }
   if (!failure.ok()) return Fail("subscribe", failure.message());
   if (!s.ok()) return Fail("subscribe", s.message());
   return 0;
