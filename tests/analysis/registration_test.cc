@@ -1,5 +1,6 @@
 // Tests of the displacement-map ICP (thesis Algorithm 2/3), the surface mappings used to build
-// registration inputs, the k-d tree baseline and the bad-input failures.
+// registration inputs (PLY and OBJ readers, textured mapping), the animated faces of the
+// rate-distortion benchmark, the k-d tree baseline and the bad-input failures.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -296,6 +297,272 @@ TEST(AnalysisMeshMapping, SharedFaceRegistersBack) {
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_LT(RotationError(r->transform, m.inverse()) / kDeg, 0.1);
   EXPECT_LT(TranslationError(r->transform, m.inverse(), m * e.centre), 0.2);
+}
+
+std::string WriteTemp(const std::string& name, const std::string& text) {
+  const std::string path = (std::filesystem::temp_directory_path() / name).string();
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  f << text;
+  return path;
+}
+
+TEST(AnalysisMeshMapping, ObjReaderGoodFile) {
+  // A textured quad (v/vt), a triangle with normals (v/vt/vn, relative indices) and comments.
+  const std::string path = WriteTemp("facecast_obj_good.obj",
+                                     "# quad\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+                                     "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\n"
+                                     "mtllib x.mtl\ng g1\nf 1/1 2/2 3/3 4/4\n"
+                                     "v 0 0 5\nvt 0.5 0.5\nf -1/-1/1 1/1/1 2/2/1  # comment\r\n");
+  Result<TriangleMesh> mesh = ReadObj(path);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  ASSERT_EQ(mesh->vertices.size(), 5u);
+  ASSERT_EQ(mesh->triangles.size(), 3u);  // the quad is fanned into two
+  ASSERT_TRUE(mesh->textured());
+  ASSERT_EQ(mesh->uv_triangles.size(), 3u);
+  EXPECT_EQ(mesh->triangles[0], (std::array<int, 3>{0, 1, 2}));
+  EXPECT_EQ(mesh->triangles[1], (std::array<int, 3>{0, 2, 3}));
+  EXPECT_EQ(mesh->triangles[2], (std::array<int, 3>{4, 0, 1}));
+  EXPECT_EQ(mesh->uv_triangles[2], (std::array<int, 3>{4, 0, 1}));
+  EXPECT_DOUBLE_EQ(mesh->vertices[4].z(), 5);
+  EXPECT_DOUBLE_EQ(mesh->uvs[2].x(), 1);
+  EXPECT_DOUBLE_EQ(mesh->uvs[2].y(), 1);
+  // Untextured faces (v and v//vn) give an untextured mesh.
+  const std::string plain = WriteTemp("facecast_obj_plain.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n");
+  Result<TriangleMesh> untextured = ReadObj(plain);
+  ASSERT_TRUE(untextured.ok()) << untextured.status().message();
+  EXPECT_FALSE(untextured->textured());
+  EXPECT_EQ(untextured->triangles.size(), 1u);
+  std::filesystem::remove(path);
+  std::filesystem::remove(plain);
+}
+
+TEST(AnalysisMeshMapping, ObjReaderRejectsBadFiles) {
+  const std::string head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n";
+  const struct {
+    const char* name;
+    std::string text;
+    const char* message;  // part of the expected error
+  } cases[] = {
+      {"truncated vertex", "v 0 0 0\nv 1 0\n", ":2: bad vertex"},
+      {"truncated face", head + "f 1/1 2/2 3/", "bad texture index"},
+      {"two corners", head + "f 1 2\n", "fewer than 3 corners"},
+      {"bad vertex index", head + "f 1 2 9\n", "vertex index 9 out of range"},
+      {"zero index", head + "f 0 1 2\n", "out of range"},
+      {"bad texture index", head + "f 1/1 2/2 3/7\n", "texture index 7 out of range"},
+      {"relative index too far back", head + "f -4 -1 -2\n", "out of range"},
+      {"mixed corners", head + "f 1/1 2 3/3\n", "mixes corners"},
+      {"mixed faces", head + "f 1/1 2/2 3/3\nf 1 2 3\n", "some faces have texture"},
+      {"garbage number", "v 0 0 x\n", "bad vertex"},
+      {"no faces", "v 0 0 0\n", "no vertices or no faces"},
+      {"empty", "", "no vertices or no faces"},
+  };
+  for (const auto& c : cases) {
+    const std::string path = WriteTemp("facecast_obj_bad.obj", c.text);
+    Result<TriangleMesh> mesh = ReadObj(path);
+    ASSERT_FALSE(mesh.ok()) << c.name;
+    EXPECT_NE(mesh.status().message().find(c.message), std::string::npos)
+        << c.name << ": " << mesh.status().message();
+    std::filesystem::remove(path);
+  }
+  EXPECT_FALSE(ReadObj("/nonexistent/facecast.obj").ok());
+}
+
+TEST(AnalysisMeshMapping, TexturedQuadGivesTheExpectedTexels) {
+  // A 30 x 30 mm quad at z = 60 in front of the ellipsoid, uv (0, 0) at its bottom-left, and
+  // a texture whose red grows with the column and green with the row: bilinear sampling of
+  // a linear ramp returns the ramp, so every texel is predictable from where its ray hits.
+  TriangleMesh quad;
+  quad.vertices = {{-15, -15, 60}, {15, -15, 60}, {15, 15, 60}, {-15, 15, 60}};
+  quad.triangles = {{0, 1, 2}, {0, 2, 3}};
+  quad.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
+  quad.uv_triangles = quad.triangles;
+  ImageRgb8 texture(64, 64);
+  for (int y = 0; y < 64; ++y)
+    for (int x = 0; x < 64; ++x) {
+      uint8_t* p = texture.At(x, y);
+      p[0] = static_cast<uint8_t>(4 * x);
+      p[1] = static_cast<uint8_t>(4 * y);
+      p[2] = 77;
+    }
+  const MapGeometry g = Geometry(32);  // the displacement map; the texture map is 48 x 40
+  const Ellipsoid e = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 50, g.alpha);
+  std::vector<uint8_t> covered;
+  Result<TextureMap> map = MapMeshTexture(quad, texture, Eigen::Isometry3d::Identity(), e, g, 48, 40, &covered);
+  ASSERT_TRUE(map.ok()) << map.status().message();
+  ASSERT_EQ(map->width, 48);
+  ASSERT_EQ(map->height, 40);
+  ASSERT_EQ(covered.size(), 48u * 40u);
+  MapGeometry tg = g;  // texture pixel (k, l) looks along the ray of the map domain at 48 x 40
+  tg.width = 48;
+  tg.height = 40;
+  int hits = 0, misses = 0;
+  for (int l = 0; l < 40; ++l)
+    for (int k = 0; k < 48; ++k) {
+      const Eigen::Vector3d ray = e.Ray(tg.Theta(k), tg.Phi(l));
+      const bool inside = ray.z() > 0 && std::abs(ray.x() * 60 / ray.z()) < 14.9 &&
+                          std::abs(ray.y() * 60 / ray.z()) < 14.9;
+      const bool outside = ray.z() <= 0 || std::abs(ray.x() * 60 / ray.z()) > 15.1 ||
+                           std::abs(ray.y() * 60 / ray.z()) > 15.1;
+      const uint8_t* p = map->At(k, l);
+      if (inside) {
+        ASSERT_EQ(covered[static_cast<size_t>(l) * 48 + k], 1) << k << "," << l;
+        const Eigen::Vector3d x = ray * (60 / ray.z());
+        const double u = (x.x() + 15) / 30, v = (x.y() + 15) / 30;
+        const double column = std::clamp(u * 64 - 0.5, 0.0, 63.0);
+        const double row = std::clamp((1 - v) * 64 - 0.5, 0.0, 63.0);
+        EXPECT_NEAR(p[0], 4 * column, 1.01) << k << "," << l;
+        EXPECT_NEAR(p[1], 4 * row, 1.01) << k << "," << l;
+        EXPECT_EQ(p[2], 77);
+        ++hits;
+      } else if (outside) {
+        EXPECT_EQ(covered[static_cast<size_t>(l) * 48 + k], 0) << k << "," << l;
+        EXPECT_EQ(p[2], 77);  // the mean colour of the covered texels
+        ++misses;
+      }
+    }
+  EXPECT_GT(hits, 20);
+  EXPECT_GT(misses, 100);
+  // The hits' barycentrics reproduce the hit points.
+  std::vector<MeshHit> mesh_hits;
+  Result<DisplacementMap> d = MapMesh(quad, Eigen::Isometry3d::Identity(), e, g, &mesh_hits);
+  ASSERT_TRUE(d.ok());
+  ASSERT_EQ(mesh_hits.size(), 32u * 32u);
+  int checked = 0;
+  for (int j = 0; j < 32; ++j)
+    for (int i = 0; i < 32; ++i) {
+      const size_t n = d->Index(i, j);
+      ASSERT_EQ(d->mask[n] != 0, mesh_hits[n].triangle >= 0);
+      if (!d->mask[n]) continue;
+      const auto& t = quad.triangles[static_cast<size_t>(mesh_hits[n].triangle)];
+      const Eigen::Vector3d x = (1.0 - mesh_hits[n].b1 - mesh_hits[n].b2) * quad.vertices[t[0]] +
+                                mesh_hits[n].b1 * quad.vertices[t[1]] + mesh_hits[n].b2 * quad.vertices[t[2]];
+      EXPECT_LT((x - e.Ray(g.Theta(i), g.Phi(j)) * d->distance_mm[n]).norm(), 1e-4);
+      ++checked;
+    }
+  EXPECT_GT(checked, 5);
+  // An untextured mesh, an empty texture and a bad size fail.
+  TriangleMesh plain = quad;
+  plain.uv_triangles.clear();
+  EXPECT_FALSE(MapMeshTexture(plain, texture, Eigen::Isometry3d::Identity(), e, g, 48, 40).ok());
+  EXPECT_FALSE(MapMeshTexture(quad, ImageRgb8(), Eigen::Isometry3d::Identity(), e, g, 48, 40).ok());
+  EXPECT_FALSE(MapMeshTexture(quad, texture, Eigen::Isometry3d::Identity(), e, g, 0, 40).ok());
+}
+
+// A face-like surface looking along +z: a cylinder across x, a nose bump at y = -20.
+TriangleMesh SyntheticFace() {
+  TriangleMesh mesh;
+  const int nx = 61, ny = 91;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const double x = -60 + 2.0 * i, y = -100 + 2.0 * j;
+      const double z = 60 - x * x / 80 - y * y / 1000 + 20 * std::exp(-(x * x + (y + 20) * (y + 20)) / 100);
+      mesh.vertices.emplace_back(x, y, z);
+    }
+  for (int j = 0; j + 1 < ny; ++j)
+    for (int i = 0; i + 1 < nx; ++i) {
+      const int a = j * nx + i;
+      mesh.triangles.push_back({a, a + 1, a + nx + 1});
+      mesh.triangles.push_back({a, a + nx + 1, a + nx});
+    }
+  return mesh;
+}
+
+void ExpectJawOpensChinOnly(const TriangleMesh& mesh, double min_drop_mm, double min_back_mm) {
+  Result<FaceJaw> jaw = FitFaceJaw(mesh);
+  ASSERT_TRUE(jaw.ok()) << jaw.status().message();
+  ASSERT_EQ(jaw->weight.size(), mesh.vertices.size());
+  EXPECT_LT(jaw->mouth_y_mm, jaw->nose_tip.y());
+  EXPECT_GT(jaw->mouth_y_mm, jaw->chin_y_mm);
+  const FaceJawOptions options;
+  const double angle = 12 * kDeg;
+  const TriangleMesh open = OpenJaw(mesh, *jaw, angle);
+  ASSERT_EQ(open.vertices.size(), mesh.vertices.size());
+  EXPECT_EQ(open.triangles, mesh.triangles);
+  size_t fixed = 0, chin = 0;
+  for (size_t k = 0; k < mesh.vertices.size(); ++k) {
+    const Eigen::Vector3d& before = mesh.vertices[k];
+    const Eigen::Vector3d& after = open.vertices[k];
+    ASSERT_GE(jaw->weight[k], 0);
+    ASSERT_LE(jaw->weight[k], 1);
+    if (before.y() > jaw->mouth_y_mm + options.mouth_band_mm / 2) {  // the upper face stays put
+      ASSERT_EQ(after, before) << k;
+      ++fixed;
+    }
+    // The chin: on the mid-line, within 5 mm of the menton, in front.
+    if (std::abs(before.x() - jaw->nose_tip.x()) < 5 && before.y() < jaw->chin_y_mm + 5 &&
+        before.z() > jaw->nose_tip.z() - 45) {
+      EXPECT_LT(after.y(), before.y() - min_drop_mm) << k;  // down
+      EXPECT_LT(after.z(), before.z() - min_back_mm) << k;  // and back
+      ++chin;
+    }
+  }
+  EXPECT_GT(fixed, mesh.vertices.size() / 4);
+  EXPECT_GT(chin, 0u);
+  // No tearing: the blend makes the motion Lipschitz, so no edge grows beyond
+  // l (1 + a + a r g) (a the angle, r the largest distance from the axis, g the weight's
+  // largest gradient); a step in the weights would break this on the edges across it.
+  double r_max = 0;
+  for (const Eigen::Vector3d& v : mesh.vertices)
+    r_max = std::max(r_max, (v - jaw->pivot).cross(jaw->axis).norm());
+  const double g = std::hypot(1.5 / options.mouth_band_mm, 1.5 / options.axis_band_mm);
+  double worst = 0;
+  for (const auto& t : mesh.triangles)
+    for (int e = 0; e < 3; ++e) {
+      const double l0 = (mesh.vertices[t[e]] - mesh.vertices[t[(e + 1) % 3]]).norm();
+      const double l1 = (open.vertices[t[e]] - open.vertices[t[(e + 1) % 3]]).norm();
+      worst = std::max(worst, l1 / l0);
+      ASSERT_LE(l1, l0 * (1 + angle + angle * r_max * g) + 1e-9);
+    }
+  EXPECT_GT(worst, 1.05);  // the lips do stretch
+  // Closed jaw = the input.
+  const TriangleMesh closed = OpenJaw(mesh, *jaw, 0);
+  EXPECT_EQ(closed.vertices, mesh.vertices);
+}
+
+TEST(AnalysisFaceAnimation, JawKeepsTheUpperFaceAndMovesTheChin) {
+  ExpectJawOpensChinOnly(SyntheticFace(), 2.0, 10.0);
+  EXPECT_FALSE(FitFaceJaw(TriangleMesh{}).ok());
+  FaceJawOptions bad;
+  bad.mouth_fraction = 1.5;
+  EXPECT_FALSE(FitFaceJaw(SyntheticFace(), bad).ok());
+}
+
+TEST(AnalysisFaceAnimation, SharedTexturedFaceOpensItsJaw) {
+  const std::string path = std::string(FACECAST_SHARED_DATA) + "/faces/textured_face.obj";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shared face data at " << path;
+  Result<TriangleMesh> mesh = ReadObj(path);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  EXPECT_EQ(mesh->vertices.size(), 30204u);
+  EXPECT_EQ(mesh->triangles.size(), 59697u);
+  EXPECT_TRUE(mesh->textured());
+  ExpectJawOpensChinOnly(*mesh, 6.0, 6.0);
+}
+
+TEST(AnalysisFaceAnimation, MotionIsSmoothAndWithinThesisLimits) {
+  const FaceMotion motion;
+  ASSERT_TRUE(motion.Validate().ok());
+  const Eigen::Vector3d centre(0, -20, -5);
+  EXPECT_TRUE(motion.Pose(0, centre).isApprox(Eigen::Isometry3d::Identity(), 1e-12));
+  EXPECT_DOUBLE_EQ(motion.JawAngle(0), 0);
+  double max_step_deg = 0, max_step_mm = 0, max_jaw = 0, max_rotation = 0;
+  for (int k = 1; k < 250; ++k) {
+    const Eigen::Isometry3d a = motion.Pose(k - 1, centre), b = motion.Pose(k, centre);
+    const Eigen::Isometry3d step = b * a.inverse();
+    max_step_deg = std::max(max_step_deg, Eigen::AngleAxisd(step.linear()).angle() / kDeg);
+    max_step_mm = std::max(max_step_mm, (b * centre - a * centre).norm());
+    max_jaw = std::max(max_jaw, motion.JawAngle(k));
+    max_rotation = std::max(max_rotation, Eigen::AngleAxisd(b.linear()).angle() / kDeg);
+    EXPECT_GE(motion.JawAngle(k), 0);
+  }
+  EXPECT_LT(max_step_deg, 5);   // thesis §5.1.2: at most 5 deg
+  EXPECT_LT(max_step_mm, 15);   // and 15 mm per frame
+  EXPECT_LT(max_step_deg, 1.2); // the documented 0.65 deg per axis
+  EXPECT_LT(max_step_mm, 1.9);  // and 1.05 mm per axis
+  EXPECT_GT(max_rotation, 5);   // it does move
+  EXPECT_NEAR(max_jaw, 12 * kDeg, 0.05 * kDeg);
+  FaceMotion bad;
+  bad.fps = 0;
+  EXPECT_FALSE(bad.Validate().ok());
 }
 
 }  // namespace

@@ -1,14 +1,20 @@
-// facecast bench rd: rate-distortion of the lossy modes on the procedural head, side by side
-// with Draco compressing the same meshes frame by frame, at matched geometric error.
+// facecast bench rd: rate-distortion of the lossy modes on the procedural head and on the
+// shared real faces (animated with a rigid motion and a moving jaw), side by side with Draco
+// compressing the same meshes frame by frame, at matched geometric error.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
+#include <memory>
 #include <opencv2/imgproc.hpp>
 #include <unordered_map>
 
 #include "args.h"
 #include "commands.h"
+#include "facecast/capture/mesh_mapping.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/sequence.h"
 #include "facecast/codec/decoder.h"
@@ -21,15 +27,171 @@
 namespace facecast::tools {
 namespace {
 
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+// Closest distance from a point to a triangle mesh through a uniform grid of triangle
+// references (each triangle listed in every cell its bounding box touches); the search grows
+// ring by ring until no unvisited cell can hold anything closer.
+class SurfaceGrid {
+ public:
+  explicit SurfaceGrid(TriangleMesh mesh) : mesh_(std::move(mesh)) {
+    mesh_.uvs.clear();
+    mesh_.uv_triangles.clear();
+    lo_ = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+    Eigen::Vector3d hi = -lo_;
+    for (const Eigen::Vector3d& v : mesh_.vertices) {
+      lo_ = lo_.cwiseMin(v);
+      hi = hi.cwiseMax(v);
+    }
+    for (int a = 0; a < 3; ++a) size_[a] = std::max(1, static_cast<int>(std::ceil((hi[a] - lo_[a]) / kCell)) + 1);
+    const size_t cells = static_cast<size_t>(size_[0]) * size_[1] * size_[2];
+    start_.assign(cells + 1, 0);
+    // Two passes: count, then fill (CSR layout).
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<uint32_t> fill;
+      if (pass == 1) {
+        for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
+        items_.resize(start_[cells]);
+        fill.assign(start_.begin(), start_.end() - 1);
+      }
+      for (uint32_t t = 0; t < mesh_.triangles.size(); ++t) {
+        std::array<int, 3> a, b;
+        Box(t, &a, &b);
+        for (int z = a[2]; z <= b[2]; ++z)
+          for (int y = a[1]; y <= b[1]; ++y)
+            for (int x = a[0]; x <= b[0]; ++x) {
+              const size_t c = Cell(x, y, z);
+              if (pass == 0) ++start_[c + 1];
+              else items_[fill[c]++] = t;
+            }
+      }
+    }
+  }
+
+  /// Distance in mm from `p` to the surface (capped at 100 mm).
+  double Distance(const Eigen::Vector3d& p) const {
+    std::array<int, 3> centre;
+    double outside = 0;  // how far p lies outside the grid's box
+    for (int a = 0; a < 3; ++a) {
+      const double g = (p[a] - lo_[a]) / kCell;
+      centre[a] = std::clamp(static_cast<int>(std::floor(g)), 0, size_[a] - 1);
+      outside = std::max(outside, std::max(-g, g - size_[a]) * kCell);
+    }
+    double best = kCap * kCap;
+    const int rings = std::max({size_[0], size_[1], size_[2]});
+    for (int r = 0; r < rings; ++r) {
+      for (int z = centre[2] - r; z <= centre[2] + r; ++z)
+        for (int y = centre[1] - r; y <= centre[1] + r; ++y)
+          for (int x = centre[0] - r; x <= centre[0] + r; ++x) {
+            if (std::max({std::abs(x - centre[0]), std::abs(y - centre[1]), std::abs(z - centre[2])}) != r)
+              continue;  // inner cells were searched in earlier rings
+            if (x < 0 || y < 0 || z < 0 || x >= size_[0] || y >= size_[1] || z >= size_[2]) continue;
+            const size_t c = Cell(x, y, z);
+            for (uint32_t k = start_[c]; k < start_[c + 1]; ++k)
+              best = std::min(best, SquaredDistance(p, items_[k]));
+          }
+      // Every cell within ring r is searched: anything unseen lies farther than r cells.
+      const double reach = std::max(0.0, r * kCell - outside);
+      if (best <= reach * reach || reach > kCap) break;
+    }
+    return std::sqrt(best);
+  }
+
+ private:
+  static constexpr double kCell = 3.0;  // mm
+  static constexpr double kCap = 100.0;
+
+  size_t Cell(int x, int y, int z) const {
+    return (static_cast<size_t>(z) * size_[1] + y) * size_[0] + x;
+  }
+  void Box(uint32_t t, std::array<int, 3>* a, std::array<int, 3>* b) const {
+    const auto& tri = mesh_.triangles[t];
+    for (int axis = 0; axis < 3; ++axis) {
+      double lo = mesh_.vertices[tri[0]][axis], hi = lo;
+      for (int k = 1; k < 3; ++k) {
+        lo = std::min(lo, mesh_.vertices[tri[k]][axis]);
+        hi = std::max(hi, mesh_.vertices[tri[k]][axis]);
+      }
+      (*a)[axis] = std::clamp(static_cast<int>(std::floor((lo - lo_[axis]) / kCell)), 0, size_[axis] - 1);
+      (*b)[axis] = std::clamp(static_cast<int>(std::floor((hi - lo_[axis]) / kCell)), 0, size_[axis] - 1);
+    }
+  }
+  // Squared distance from p to triangle t (closest point by Voronoi regions).
+  double SquaredDistance(const Eigen::Vector3d& p, uint32_t t) const {
+    const auto& tri = mesh_.triangles[t];
+    const Eigen::Vector3d& a = mesh_.vertices[tri[0]];
+    const Eigen::Vector3d& b = mesh_.vertices[tri[1]];
+    const Eigen::Vector3d& c = mesh_.vertices[tri[2]];
+    const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+    const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+    if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
+    const Eigen::Vector3d bp = p - b;
+    const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+    if (d3 >= 0 && d4 <= d3) return bp.squaredNorm();
+    const double vc = d1 * d4 - d3 * d2;
+    if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).squaredNorm();
+    const Eigen::Vector3d cp = p - c;
+    const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+    if (d6 >= 0 && d5 <= d6) return cp.squaredNorm();
+    const double vb = d5 * d2 - d1 * d6;
+    if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).squaredNorm();
+    const double va = d3 * d6 - d5 * d4;
+    if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0)
+      return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).squaredNorm();
+    const double denom = 1 / (va + vb + vc);
+    return (p - (a + ab * (vb * denom) + ac * (vc * denom))).squaredNorm();
+  }
+
+  TriangleMesh mesh_;
+  Eigen::Vector3d lo_;
+  int size_[3] = {1, 1, 1};
+  std::vector<uint32_t> start_, items_;
+};
+
 struct Sequence {
+  std::string source = "procedural";
   std::vector<EllipsoidFrame> frames;
-  std::vector<DisplacementMap> truth;
+  std::vector<DisplacementMap> truth;  // procedural head: the exact maps
+  // Real faces: frame k shows `surfaces[k]` (head frame; null where not evaluated) moved into
+  // the world by poses[k]; `covered[k]` marks the texture pixels that see the face.
+  std::vector<Eigen::Isometry3d> poses;
+  std::vector<std::shared_ptr<const SurfaceGrid>> surfaces;
+  std::vector<std::vector<uint8_t>> covered;
+  bool textured = true;
   StreamParams params;
   double fps = 25;
 };
 
-// SSIM of the luma (BT.601) of two RGB images, Gaussian 11x11 window, sigma 1.5.
-double Ssim(const ImageRgb8& a, const ImageRgb8& b) {
+// Error of decoded points against a surface: RMS and maximum distance, mm.
+struct DistanceError {
+  double sum_squares = 0, max_mm = 0;
+  int64_t count = 0;
+  void Add(double d) {
+    sum_squares += d * d;
+    max_mm = std::max(max_mm, d);
+    ++count;
+  }
+  double rms() const { return count ? std::sqrt(sum_squares / count) : kNan; }
+};
+
+// Distances from the points of a decoded map (centre + D ray, eq. 4.9, on the frame's own
+// ellipsoid) to frame k's face surface.
+void AccumulateSurfaceError(const Sequence& seq, size_t k, const DisplacementMap& map,
+                            const Ellipsoid& ellipsoid, DistanceError* error) {
+  const MapGeometry& g = seq.params.map;
+  const Eigen::Isometry3d to_head = seq.poses[k].inverse();
+  for (int j = 0; j < map.height; ++j)
+    for (int i = 0; i < map.width; ++i) {
+      const size_t n = map.Index(i, j);
+      if (!map.mask[n]) continue;
+      const Eigen::Vector3d world = ellipsoid.centre + map.distance_mm[n] * ellipsoid.Ray(g.Theta(i), g.Phi(j));
+      error->Add(seq.surfaces[k]->Distance(to_head * world));
+    }
+}
+
+// SSIM of the luma (BT.601) of two RGB images, Gaussian 11x11 window, sigma 1.5; the mean
+// over the pixels `covered` marks (all when empty).
+double Ssim(const ImageRgb8& a, const ImageRgb8& b, const std::vector<uint8_t>& covered = {}) {
   auto luma = [](const ImageRgb8& image) {
     cv::Mat y(image.height, image.width, CV_64F);
     for (int r = 0; r < image.height; ++r)
@@ -55,10 +217,13 @@ double Ssim(const ImageRgb8& a, const ImageRgb8& b) {
   cv::Mat denominator = (mx.mul(mx) + my.mul(my) + c1).mul(sxx + syy + c2);
   cv::Mat map;
   cv::divide(numerator, denominator, map);
-  return cv::mean(map)[0];
+  if (covered.size() != static_cast<size_t>(a.width) * a.height) return cv::mean(map)[0];
+  const cv::Mat mask(a.height, a.width, CV_8U, const_cast<uint8_t*>(covered.data()));
+  return cv::mean(map, mask)[0];
 }
 
 struct RdRow {
+  std::string source;
   std::string name;
   double displacement_kbps = 0, texture_kbps = 0, mask_kbps = 0, metadata_kbps = 0;
   double total_kbps = 0;
@@ -85,6 +250,7 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
   }
   if (coded.size() != seq.frames.size()) return Internal("encoder lost frames");
   RdRow row;
+  row.source = seq.source;
   row.name = name;
   row.encode_fps = seq.frames.size() / encode_seconds;
   row.latency_ms = latency * 1000 / seq.frames.size();
@@ -121,31 +287,49 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
   }
   row.decode_fps = coded.size() / decode_seconds;
   MapError vs_input, vs_truth;
+  DistanceError vs_surface;
   double squared = 0, ssim = 0;
-  int64_t samples = 0;
+  int64_t samples = 0, ssim_frames = 0;
   for (size_t k = 0; k < decoded.size(); ++k) {
     const DisplacementMap map = quantiser.Unpack(decoded[k].displacement);
     vs_input.Accumulate(map, quantiser.Unpack(seq.frames[k].displacement));
-    vs_truth.Accumulate(map, seq.truth[k]);
+    if (!seq.truth.empty()) vs_truth.Accumulate(map, seq.truth[k]);
+    if (k < seq.surfaces.size() && seq.surfaces[k])
+      AccumulateSurfaceError(seq, k, map, decoded[k].ellipsoid, &vs_surface);
+    if (!seq.textured) continue;
     const auto& a = decoded[k].texture.pixels;
     const auto& b = seq.frames[k].texture.pixels;
+    const std::vector<uint8_t>* covered = k < seq.covered.size() ? &seq.covered[k] : nullptr;
     for (size_t n = 0; n < a.size(); ++n) {
+      if (covered && !(*covered)[n / 3]) continue;  // faces: the pixels that see the face
       const double e = static_cast<double>(a[n]) - b[n];
       squared += e * e;
+      ++samples;
     }
-    samples += static_cast<int64_t>(a.size());
-    if (k % 10 == 0) ssim += Ssim(decoded[k].texture, seq.frames[k].texture);
+    if (k % 10 == 0) {
+      ssim += Ssim(decoded[k].texture, seq.frames[k].texture, covered ? *covered : std::vector<uint8_t>{});
+      ++ssim_frames;
+    }
   }
   vs_input.Finish();
   vs_truth.Finish();
   row.rms_vs_input = vs_input.rms_mm;
   row.max_vs_input = vs_input.max_mm;
-  row.rms_vs_truth = vs_truth.rms_mm;
-  row.max_vs_truth = vs_truth.max_mm;
+  if (!seq.truth.empty()) {
+    row.rms_vs_truth = vs_truth.rms_mm;
+    row.max_vs_truth = vs_truth.max_mm;
+  } else {
+    row.rms_vs_truth = vs_surface.rms();
+    row.max_vs_truth = vs_surface.count ? vs_surface.max_mm : kNan;
+  }
   row.mask_mismatches = vs_input.mask_mismatches;
-  const double mse = squared / std::max<int64_t>(samples, 1);
-  row.psnr = mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99;
-  row.ssim = ssim / ((decoded.size() + 9) / 10);
+  if (seq.textured && samples > 0) {
+    const double mse = squared / static_cast<double>(samples);
+    row.psnr = mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99;
+    row.ssim = ssim / std::max<int64_t>(ssim_frames, 1);
+  } else {
+    row.psnr = row.ssim = kNan;
+  }
   return row;
 }
 
@@ -181,6 +365,7 @@ double NearestRms(const Mesh& original, const Mesh& decoded) {
 }
 
 struct DracoPoint {
+  std::string source;
   int bits = 0;
   double kbps = 0, rms = 0;
 };
@@ -197,47 +382,209 @@ double DracoRateAt(const std::vector<DracoPoint>& points, double rms) {
   return NAN;
 }
 
-void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco, const std::string& path) {
-  const int w = 900, h = 600, left = 90, bottom = 70, top = 40, right = 30;
+// Draco on the meshes triangulated from the first `count` uncompressed maps, geometry only,
+// at several quantisation levels; RMS to the nearest input vertex.
+Result<std::vector<DracoPoint>> MeasureDraco(const Sequence& seq, int count) {
+  const DisplacementQuantiser quantiser(seq.params.range_mm);
+  std::vector<Mesh> meshes;
+  for (int k = 0; k < count && k < static_cast<int>(seq.frames.size()); ++k) {
+    Result<Mesh> mesh = TriangulateFrame(seq.frames[k], seq.params.map, quantiser, TriangulationOptions{});
+    if (!mesh.ok()) return mesh.status();
+    mesh->uvs.clear();
+    mesh->texture = TextureMap();
+    meshes.push_back(std::move(*mesh));
+  }
+  if (meshes.empty()) return InvalidArgument("no frames for Draco");
+  std::vector<DracoPoint> draco;
+  for (int bits : {6, 7, 8, 9, 10, 11, 12, 14, 16}) {
+    DracoOptions options;
+    options.position_bits = bits;
+    double bytes = 0, rms = 0;
+    for (const Mesh& mesh : meshes) {
+      Result<std::vector<uint8_t>> buffer = EncodeDraco(mesh, options);
+      if (!buffer.ok()) return buffer.status();
+      Result<Mesh> back = DecodeDraco(buffer->data(), buffer->size());
+      if (!back.ok()) return back.status();
+      bytes += static_cast<double>(buffer->size());
+      rms += std::pow(NearestRms(mesh, *back), 2);
+    }
+    draco.push_back({seq.source, bits, bytes / meshes.size() * 8 * seq.fps / 1000,
+                     std::sqrt(rms / meshes.size())});
+  }
+  return draco;
+}
+
+// The face sources in `folder`: textured_face.obj (with textured_face.png) first, then the
+// PLY meshes in name order; at most `limit` (-1 = all).
+struct FaceSource {
+  std::string name, mesh_path, texture_path;
+};
+std::vector<FaceSource> FaceSources(const std::string& folder, int limit) {
+  std::vector<FaceSource> sources;
+  std::error_code ec;
+  if (!std::filesystem::is_directory(folder, ec)) return sources;
+  const std::filesystem::path dir(folder);
+  if (std::filesystem::exists(dir / "textured_face.obj", ec) &&
+      std::filesystem::exists(dir / "textured_face.png", ec))
+    sources.push_back({"textured_face", (dir / "textured_face.obj").string(),
+                       (dir / "textured_face.png").string()});
+  std::vector<std::string> plys;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, ec))
+    if (entry.path().extension() == ".ply") plys.push_back(entry.path().string());
+  std::sort(plys.begin(), plys.end());
+  for (const std::string& path : plys)
+    sources.push_back({std::filesystem::path(path).stem().string(), path, ""});
+  if (limit >= 0 && static_cast<int>(sources.size()) > limit) sources.resize(static_cast<size_t>(limit));
+  return sources;
+}
+
+// What a face sequence reports beside its rows.
+struct FaceInfo {
+  std::string source, texture;
+  int frames = 0;
+  size_t vertices = 0, triangles = 0;
+  double mouth_y = 0, jaw_max_deg = 0, input_rms_vs_surface = 0, input_max_vs_surface = 0;
+  double valid_fraction = 0, map_seconds = 0;
+};
+
+// An animated face: per frame the jaw opens by motion.JawAngle(k), the head moves by
+// motion.Pose(k) and the ellipsoid follows (as registration would give), so the maps differ
+// by the jaw only; the texture map samples the mesh's texture through its uvs.
+Result<Sequence> BuildFaceSequence(const std::string& name, const TriangleMesh& mesh,
+                                   const ImageRgb8* texture, const StreamParams& params, int count,
+                                   int surface_every, FaceInfo* info) {
+  Result<FaceJaw> jaw = FitFaceJaw(mesh);
+  if (!jaw.ok()) return jaw.status();
+  FaceMotion motion;
+  motion.fps = static_cast<double>(params.frame_rate_num) / params.frame_rate_den;
+  FACECAST_RETURN_IF_ERROR(motion.Validate());
+  const Ellipsoid rest = FaceEllipsoid(mesh, params.map.alpha);
+  const DisplacementQuantiser quantiser(params.range_mm);
+  Sequence seq;
+  seq.source = name;
+  seq.params = params;
+  seq.fps = motion.fps;
+  seq.textured = texture != nullptr && mesh.textured();
+  const double start = ThreadCpuSeconds();
+  double valid = 0;
+  for (int k = 0; k < count; ++k) {
+    const TriangleMesh moved = OpenJaw(mesh, *jaw, motion.JawAngle(k));
+    const Eigen::Isometry3d pose = motion.Pose(k, rest.centre);
+    const Ellipsoid ellipsoid = rest.Transformed(pose);
+    Result<DisplacementMap> map = MapMesh(moved, pose, ellipsoid, params.map);
+    if (!map.ok()) return map.status();
+    valid += static_cast<double>(map->ValidCount()) / map->mask.size();
+    EllipsoidFrame frame;
+    frame.displacement = quantiser.Pack(*map);
+    frame.ellipsoid = ellipsoid;
+    frame.pose = Pose::FromIsometry(pose);
+    frame.index = static_cast<uint32_t>(k);
+    frame.timestamp_us = static_cast<int64_t>(std::llround(k * 1e6 / seq.fps));
+    if (seq.textured) {
+      std::vector<uint8_t> covered;
+      Result<TextureMap> t = MapMeshTexture(moved, *texture, pose, ellipsoid, params.map,
+                                            params.texture_width, params.texture_height, &covered);
+      if (!t.ok()) return t.status();
+      frame.texture = std::move(*t);
+      seq.covered.push_back(std::move(covered));
+    } else {
+      frame.texture = TextureMap(params.texture_width, params.texture_height);
+      std::fill(frame.texture.pixels.begin(), frame.texture.pixels.end(), uint8_t{128});
+    }
+    seq.frames.push_back(std::move(frame));
+    seq.poses.push_back(pose);
+    seq.surfaces.push_back(k % surface_every == 0 ? std::make_shared<const SurfaceGrid>(moved) : nullptr);
+  }
+  info->source = name;
+  info->frames = count;
+  info->vertices = mesh.vertices.size();
+  info->triangles = mesh.triangles.size();
+  info->mouth_y = jaw->mouth_y_mm;
+  info->jaw_max_deg = motion.jaw_max_deg;
+  info->valid_fraction = valid / count;
+  info->map_seconds = ThreadCpuSeconds() - start;
+  // The uncompressed maps against the surface: what the 24-bit packing alone leaves.
+  DistanceError input;
+  for (size_t k = 0; k < seq.frames.size(); ++k)
+    if (seq.surfaces[k])
+      AccumulateSurfaceError(seq, k, quantiser.Unpack(seq.frames[k].displacement),
+                             seq.frames[k].ellipsoid, &input);
+  info->input_rms_vs_surface = input.rms();
+  info->input_max_vs_surface = input.max_mm;
+  return seq;
+}
+
+cv::Scalar SourceColour(size_t index) {
+  static const cv::Scalar kColours[] = {{200, 90, 20},  {40, 160, 40},  {180, 40, 160}, {20, 150, 200},
+                                        {120, 120, 0},  {0, 90, 180},   {150, 60, 60},  {90, 90, 90},
+                                        {0, 160, 120},  {200, 140, 80}};
+  return kColours[index % (sizeof(kColours) / sizeof(kColours[0]))];
+}
+
+// Geometry rate against RMS (vs the uncompressed maps), log-log: per source our x264 rate
+// points joined (solid dots) and Draco's quantisation levels (open squares, thin line).
+void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco,
+          const std::vector<std::string>& sources, const std::string& path) {
+  const int w = 1000, h = 650, left = 90, bottom = 70, top = 40, right = 230;
   cv::Mat image(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
-  const double x0 = std::log10(30), x1 = std::log10(100000), y0 = std::log10(0.005), y1 = std::log10(5);
+  const double x0 = std::log10(10), x1 = std::log10(100000), y0 = std::log10(0.001), y1 = std::log10(5);
   auto px = [&](double kbps, double rms) {
-    const double x = (std::log10(std::max(kbps, 1.0)) - x0) / (x1 - x0);
-    const double y = (std::log10(std::max(rms, 1e-4)) - y0) / (y1 - y0);
+    const double x = (std::log10(std::clamp(kbps, 10.0, 100000.0)) - x0) / (x1 - x0);
+    const double y = (std::log10(std::clamp(rms, 0.001, 5.0)) - y0) / (y1 - y0);
     return cv::Point(left + static_cast<int>(x * (w - left - right)),
                      h - bottom - static_cast<int>(y * (h - top - bottom)));
   };
   cv::rectangle(image, cv::Point(left, top), cv::Point(w - right, h - bottom), cv::Scalar(0, 0, 0));
-  for (double k : {100.0, 1000.0, 10000.0, 100000.0}) {
-    cv::line(image, px(k, 0.005), px(k, 5), cv::Scalar(220, 220, 220));
-    cv::putText(image, std::to_string(static_cast<int>(k)), px(k, 0.005) + cv::Point(-20, 20),
+  for (double k : {10.0, 100.0, 1000.0, 10000.0, 100000.0}) {
+    cv::line(image, px(k, 0.001), px(k, 5), cv::Scalar(220, 220, 220));
+    cv::putText(image, std::to_string(static_cast<int>(k)), px(k, 0.001) + cv::Point(-20, 20),
                 cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0));
   }
-  for (double r : {0.01, 0.1, 1.0}) {
-    cv::line(image, px(30, r), px(100000, r), cv::Scalar(220, 220, 220));
+  for (double r : {0.001, 0.01, 0.1, 1.0}) {
+    cv::line(image, px(10, r), px(100000, r), cv::Scalar(220, 220, 220));
     char label[16];
     std::snprintf(label, sizeof(label), "%g", r);
-    cv::putText(image, label, px(30, r) + cv::Point(-50, 5), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+    cv::putText(image, label, px(10, r) + cv::Point(-55, 5), cv::FONT_HERSHEY_SIMPLEX, 0.45,
                 cv::Scalar(0, 0, 0));
   }
-  cv::putText(image, "geometry kbit/s at 25 fps (log)", cv::Point(w / 2 - 120, h - 25),
-              cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(0, 0, 0));
-  cv::putText(image, "RMS mm", cv::Point(10, top + 10), cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(0, 0, 0));
-  for (size_t k = 0; k + 1 < draco.size(); ++k)
-    cv::line(image, px(draco[k].kbps, draco[k].rms), px(draco[k + 1].kbps, draco[k + 1].rms),
-             cv::Scalar(40, 40, 220), 2);
-  for (const DracoPoint& p : draco) cv::circle(image, px(p.kbps, p.rms), 4, cv::Scalar(40, 40, 220), -1);
-  for (const RdRow& r : rows)
-    cv::circle(image, px(r.displacement_kbps + r.mask_kbps, r.rms_vs_input), 5, cv::Scalar(200, 90, 20), -1);
-  cv::putText(image, "facecast lossy displacement + mask", cv::Point(left + 20, top + 25),
-              cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(200, 90, 20), 2);
-  cv::putText(image, "Draco per frame (qp 8..16)", cv::Point(left + 20, top + 50),
-              cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(40, 40, 220), 2);
+  cv::putText(image, "geometry kbit/s at 25 fps (displacement + mask; Draco: positions)",
+              cv::Point(left + 40, h - 25), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0));
+  cv::putText(image, "RMS mm vs uncompressed", cv::Point(10, top - 12), cv::FONT_HERSHEY_SIMPLEX, 0.5,
+              cv::Scalar(0, 0, 0));
+  for (size_t s = 0; s < sources.size(); ++s) {
+    const cv::Scalar colour = SourceColour(s);
+    std::vector<DracoPoint> d;
+    for (const DracoPoint& p : draco)
+      if (p.source == sources[s]) d.push_back(p);
+    for (size_t k = 0; k + 1 < d.size(); ++k)
+      cv::line(image, px(d[k].kbps, d[k].rms), px(d[k + 1].kbps, d[k + 1].rms), colour, 1);
+    for (const DracoPoint& p : d)
+      cv::rectangle(image, px(p.kbps, p.rms) - cv::Point(4, 4), px(p.kbps, p.rms) + cv::Point(4, 4), colour, 1);
+    std::vector<cv::Point> curve;
+    for (const RdRow& r : rows) {
+      if (r.source != sources[s]) continue;
+      const cv::Point p = px(r.displacement_kbps + r.mask_kbps, r.rms_vs_input);
+      cv::circle(image, p, 5, colour, -1);
+      if (r.name.rfind("x264 ", 0) == 0 && r.name.find("max-error") == std::string::npos) curve.push_back(p);
+    }
+    std::sort(curve.begin(), curve.end(), [](const cv::Point& a, const cv::Point& b) { return a.x < b.x; });
+    for (size_t k = 0; k + 1 < curve.size(); ++k) cv::line(image, curve[k], curve[k + 1], colour, 2);
+    const cv::Point legend(w - right + 15, top + 20 + static_cast<int>(s) * 24);
+    cv::circle(image, legend, 5, colour, -1);
+    cv::putText(image, sources[s], legend + cv::Point(12, 5), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1);
+  }
+  const int y = top + 40 + static_cast<int>(sources.size()) * 24;
+  cv::circle(image, cv::Point(w - right + 15, y), 5, cv::Scalar(0, 0, 0), -1);
+  cv::putText(image, "facecast lossy", cv::Point(w - right + 27, y + 5), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+              cv::Scalar(0, 0, 0));
+  cv::rectangle(image, cv::Point(w - right + 11, y + 20), cv::Point(w - right + 19, y + 28), cv::Scalar(0, 0, 0), 1);
+  cv::putText(image, "Draco per frame, qp 6..16", cv::Point(w - right + 27, y + 29), cv::FONT_HERSHEY_SIMPLEX,
+              0.45, cv::Scalar(0, 0, 0));
   ImageRgb8 rgb(w, h);
-  for (int y = 0; y < h; ++y)
+  for (int yy = 0; yy < h; ++yy)
     for (int x = 0; x < w; ++x) {
-      const cv::Vec3b bgr = image.at<cv::Vec3b>(y, x);
-      uint8_t* p = rgb.At(x, y);
+      const cv::Vec3b bgr = image.at<cv::Vec3b>(yy, x);
+      uint8_t* p = rgb.At(x, yy);
       p[0] = bgr[2];
       p[1] = bgr[1];
       p[2] = bgr[0];
@@ -245,19 +592,27 @@ void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco, 
   (void)WritePng(path, rgb);
 }
 
+std::string FacesFolderDefault() { return "../shared/data/faces"; }
+
 }  // namespace
 
 int RunBenchRd(int argc, char** argv) {
   std::vector<FlagSpec> flags = {{"out", "FILE.json", "write the table as JSON", ""},
                                  {"plot", "FILE.png", "write the rate-distortion plot", ""},
-                                 {"frames", "N", "frames per setting", "100"},
+                                 {"frames", "N", "frames per setting (procedural head)", "100"},
                                  {"gop", "N", "keyframe interval of the lossy settings", "100"},
-                                 {"preset", "NAME", "x264/x265 preset of the lossy settings", "veryfast"}};
+                                 {"preset", "NAME", "x264/x265 preset of the lossy settings", "veryfast"},
+                                 {"faces", "DIR", "folder of the shared face meshes (textured_face.obj, *.ply)",
+                                  FacesFolderDefault()},
+                                 {"max-faces", "N", "how many face sources to use (-1 = all, 0 = none)", "-1"},
+                                 {"face-frames", "N", "frames per setting on each face", "25"}};
   AppendHeadFlags(&flags);
   Args args("bench", "rd --out FILE.json [--plot FILE.png] [options]",
-            "Rate-distortion benchmark of the lossy modes on the procedural head: per setting\n"
-            "kbit/s per track and in total, geometric RMS and max error in mm against the\n"
-            "uncompressed maps and against the exact geometry, texture PSNR and SSIM, encode and\n"
+            "Rate-distortion benchmark of the lossy modes on the procedural head and on the shared\n"
+            "faces (animated with a rigid motion and a moving jaw): per setting kbit/s per track\n"
+            "and in total, geometric RMS and max error in mm against the uncompressed maps and\n"
+            "against the exact geometry (procedural: the exact maps; faces: distance from each\n"
+            "decoded vertex to the animated mesh), texture PSNR and SSIM, encode and\n"
             "decode+triangulate fps (one thread); the naive 24-bit packing through lossy H.264;\n"
             "and Draco on the same meshes frame by frame, compared at matched RMS error.",
             flags);
@@ -268,6 +623,10 @@ int RunBenchRd(int argc, char** argv) {
   if (!count.ok()) return Fail("bench", count.status());
   Result<int> gop = args.GetInt("gop", 1, 10000);
   if (!gop.ok()) return Fail("bench", gop.status());
+  Result<int> max_faces = args.GetInt("max-faces", -1, 1000);
+  if (!max_faces.ok()) return Fail("bench", max_faces.status());
+  Result<int> face_frames = args.GetInt("face-frames", 2, 10000);
+  if (!face_frames.ok()) return Fail("bench", face_frames.status());
   Result<ProceduralHeadOptions> head_options = HeadOptionsFromArgs(args);
   if (!head_options.ok()) return Fail("bench", head_options.status());
   Sequence seq;
@@ -284,7 +643,7 @@ int RunBenchRd(int argc, char** argv) {
   seq.params.frame_rate_num = static_cast<int>(head_options->frame_rate);
   seq.fps = head_options->frame_rate;
 
-  std::vector<std::pair<std::string, EncoderOptions>> settings;
+  std::vector<std::pair<std::string, EncoderOptions>> settings, face_settings;
   auto lossy = [&](int64_t rate, VideoCodec codec, double bound) {
     EncoderOptions o;
     o.lossless = false;
@@ -296,14 +655,16 @@ int RunBenchRd(int argc, char** argv) {
     o.preset = args.Get("preset");
     return o;
   };
-  for (int64_t rate : {100000, 200000, 300000, 500000, 1000000})
+  for (int64_t rate : {100000, 200000, 300000, 500000, 1000000}) {
     settings.emplace_back("x264 " + std::to_string(rate / 1000) + "k", lossy(rate, VideoCodec::kH264, 0));
+    face_settings.push_back(settings.back());
+  }
   settings.emplace_back("x265 300k", lossy(300000, VideoCodec::kHevc, 0));
   settings.emplace_back("x264 300k max-error 0.1", lossy(300000, VideoCodec::kH264, 0.1));
   settings.emplace_back("x264 300k max-error 0.05", lossy(300000, VideoCodec::kH264, 0.05));
   std::vector<RdRow> rows;
   for (const auto& [name, options] : settings) {
-    std::fprintf(stderr, "bench rd: %s ...\n", name.c_str());
+    std::fprintf(stderr, "bench rd: procedural, %s ...\n", name.c_str());
     Result<RdRow> row = RunSetting(seq, name, options);
     if (!row.ok()) return Fail("bench", row.status().WithContext(name));
     rows.push_back(*row);
@@ -311,7 +672,7 @@ int RunBenchRd(int argc, char** argv) {
 
   // The naive path: 24-bit packing straight through lossy H.264 RGB.
   std::vector<std::string> naive_json;
-  std::printf("naive 24-bit RGB packing through lossy H.264 (libx264rgb, 4:4:4):\n");
+  std::printf("naive 24-bit RGB packing through lossy H.264 (libx264rgb, 4:4:4), procedural head:\n");
   std::vector<ImageRgb8> packed;
   for (const EllipsoidFrame& f : seq.frames) packed.push_back(f.displacement);
   const DisplacementQuantiser quantiser(seq.params.range_mm);
@@ -330,44 +691,83 @@ int RunBenchRd(int argc, char** argv) {
                              .Add("max_mm", error.max_mm).Add("mask_mismatches", error.mask_mismatches).str());
   }
 
-  // Draco on the uncompressed meshes, geometry only.
+  // Draco on the uncompressed meshes, geometry only, per source.
   std::vector<DracoPoint> draco;
-  std::vector<Mesh> meshes;
-  const int draco_frames = std::min(*count, 10);
-  for (int k = 0; k < draco_frames; ++k) {
-    Result<Mesh> mesh = TriangulateFrame(seq.frames[k], seq.params.map, quantiser, TriangulationOptions{});
-    if (!mesh.ok()) return Fail("bench", mesh.status());
-    mesh->uvs.clear();
-    mesh->texture = TextureMap();
-    meshes.push_back(std::move(*mesh));
-  }
-  for (int bits : {8, 9, 10, 11, 12, 14, 16}) {
-    DracoOptions options;
-    options.position_bits = bits;
-    double bytes = 0, rms = 0;
-    for (const Mesh& mesh : meshes) {
-      Result<std::vector<uint8_t>> buffer = EncodeDraco(mesh, options);
-      if (!buffer.ok()) return Fail("bench", buffer.status());
-      Result<Mesh> back = DecodeDraco(buffer->data(), buffer->size());
-      if (!back.ok()) return Fail("bench", back.status());
-      bytes += static_cast<double>(buffer->size());
-      rms += std::pow(NearestRms(mesh, *back), 2);
-    }
-    draco.push_back({bits, bytes / meshes.size() * 8 * seq.fps / 1000, std::sqrt(rms / meshes.size())});
+  std::vector<std::string> sources = {seq.source};
+  {
+    Result<std::vector<DracoPoint>> d = MeasureDraco(seq, std::min(*count, 10));
+    if (!d.ok()) return Fail("bench", d.status());
+    draco.insert(draco.end(), d->begin(), d->end());
   }
 
-  std::printf("\n%-26s %8s %8s %6s %6s %8s %8s %8s %8s %7s %6s %7s %7s %6s %8s\n", "setting", "disp",
-              "texture", "mask", "hdrs", "total", "RMS in", "max in", "RMS gt", "PSNR", "SSIM", "enc fps",
-              "dec fps", "lat ms", "Draco/us");
+  // The shared faces, animated; the texture of textured_face also dresses the PLYs when they
+  // share its template topology (identical triangle lists).
+  std::vector<FaceInfo> faces;
+  std::string faces_note;
+  const std::string folder = args.Get("faces");
+  const std::vector<FaceSource> face_sources = *max_faces == 0 ? std::vector<FaceSource>{}
+                                                                : FaceSources(folder, *max_faces);
+  if (face_sources.empty() && *max_faces != 0) {
+    faces_note = "no face meshes in " + folder + ": skipped the shared faces";
+    std::fprintf(stderr, "bench rd: %s\n", faces_note.c_str());
+  }
+  std::shared_ptr<const TriangleMesh> template_mesh;
+  ImageRgb8 template_texture;
+  for (const FaceSource& source : face_sources) {
+    Result<TriangleMesh> mesh = source.texture_path.empty() ? ReadPly(source.mesh_path) : ReadObj(source.mesh_path);
+    if (!mesh.ok()) return Fail("bench", mesh.status());
+    std::string texture_note = "none (texture metrics null)";
+    const ImageRgb8* texture = nullptr;
+    if (!source.texture_path.empty()) {
+      Result<ImageRgb8> image = ReadPng(source.texture_path);
+      if (!image.ok()) return Fail("bench", image.status());
+      template_texture = std::move(*image);
+      template_mesh = std::make_shared<const TriangleMesh>(*mesh);
+      texture = &template_texture;
+      texture_note = "own (OBJ vt + PNG)";
+    } else if (template_mesh && !mesh->textured() && mesh->triangles == template_mesh->triangles &&
+               mesh->vertices.size() == template_mesh->vertices.size()) {
+      mesh->uvs = template_mesh->uvs;
+      mesh->uv_triangles = template_mesh->uv_triangles;
+      texture = &template_texture;
+      texture_note = "textured_face's vt + PNG (same template topology)";
+    }
+    std::fprintf(stderr, "bench rd: %s: mapping %d frames ...\n", source.name.c_str(), *face_frames);
+    FaceInfo info;
+    Result<Sequence> face = BuildFaceSequence(source.name, *mesh, texture, seq.params, *face_frames,
+                                              5, &info);
+    if (!face.ok()) return Fail("bench", face.status().WithContext(source.name));
+    info.texture = texture_note;
+    faces.push_back(info);
+    sources.push_back(source.name);
+    for (const auto& [name, options] : face_settings) {
+      std::fprintf(stderr, "bench rd: %s, %s ...\n", source.name.c_str(), name.c_str());
+      Result<RdRow> row = RunSetting(*face, name, options);
+      if (!row.ok()) return Fail("bench", row.status().WithContext(source.name + ", " + name));
+      rows.push_back(*row);
+    }
+    Result<std::vector<DracoPoint>> d = MeasureDraco(*face, std::min(*face_frames, 5));
+    if (!d.ok()) return Fail("bench", d.status().WithContext(source.name));
+    draco.insert(draco.end(), d->begin(), d->end());
+  }
+
+  std::printf("\n%-14s %-24s %6s %7s %5s %5s %6s %7s %7s %7s %7s %6s %6s %6s %6s %6s %8s\n", "source",
+              "setting", "disp", "texture", "mask", "hdrs", "total", "RMS in", "max in", "RMS gt",
+              "max gt", "PSNR", "SSIM", "enc/s", "dec/s", "lat ms", "Draco/us");
   std::vector<std::string> row_json;
   for (const RdRow& r : rows) {
+    std::vector<DracoPoint> d;
+    for (const DracoPoint& p : draco)
+      if (p.source == r.source) d.push_back(p);
     const double geometry = r.displacement_kbps + r.mask_kbps;
-    const double draco_rate = DracoRateAt(draco, r.rms_vs_input);
-    std::printf("%-26s %8.0f %8.0f %6.1f %6.1f %8.0f %8.3f %8.2f %8.3f %7.2f %6.3f %7.0f %7.0f %6.2f %8.1f\n",
-                r.name.c_str(), r.displacement_kbps, r.texture_kbps, r.mask_kbps, r.metadata_kbps,
-                r.total_kbps, r.rms_vs_input, r.max_vs_input, r.rms_vs_truth, r.psnr, r.ssim,
-                r.encode_fps, r.decode_fps, r.latency_ms, draco_rate / geometry);
+    const double draco_rate = DracoRateAt(d, r.rms_vs_input);
+    std::printf("%-14s %-24s %6.0f %7.0f %5.1f %5.1f %6.0f %7.3f %7.2f %7.3f %7.2f %6.2f %6.3f %6.0f %6.0f %6.2f %8.1f\n",
+                r.source.c_str(), r.name.c_str(), r.displacement_kbps, r.texture_kbps, r.mask_kbps,
+                r.metadata_kbps, r.total_kbps, r.rms_vs_input, r.max_vs_input, r.rms_vs_truth,
+                r.max_vs_truth, r.psnr, r.ssim, r.encode_fps, r.decode_fps, r.latency_ms,
+                draco_rate / geometry);
     row_json.push_back(JsonObject()
+                           .Add("source", r.source)
                            .Add("setting", r.name)
                            .Add("displacement_kbit_per_s", r.displacement_kbps)
                            .Add("texture_kbit_per_s", r.texture_kbps)
@@ -389,33 +789,59 @@ int RunBenchRd(int argc, char** argv) {
                            .Add("draco_to_facecast_geometry_rate", draco_rate / geometry)
                            .str());
   }
+  std::printf("\nRMS/max in: against the uncompressed maps. RMS/max gt: procedural, against the exact maps;\n"
+              "faces, distance from each decoded vertex to the animated mesh (every 5th frame).\n"
+              "Faces: texture PSNR/SSIM over the texture pixels that see the face.\n");
+  std::vector<std::string> face_json;
+  if (!faces.empty()) std::printf("\nface sequences (rigid motion + jaw; uncompressed maps vs mesh = 24-bit packing only):\n");
+  for (const FaceInfo& f : faces) {
+    std::printf("  %-14s %d frames, %zu vertices, %zu triangles, %.0f%% of the map valid, mouth line y %.1f mm,"
+                " input vs mesh RMS %.5f max %.5f mm, mapping %.2f s; texture: %s\n",
+                f.source.c_str(), f.frames, f.vertices, f.triangles, 100 * f.valid_fraction, f.mouth_y,
+                f.input_rms_vs_surface, f.input_max_vs_surface, f.map_seconds, f.texture.c_str());
+    face_json.push_back(JsonObject()
+                            .Add("source", f.source)
+                            .Add("frames", f.frames)
+                            .Add("vertices", static_cast<int64_t>(f.vertices))
+                            .Add("triangles", static_cast<int64_t>(f.triangles))
+                            .Add("valid_fraction", f.valid_fraction)
+                            .Add("mouth_line_y_mm", f.mouth_y)
+                            .Add("jaw_max_deg", f.jaw_max_deg)
+                            .Add("input_rms_vs_mesh_mm", f.input_rms_vs_surface)
+                            .Add("input_max_vs_mesh_mm", f.input_max_vs_surface)
+                            .Add("texture", f.texture)
+                            .str());
+  }
   std::printf("\nDraco, same meshes, geometry only (RMS to the nearest input vertex):\n");
   std::vector<std::string> draco_json;
   for (const DracoPoint& p : draco) {
-    std::printf("  qp %2d: %9.0f kbit/s, RMS %.4f mm\n", p.bits, p.kbps, p.rms);
-    draco_json.push_back(JsonObject().Add("position_bits", p.bits).Add("kbit_per_s", p.kbps)
-                             .Add("rms_mm", p.rms).str());
+    std::printf("  %-14s qp %2d: %9.0f kbit/s, RMS %.4f mm\n", p.source.c_str(), p.bits, p.kbps, p.rms);
+    draco_json.push_back(JsonObject().Add("source", p.source).Add("position_bits", p.bits)
+                             .Add("kbit_per_s", p.kbps).Add("rms_mm", p.rms).str());
   }
+  if (!faces_note.empty()) std::printf("\nnote: %s\n", faces_note.c_str());
   std::printf("targets: total <= 300 kbit/s with RMS <= 0.3 mm and PSNR >= 38 dB; geometry <= 1/20 of "
               "Draco's rate at equal RMS (Draco/us >= 20); encode >= 100 fps, decode+triangulate >= 200 fps\n");
   if (args.Has("out")) {
     std::ofstream out(args.Get("out"));
-    out << JsonObject()
-               .Add("benchmark", "rd")
-               .Add("frames", *count)
-               .Add("map_size", seq.params.map.width)
-               .Add("texture_size", seq.params.texture_width)
-               .Add("fps", seq.fps)
-               .Add("gop", *gop)
-               .Add("preset", args.Get("preset"))
-               .AddRaw("settings", JsonArray(row_json))
-               .AddRaw("naive_packing", JsonArray(naive_json))
-               .AddRaw("draco", JsonArray(draco_json))
-               .str()
-        << "\n";
+    JsonObject json;
+    json.Add("benchmark", "rd")
+        .Add("frames", *count)
+        .Add("face_frames", *face_frames)
+        .Add("map_size", seq.params.map.width)
+        .Add("texture_size", seq.params.texture_width)
+        .Add("fps", seq.fps)
+        .Add("gop", *gop)
+        .Add("preset", args.Get("preset"))
+        .AddRaw("settings", JsonArray(row_json))
+        .AddRaw("faces", JsonArray(face_json))
+        .AddRaw("naive_packing", JsonArray(naive_json))
+        .AddRaw("draco", JsonArray(draco_json));
+    if (!faces_note.empty()) json.Add("note", faces_note);
+    out << json.str() << "\n";
     if (!out) return Fail("bench", IoError("cannot write " + args.Get("out")));
   }
-  if (args.Has("plot")) Plot(rows, draco, args.Get("plot"));
+  if (args.Has("plot")) Plot(rows, draco, sources, args.Get("plot"));
   return 0;
 }
 

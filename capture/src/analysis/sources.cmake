@@ -7,7 +7,8 @@ target_sources(facecast_capture PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/filtering.cc
   ${CMAKE_CURRENT_LIST_DIR}/registration.cc
   ${CMAKE_CURRENT_LIST_DIR}/kdtree_icp.cc
-  ${CMAKE_CURRENT_LIST_DIR}/mesh_mapping.cc)
+  ${CMAKE_CURRENT_LIST_DIR}/mesh_mapping.cc
+  ${CMAKE_CURRENT_LIST_DIR}/face_animation.cc)
 # The k-d tree baseline uses OpenCV's FLANN module (Debian libopencv-flann-dev, pulled in by
 # libopencv-calib3d-dev); facecast::opencv does not list it.
 find_library(FACECAST_OPENCV_flann_LIBRARY opencv_flann REQUIRED)
