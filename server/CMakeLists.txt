@@ -1,7 +1,9 @@
 # facecast::server — the fan-out server library (rooms, GOP cache, bounded subscriber queues,
-# tokens, Prometheus metrics, TCP/WebSocket/TLS transports) and the facecast-server program.
+# tokens, Prometheus metrics, TCP/WebSocket/TLS transports, the Hello/Join handshake) and the
+# facecast-server program.
 add_library(facecast_server STATIC
   src/auth.cc
+  src/handshake.cc
   src/options.cc
   src/log.cc
   src/metrics.cc

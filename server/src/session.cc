@@ -15,8 +15,6 @@ namespace {
 namespace asio = boost::asio;
 using std::chrono::milliseconds;
 
-constexpr uint32_t kProtocolVersion = 1;
-
 int64_t Ms(Clock::duration d) { return std::chrono::duration_cast<milliseconds>(d).count(); }
 
 const char* RoleText(proto::Role role) {
@@ -146,8 +144,7 @@ void Session::OnRead(boost::system::error_code ec, std::vector<uint8_t> framed) 
     if (ec == asio::error::message_size) {
       const uint32_t max = phase_ == Phase::kPublisher ? state_->options.max_message_bytes
                                                        : state_->options.max_control_message_bytes;
-      Fail(proto::Error::CODE_LIMIT,
-           "message length exceeds the limit of " + std::to_string(max) + " bytes");
+      Fail(proto::Error::CODE_LIMIT, MessageTooLongMessage(max));
       return;
     }
     if (ec == asio::error::eof && framed.empty()) {
@@ -160,16 +157,14 @@ void Session::OnRead(boost::system::error_code ec, std::vector<uint8_t> framed) 
   last_read_ = Clock::now();
   state_->metrics.bytes_received.fetch_add(framed.size(), std::memory_order_relaxed);
   proto::Envelope envelope;
-  if (framed.size() < kFrameLengthBytes ||
-      !envelope.ParseFromArray(framed.data() + kFrameLengthBytes,
-                               static_cast<int>(framed.size() - kFrameLengthBytes))) {
-    Fail(proto::Error::CODE_BAD_MESSAGE, "message is not a valid Envelope");
+  if (!ParseFramedEnvelope(framed.data(), framed.size(), &envelope)) {
+    Fail(proto::Error::CODE_BAD_MESSAGE, kNotAnEnvelopeMessage);
     ReadNext();
     return;
   }
   switch (phase_) {
-    case Phase::kHello: OnHello(envelope); break;
-    case Phase::kJoin: OnJoin(envelope); break;
+    case Phase::kHello:
+    case Phase::kJoin: OnHandshakeMessage(envelope); break;
     case Phase::kPublisher: OnPublisherMessage(envelope, std::move(framed)); break;
     case Phase::kSubscriber: OnSubscriberMessage(envelope); break;
     default: break;
@@ -177,68 +172,40 @@ void Session::OnRead(boost::system::error_code ec, std::vector<uint8_t> framed) 
   ReadNext();
 }
 
-void Session::OnHello(const proto::Envelope& envelope) {
-  if (!envelope.has_hello()) {
-    Fail(proto::Error::CODE_BAD_MESSAGE, "expected Hello as the first message");
-    return;
+void Session::OnHandshakeMessage(const proto::Envelope& envelope) {
+  HandshakePolicy policy;
+  policy.secret = state_->options.secret;
+  policy.allow_anonymous = state_->options.allow_anonymous;
+  policy.now_unix = UnixNow();
+  HandshakeStep step = handshake_.OnMessage(envelope, policy);
+  switch (step.state) {
+    case HandshakeStep::State::kNeedJoin:
+      phase_ = Phase::kJoin;
+      return;
+    case HandshakeStep::State::kFailed:
+      if (step.auth_failure)
+        state_->metrics.auth_failures.fetch_add(1, std::memory_order_relaxed);
+      Fail(step.code, step.message);
+      return;
+    case HandshakeStep::State::kJoined:
+      OnJoined(handshake_.request());
+      return;
   }
-  const proto::Hello& hello = envelope.hello();
-  if (hello.protocol_version() != kProtocolVersion) {
-    Fail(proto::Error::CODE_VERSION, "protocol version " +
-                                         std::to_string(hello.protocol_version()) +
-                                         " not supported (server speaks " +
-                                         std::to_string(kProtocolVersion) + ")");
-    return;
-  }
-  token_ = hello.token();
-  client_name_ = hello.client_name().substr(0, 64);
-  phase_ = Phase::kJoin;
 }
 
-void Session::OnJoin(const proto::Envelope& envelope) {
-  if (!envelope.has_join()) {
-    Fail(proto::Error::CODE_BAD_MESSAGE, "expected Join after Hello");
-    return;
-  }
-  const proto::Join& join = envelope.join();
-  if (Status s = ValidateRoomName(join.room()); !s.ok()) {
-    Fail(proto::Error::CODE_BAD_MESSAGE, s.message());
-    return;
-  }
-  if (join.role() != proto::ROLE_PUBLISH && join.role() != proto::ROLE_SUBSCRIBE) {
-    Fail(proto::Error::CODE_BAD_MESSAGE, "Join role must be ROLE_PUBLISH or ROLE_SUBSCRIBE");
-    return;
-  }
-  if (!state_->options.allow_anonymous) {
-    TokenCheck check = VerifyToken(token_, state_->options.secret, UnixNow());
-    proto::Error::Code code = proto::Error::CODE_UNAUTHORIZED;
-    std::string message;
-    if (!check.ok()) {
-      if (check.error == TokenError::kExpired) code = proto::Error::CODE_TOKEN_EXPIRED;
-      message = check.message;
-    } else if (check.claims.room != join.room()) {
-      message = "token is for room '" + check.claims.room + "', not '" + join.room() + "'";
-    } else if (check.claims.role != join.role()) {
-      message = std::string("token grants ") + RoleText(check.claims.role) + ", not " +
-                RoleText(join.role());
-    }
-    if (!message.empty()) {
-      state_->metrics.auth_failures.fetch_add(1, std::memory_order_relaxed);
-      Fail(code, message);
-      return;
-    }
-  }
+void Session::OnJoined(const HandshakeRequest& request) {
+  client_name_ = request.client_name;
   std::string message;
   JoinSnapshot snapshot;
   std::shared_ptr<Room> room;
   const proto::Error::Code code =
-      state_->JoinRoom(join.room(), join.role(), shared_from_this(), &room, &snapshot, &message);
+      state_->JoinRoom(request.room, request.role, shared_from_this(), &room, &snapshot, &message);
   if (code != proto::Error::CODE_UNSPECIFIED) {
     Fail(code, message);
     return;
   }
   room_ = std::move(room);
-  role_ = join.role();
+  role_ = request.role;
   phase_ = role_ == proto::ROLE_PUBLISH ? Phase::kPublisher : Phase::kSubscriber;
   Log(LogLevel::kInfo, "join",
       {{"session", std::to_string(id_)}, {"remote", remote_}, {"room", room_->name()},

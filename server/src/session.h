@@ -11,6 +11,7 @@
 #include <string>
 
 #include "facecast/proto/stream.pb.h"
+#include "handshake.h"
 #include "room.h"
 #include "transport.h"
 
@@ -35,8 +36,9 @@ class Session : public std::enable_shared_from_this<Session> {
   void OnStarted(boost::system::error_code ec);
   void ReadNext();
   void OnRead(boost::system::error_code ec, std::vector<uint8_t> framed);
-  void OnHello(const proto::Envelope& envelope);
-  void OnJoin(const proto::Envelope& envelope);
+  /// Hello and Join go through handshake_; a completed Join enters the room.
+  void OnHandshakeMessage(const proto::Envelope& envelope);
+  void OnJoined(const HandshakeRequest& request);
   void OnPublisherMessage(proto::Envelope& envelope, std::vector<uint8_t> framed);
   void OnSubscriberMessage(const proto::Envelope& envelope);
 
@@ -66,7 +68,7 @@ class Session : public std::enable_shared_from_this<Session> {
   boost::asio::steady_timer watchdog_;
   Phase phase_ = Phase::kStarting;
   proto::Role role_ = proto::ROLE_UNSPECIFIED;
-  std::string token_;
+  Handshake handshake_;
   std::string client_name_;
   std::shared_ptr<Room> room_;
   bool have_header_ = false;

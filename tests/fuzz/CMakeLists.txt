@@ -1,4 +1,5 @@
-# Fuzz targets for the archive/packet decoder and the live-stream framing.
+# Fuzz targets for the archive/packet decoder, the live-stream framing, the viseme library,
+# the WAV reader and the server's handshake reader.
 #
 # Always: a replay executable per target (the target's .cc + replay_main.cc) that runs
 # every file of its seed corpus, registered as the test <target>_replay; works with gcc.
@@ -50,6 +51,45 @@ if(FACECAST_FUZZ)
   target_link_options(fuzz_wav PRIVATE -fsanitize=fuzzer)
 endif()
 
-add_executable(facecast_make_corpus make_corpus.cc)
-target_link_libraries(facecast_make_corpus PRIVATE facecast::codec facecast::capture)
+# The server's handshake reader (length prefix, Envelope, Hello/Join, token HMAC), built from
+# server/src/handshake.cc and auth.cc and the codec's framing.cc (which needs only protobuf),
+# so that it needs neither Boost nor FACECAST_NETWORK nor the media libraries. The fixed
+# secret and time are shared with make_corpus.cc's seed tokens.
+set(FACECAST_FUZZ_SECRET "fuzz-secret-0123456789abcdef")
+set(FACECAST_FUZZ_NOW 1800000000)
+set(facecast_handshake_sources
+  ${PROJECT_SOURCE_DIR}/server/src/handshake.cc
+  ${PROJECT_SOURCE_DIR}/server/src/auth.cc)
+set(facecast_handshake_includes
+  ${PROJECT_SOURCE_DIR}/server/include ${PROJECT_SOURCE_DIR}/server/src)
+set(facecast_handshake_definitions
+  FACECAST_FUZZ_SECRET="${FACECAST_FUZZ_SECRET}" FACECAST_FUZZ_NOW=${FACECAST_FUZZ_NOW})
+add_library(facecast_fuzz_handshake STATIC ${facecast_handshake_sources}
+  ${PROJECT_SOURCE_DIR}/codec/src/framing.cc)
+target_include_directories(facecast_fuzz_handshake PUBLIC ${facecast_handshake_includes}
+  ${PROJECT_SOURCE_DIR}/codec/include ${PROJECT_SOURCE_DIR}/capture/include)
+# framing.h reaches the capture headers, which need Eigen (header-only).
+target_link_libraries(facecast_fuzz_handshake PUBLIC facecast::proto Eigen3::Eigen
+  PRIVATE OpenSSL::Crypto)
+target_compile_definitions(facecast_fuzz_handshake PUBLIC ${facecast_handshake_definitions})
+facecast_target_defaults(facecast_fuzz_handshake)
+add_executable(fuzz_handshake_replay fuzz_handshake.cc replay_main.cc)
+target_link_libraries(fuzz_handshake_replay PRIVATE facecast_fuzz_handshake)
+facecast_target_defaults(fuzz_handshake_replay)
+add_test(NAME fuzz_handshake_replay
+         COMMAND fuzz_handshake_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/handshake)
+set_tests_properties(fuzz_handshake_replay PROPERTIES TIMEOUT 120)
+if(FACECAST_FUZZ)
+  add_executable(fuzz_handshake fuzz_handshake.cc)
+  target_link_libraries(fuzz_handshake PRIVATE facecast_fuzz_handshake)
+  facecast_target_defaults(fuzz_handshake)
+  target_compile_options(fuzz_handshake PRIVATE -fsanitize=fuzzer)
+  target_link_options(fuzz_handshake PRIVATE -fsanitize=fuzzer)
+endif()
+
+add_executable(facecast_make_corpus make_corpus.cc ${facecast_handshake_sources})
+target_include_directories(facecast_make_corpus PRIVATE ${facecast_handshake_includes})
+target_compile_definitions(facecast_make_corpus PRIVATE ${facecast_handshake_definitions})
+target_link_libraries(facecast_make_corpus PRIVATE facecast::codec facecast::capture
+  OpenSSL::Crypto)
 facecast_target_defaults(facecast_make_corpus)

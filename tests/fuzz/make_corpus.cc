@@ -1,6 +1,8 @@
 // Writes the fuzz seed corpus: tiny archives (16x16 map, 32x32 texture, 2-3 frames) with
 // truncated variants into OUT/archive/, and framed live-stream messages into OUT/framing/
-// (first byte = chunk-size selector of fuzz_framing.cc). Usage:
+// (first byte = chunk-size selector of fuzz_framing.cc), and handshakes as a client sends them
+// into OUT/handshake/ (first byte = policy selector of fuzz_handshake.cc; tokens minted with
+// its fixed secret and time, and each seed checked to get the verdict it was made for). Usage:
 //   facecast_make_corpus tests/fuzz/corpus
 // Archive bytes are not bit-reproducible (the Matroska muxer writes random UIDs and a date);
 // their content (headers and packets) is.
@@ -16,6 +18,8 @@
 #include "facecast/codec/archive.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/framing.h"
+#include "facecast/server/auth.h"
+#include "handshake.h"
 
 namespace {
 
@@ -91,6 +95,143 @@ bool WriteArchive(const fs::path& path, const Stream& stream, bool close) {
 void Append(std::vector<uint8_t>* bytes, const proto::Envelope& envelope) {
   const std::vector<uint8_t> framed = FrameMessage(envelope);
   bytes->insert(bytes->end(), framed.begin(), framed.end());
+}
+
+proto::Envelope Hello(const std::string& token, uint32_t version = 1,
+                      const std::string& name = "fuzz") {
+  proto::Envelope e;
+  e.mutable_hello()->set_protocol_version(version);
+  e.mutable_hello()->set_token(token);
+  e.mutable_hello()->set_client_name(name);
+  return e;
+}
+
+proto::Envelope Join(const std::string& room, proto::Role role) {
+  proto::Envelope e;
+  e.mutable_join()->set_room(room);
+  e.mutable_join()->set_role(role);
+  return e;
+}
+
+std::string FuzzToken(const std::string& room, proto::Role role, int64_t ttl_s,
+                      const std::string& secret = FACECAST_FUZZ_SECRET) {
+  server::TokenClaims claims;
+  claims.room = room;
+  claims.role = role;
+  claims.expiry_unix = FACECAST_FUZZ_NOW + ttl_s;
+  Result<std::string> token = server::MintToken(claims, secret);
+  return token.ok() ? *token : std::string();
+}
+
+/// One handshake seed and the verdict fuzz_handshake's parser must give it.
+struct HandshakeSeed {
+  const char* name;
+  std::vector<uint8_t> bytes;  // selector byte + stream
+  server::HandshakeParse::State state;
+  proto::Error::Code code;
+};
+
+/// Writes the handshake seeds; false when one does not get its intended verdict (the fixed
+/// secret or time and the seeds disagree, or the parser changed).
+bool WriteHandshakeSeeds(const fs::path& dir) {
+  using State = server::HandshakeParse::State;
+  constexpr uint8_t kChecked = 0x02, kAnonymous = 0x03, kSmallLimit = 0x00;
+  auto stream = [](uint8_t selector, std::initializer_list<proto::Envelope> messages) {
+    std::vector<uint8_t> bytes = {selector};
+    for (const proto::Envelope& e : messages) Append(&bytes, e);
+    return bytes;
+  };
+  const std::string publish = FuzzToken("demo", proto::ROLE_PUBLISH, 3600);
+  const std::string subscribe = FuzzToken("demo", proto::ROLE_SUBSCRIBE, 60);
+  std::string forged = publish;
+  forged.back() = forged.back() == 'A' ? 'B' : 'A';
+  proto::Envelope request;
+  request.mutable_keyframe_request()->set_room("demo");
+
+  std::vector<HandshakeSeed> seeds;
+  seeds.push_back({"publish_valid.bin",
+                   stream(kChecked, {Hello(publish), Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kJoined, proto::Error::CODE_UNSPECIFIED});
+  seeds.push_back({"subscribe_valid_then_request.bin",
+                   stream(kChecked, {Hello(subscribe), Join("demo", proto::ROLE_SUBSCRIBE),
+                                     request}),
+                   State::kJoined, proto::Error::CODE_UNSPECIFIED});
+  seeds.push_back({"anonymous.bin",
+                   stream(kAnonymous, {Hello(""), Join("room-1.a_b", proto::ROLE_SUBSCRIBE)}),
+                   State::kJoined, proto::Error::CODE_UNSPECIFIED});
+  seeds.push_back({"forged_signature.bin",
+                   stream(kChecked, {Hello(forged), Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_UNAUTHORIZED});
+  seeds.push_back({"other_secret.bin",
+                   stream(kChecked, {Hello(FuzzToken("demo", proto::ROLE_PUBLISH, 3600,
+                                                     "another-secret-0123456789")),
+                                     Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_UNAUTHORIZED});
+  seeds.push_back({"expired.bin",
+                   stream(kChecked, {Hello(FuzzToken("demo", proto::ROLE_PUBLISH, -10)),
+                                     Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_TOKEN_EXPIRED});
+  seeds.push_back({"other_room.bin",
+                   stream(kChecked, {Hello(publish), Join("other", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_UNAUTHORIZED});
+  seeds.push_back({"other_role.bin",
+                   stream(kChecked, {Hello(subscribe), Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_UNAUTHORIZED});
+  seeds.push_back({"malformed_token.bin",
+                   stream(kChecked, {Hello("not-a-token"), Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_UNAUTHORIZED});
+  seeds.push_back({"wrong_version.bin",
+                   stream(kChecked, {Hello(publish, 2), Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_VERSION});
+  seeds.push_back({"bad_room.bin",
+                   stream(kAnonymous, {Hello(""), Join("bad room|x", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_BAD_MESSAGE});
+  seeds.push_back({"no_role.bin",
+                   stream(kAnonymous, {Hello(""), Join("demo", proto::ROLE_UNSPECIFIED)}),
+                   State::kFailed, proto::Error::CODE_BAD_MESSAGE});
+  seeds.push_back({"join_first.bin", stream(kChecked, {Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_BAD_MESSAGE});
+  seeds.push_back({"hello_twice.bin", stream(kChecked, {Hello(publish), Hello(publish)}),
+                   State::kFailed, proto::Error::CODE_BAD_MESSAGE});
+  {
+    std::vector<uint8_t> bytes = stream(kChecked, {Hello(publish)});
+    for (uint8_t b : {0xFF, 0xFF, 0xFF, 0xFF, 0x0A}) bytes.push_back(b);
+    seeds.push_back({"oversize_length.bin", bytes, State::kFailed, proto::Error::CODE_LIMIT});
+  }
+  seeds.push_back({"long_name_small_limit.bin",
+                   stream(kSmallLimit, {Hello(publish, 1, std::string(300, 'n')),
+                                        Join("demo", proto::ROLE_PUBLISH)}),
+                   State::kFailed, proto::Error::CODE_LIMIT});
+  {
+    std::vector<uint8_t> bytes =
+        stream(kChecked, {Hello(publish), Join("demo", proto::ROLE_PUBLISH)});
+    bytes.resize(bytes.size() - 5);
+    seeds.push_back({"truncated_join.bin", bytes, State::kNeedMoreInput,
+                     proto::Error::CODE_UNSPECIFIED});
+  }
+  seeds.push_back({"garbage_body.bin", {kChecked, 0x00, 0x00, 0x00, 0x03, 0x0A, 0x7F, 0xFF},
+                   State::kFailed, proto::Error::CODE_BAD_MESSAGE});
+
+  fs::create_directories(dir);
+  bool ok = true;
+  for (const HandshakeSeed& seed : seeds) {
+    server::HandshakePolicy policy;
+    policy.secret = FACECAST_FUZZ_SECRET;
+    policy.allow_anonymous = (seed.bytes[0] & 1) != 0;
+    policy.now_unix = FACECAST_FUZZ_NOW;
+    const uint32_t max_bytes = (seed.bytes[0] & 2) != 0 ? 65536 : 256;
+    const server::HandshakeParse verdict = server::ParseHandshakeStream(
+        seed.bytes.data() + 1, seed.bytes.size() - 1, max_bytes, policy);
+    if (verdict.state != seed.state || verdict.code != seed.code) {
+      std::fprintf(stderr, "%s: verdict %d / %s (%s), expected %d / %s\n", seed.name,
+                   static_cast<int>(verdict.state), proto::Error::Code_Name(verdict.code).c_str(),
+                   verdict.message.c_str(), static_cast<int>(seed.state),
+                   proto::Error::Code_Name(seed.code).c_str());
+      ok = false;
+    }
+    WriteFile(dir / seed.name, seed.bytes);
+  }
+  return ok;
 }
 
 }  // namespace
@@ -173,5 +314,6 @@ int main(int argc, char** argv) {
   }
   WriteFile(framing / "garbage_body.bin", {0x02, 0x00, 0x00, 0x00, 0x02, 0x0A, 0x7F});
   WriteFile(framing / "partial.bin", {0x01, 0x00, 0x00, 0x01, 0x00, 0x0A});
+  if (!WriteHandshakeSeeds(out / "handshake")) return 1;
   return 0;
 }
