@@ -10,36 +10,60 @@ namespace {
 // sin(phi) |v2|, cos(phi) cos(theta) |v3|). They depend on the map geometry and the axis
 // lengths only, so a rigidly moving ellipsoid reuses them; the world ray is their
 // combination with the frame's unit axes.
+//
+// Two caches: the trigonometric factors depend on the geometry alone; the normalised rays
+// also on the axis lengths, which a rotating ellipsoid changes in their last bits from frame
+// to frame (|R v| != |v| in floating point), so only the cheap normalisation is redone then.
+// Both compute exactly what a direct evaluation would, so the output never depends on which
+// frames were triangulated before.
+struct TrigTable {
+  MapGeometry geometry;
+  std::vector<std::array<double, 3>> factors;  // cos(phi) sin(theta), sin(phi), cos(phi) cos(theta)
+};
+
 struct RayTable {
   MapGeometry geometry;
   double lengths[3] = {0, 0, 0};
   std::vector<std::array<double, 3>> local;
 };
 
-bool SameTable(const RayTable& t, const MapGeometry& g, const double lengths[3]) {
-  return !t.local.empty() && t.geometry.width == g.width && t.geometry.height == g.height &&
-         t.geometry.theta_min == g.theta_min && t.geometry.theta_max == g.theta_max &&
-         t.geometry.phi_min == g.phi_min && t.geometry.phi_max == g.phi_max &&
-         t.lengths[0] == lengths[0] && t.lengths[1] == lengths[1] && t.lengths[2] == lengths[2];
+bool SameGeometry(const MapGeometry& a, const MapGeometry& b) {
+  return a.width == b.width && a.height == b.height && a.theta_min == b.theta_min &&
+         a.theta_max == b.theta_max && a.phi_min == b.phi_min && a.phi_max == b.phi_max;
 }
 
-const RayTable& RaysFor(const MapGeometry& geometry, const double lengths[3]) {
-  thread_local RayTable table;
-  if (!SameTable(table, geometry, lengths)) {
+const TrigTable& TrigFor(const MapGeometry& geometry) {
+  thread_local TrigTable table;
+  if (table.factors.empty() || !SameGeometry(table.geometry, geometry)) {
     table.geometry = geometry;
-    std::copy(lengths, lengths + 3, table.lengths);
-    table.local.resize(static_cast<size_t>(geometry.width) * geometry.height);
+    table.factors.resize(static_cast<size_t>(geometry.width) * geometry.height);
     for (int j = 0; j < geometry.height; ++j) {
       const double phi = geometry.Phi(j);
       for (int i = 0; i < geometry.width; ++i) {
         const double theta = geometry.Theta(i);
-        const double e[3] = {std::cos(phi) * std::sin(theta) * lengths[0],
-                             std::sin(phi) * lengths[1],
-                             std::cos(phi) * std::cos(theta) * lengths[2]};
-        const double norm = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
-        table.local[static_cast<size_t>(j) * geometry.width + i] = {e[0] / norm, e[1] / norm,
-                                                                    e[2] / norm};
+        table.factors[static_cast<size_t>(j) * geometry.width + i] = {
+            std::cos(phi) * std::sin(theta), std::sin(phi), std::cos(phi) * std::cos(theta)};
       }
+    }
+  }
+  return table;
+}
+
+const RayTable& RaysFor(const MapGeometry& geometry, const double lengths[3]) {
+  thread_local RayTable table;
+  if (table.local.empty() || !SameGeometry(table.geometry, geometry) ||
+      table.lengths[0] != lengths[0] || table.lengths[1] != lengths[1] ||
+      table.lengths[2] != lengths[2]) {
+    const TrigTable& trig = TrigFor(geometry);
+    table.geometry = geometry;
+    std::copy(lengths, lengths + 3, table.lengths);
+    table.local.resize(trig.factors.size());
+    const double l0 = lengths[0], l1 = lengths[1], l2 = lengths[2];
+    for (size_t k = 0; k < trig.factors.size(); ++k) {
+      const auto& f = trig.factors[k];
+      const double e[3] = {f[0] * l0, f[1] * l1, f[2] * l2};
+      const double norm = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+      table.local[k] = {e[0] / norm, e[1] / norm, e[2] / norm};
     }
   }
   return table;

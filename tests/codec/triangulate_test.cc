@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <thread>
 
 #include "codec_test_util.h"
 #include "facecast/codec/mesh.h"
@@ -161,6 +162,23 @@ TEST(CodecTriangulate, DeterministicAndIndependentOfEarlierCalls) {
   const Result<Mesh> c = TriangulateFrame(frame, shifted, q, Edge(10));
   ASSERT_TRUE(c.ok());
   EXPECT_NE(c->positions, a->positions);
+}
+
+TEST(CodecTriangulate, MovingEllipsoidGivesTheMeshOfAFreshCache) {
+  // A rotating ellipsoid's axis lengths differ in their last bits from frame to frame, so
+  // the cached rays are renormalised; the mesh must equal one made with empty caches.
+  const ProceduralHeadOptions head = testing::HeadOptions(64, 64);
+  const ProceduralHead generator(head);
+  const DisplacementQuantiser q(head.range_mm);
+  Mesh sequential;
+  for (int k = 0; k < 6; ++k)
+    ASSERT_TRUE(TriangulateFrame(generator.Frame(k), head.map, q, Edge(10), &sequential).ok());
+  const EllipsoidFrame last = generator.Frame(5);
+  Result<Mesh> fresh = Mesh{};
+  std::thread([&] { fresh = TriangulateFrame(last, head.map, q, Edge(10)); }).join();
+  ASSERT_TRUE(fresh.ok());
+  EXPECT_EQ(sequential.positions, fresh->positions);
+  EXPECT_EQ(sequential.faces, fresh->faces);
 }
 
 TEST(CodecTriangulate, RejectsInconsistentInput) {
