@@ -396,7 +396,9 @@ int RunSubscribeCommand(int argc, char** argv) {
   std::map<int64_t, std::pair<int64_t, std::vector<AudioPacket>>> viseme_audio;
   int64_t viseme_encoder_pts = 0;
   double viseme_samples_per_frame = 0;
-  uint64_t viseme_bytes_at_header = 0, viseme_bytes_at_frame = 0, viseme_frames = 0;
+  // The frame messages of the current viseme stream: count and bytes on the wire (length
+  // prefix + Envelope, as the server relays them).
+  uint64_t viseme_frame_bytes = 0, viseme_frames = 0;
   size_t viseme_library_bytes = 0;
   // Writes the mesh of a decoded or synthesised frame; false when writing failed.
   auto write_mesh = [&](const EllipsoidFrame& frame) -> bool {
@@ -486,8 +488,7 @@ int RunSubscribeCommand(int argc, char** argv) {
       }
       current_header = header;
       viseme_library_bytes = header.visemes().library().size();
-      viseme_bytes_at_header = viseme_bytes_at_frame = subscriber->stats().bytes.load();
-      viseme_frames = 0;
+      viseme_frame_bytes = viseme_frames = 0;
       return;
     }
     visemes.reset();
@@ -536,14 +537,16 @@ int RunSubscribeCommand(int argc, char** argv) {
     }
     ++window_frames;
     if (visemes) {
+      proto::Envelope envelope;
+      *envelope.mutable_frame() = packet;
+      viseme_frame_bytes += kFrameLengthBytes + envelope.ByteSizeLong();
+      ++viseme_frames;
       VisemeFrameInfo info;
       const Status s = visemes->Accept(packet, &info);
       if (!s.ok() && s.code() != StatusCode::kNeedMoreInput) {
         std::fprintf(stderr, "facecast subscribe: frame %u not decoded: %s\n",
                      packet.header().frame_index(), s.message().c_str());
       } else if (s.ok()) {
-        ++viseme_frames;
-        viseme_bytes_at_frame = subscriber->stats().bytes.load();
         if (!stats_only) {
           Result<EllipsoidFrame> frame = visemes->Synthesise(info);
           if (!frame.ok()) {
@@ -650,7 +653,7 @@ int RunSubscribeCommand(int argc, char** argv) {
   if (viseme_library_bytes > 0) {
     // Steady state: the frame messages after the (last) header, over the frames' duration.
     const double stream_s = static_cast<double>(viseme_frames) / (visemes ? visemes->frame_rate() : 25.0);
-    const uint64_t bytes = viseme_bytes_at_frame - viseme_bytes_at_header;
+    const uint64_t bytes = viseme_frame_bytes;
     std::fprintf(stderr,
                  "facecast subscribe: viseme mode: library_bytes=%zu frames=%llu frame_bytes=%llu "
                  "seconds=%.2f kbit_s=%.2f\n",

@@ -21,6 +21,7 @@
 #include "facecast/client/commands.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/decoder.h"
+#include "facecast/codec/framing.h"
 #include "facecast/server/server.h"
 #include "test_support.h"
 
@@ -490,17 +491,31 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
         << "late joiner, frame " << info.pts;
   }
 
-  // Steady-state rate: the frame messages after the header, as counted off the socket.
-  const uint64_t frame_bytes = first.bytes_at_frame.back() - first.bytes_at_header;
+  // Steady-state rate: the frame messages after the header, each as the server relays it
+  // (length prefix + Envelope); the socket counter of the subscriber agrees to within the
+  // messages buffered around the header and the end of the stream.
+  uint64_t frame_bytes = 0;
+  for (const proto::FramePacket& packet : first.frames) {
+    proto::Envelope envelope;
+    *envelope.mutable_frame() = packet;
+    frame_bytes += FrameMessage(envelope).size();
+  }
+  const uint64_t socket_bytes = first.bytes_at_frame.back() - first.bytes_at_header;
+  EXPECT_LE(static_cast<double>(frame_bytes), 1.1 * static_cast<double>(socket_bytes) + 1024);
+  EXPECT_GE(static_cast<double>(frame_bytes), 0.9 * static_cast<double>(socket_bytes) - 1024);
   const double seconds = n / 25.0;
   const double kbps = 8.0 * static_cast<double>(frame_bytes) / seconds / 1000.0;
-  uint64_t audio_bytes = 0;
+  uint64_t audio_bytes = 0, viseme_bytes = 0;
   for (const AudioPacket& a : source->audio_packets()) audio_bytes += a.data.size();
+  for (const proto::FramePacket& packet : first.frames) viseme_bytes += packet.visemes().size();
   const double audio_kbps = 8.0 * static_cast<double>(audio_bytes) / seconds / 1000.0;
+  const double viseme_kbps = 8.0 * static_cast<double>(viseme_bytes) / seconds / 1000.0;
   std::printf("viseme mode on the wire: library %zu bytes once, then %llu bytes in %d frames "
-              "(%.2f s): %.2f kbit/s, of which Opus audio %.2f kbit/s\n",
+              "(%.2f s): %.2f kbit/s = Opus %.2f + viseme packets %.2f + framing %.2f "
+              "(socket counter: %llu bytes)\n",
               first.header.visemes().library().size(), static_cast<unsigned long long>(frame_bytes),
-              n, seconds, kbps, audio_kbps);
+              n, seconds, kbps, audio_kbps, viseme_kbps, kbps - audio_kbps - viseme_kbps,
+              static_cast<unsigned long long>(socket_bytes));
   RecordProperty("viseme_mode_kbit_per_s", std::to_string(kbps));
   EXPECT_LE(kbps, 32.0);
   EXPECT_GT(kbps, audio_kbps);
