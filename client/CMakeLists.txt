@@ -2,6 +2,7 @@
 # requests) and the token/publish/subscribe subcommands of the facecast program.
 add_library(facecast_client STATIC
   src/client.cc
+  src/connection.cc
   src/commands.cc
   src/viseme_mode.cc)
 add_library(facecast::client ALIAS facecast_client)

@@ -1,8 +1,5 @@
 #include "facecast/client/client.h"
 
-#include <boost/asio/connect.hpp>
-#include <boost/asio/write.hpp>
-
 #include <algorithm>
 #include <mutex>
 #include <thread>
@@ -12,37 +9,8 @@
 namespace facecast::client {
 namespace {
 
-namespace asio = boost::asio;
-using tcp = asio::ip::tcp;
-using boost::system::error_code;
 using Clock = std::chrono::steady_clock;
 using std::chrono::milliseconds;
-
-constexpr uint32_t kProtocolVersion = 1;
-
-Status SplitHostPort(const std::string& text, std::string* host, std::string* port) {
-  const size_t colon = text.rfind(':');
-  if (colon == std::string::npos || colon == 0 || colon + 1 == text.size())
-    return InvalidArgument("server '" + text + "' is not HOST:PORT");
-  *host = text.substr(0, colon);
-  if (host->size() > 2 && host->front() == '[' && host->back() == ']')
-    *host = host->substr(1, host->size() - 2);
-  *port = text.substr(colon + 1);
-  return Status::Ok();
-}
-
-/// Runs the io_context until `done` or the timeout; cancels the operation on timeout.
-template <typename Socket>
-bool RunFor(asio::io_context& ioc, Socket& socket, const bool& done, int timeout_ms) {
-  ioc.restart();
-  ioc.run_for(milliseconds(timeout_ms));
-  if (done) return true;
-  error_code ignored;
-  socket.cancel(ignored);
-  ioc.restart();
-  ioc.run();  // lets the cancelled handler run
-  return false;
-}
 
 /// Exponential backoff between reconnection attempts.
 class Backoff {
@@ -76,8 +44,9 @@ bool IsPermanent(proto::Error::Code code) {
 }
 
 Status ClientOptions::Validate() const {
-  std::string host, port;
-  FACECAST_RETURN_IF_ERROR(SplitHostPort(server, &host, &port));
+  if (Result<ServerUrl> url = ParseServerUrl(server); !url.ok()) return url.status();
+  if (tls_insecure && !tls_ca_file.empty())
+    return InvalidArgument("tls_ca_file (--ca) and tls_insecure (--insecure) exclude each other");
   if (room.empty()) return InvalidArgument("no room given");
   if (connect_timeout_ms < 1 || write_timeout_ms < 1)
     return InvalidArgument("timeouts must be positive");
@@ -85,163 +54,6 @@ Status ClientOptions::Validate() const {
     return InvalidArgument("reconnect backoff must satisfy 1 <= initial <= max");
   if (max_message_bytes < 1024) return InvalidArgument("max_message_bytes below 1024");
   return Status::Ok();
-}
-
-Status StatusFromServerError(const proto::Error& error) {
-  const std::string message =
-      "server refused: " + proto::Error::Code_Name(error.code()) + ": " + error.message();
-  switch (error.code()) {
-    case proto::Error::CODE_UNAUTHORIZED:
-    case proto::Error::CODE_TOKEN_EXPIRED:
-    case proto::Error::CODE_BAD_MESSAGE:
-      return InvalidArgument(message);
-    case proto::Error::CODE_ROOM_BUSY:
-    case proto::Error::CODE_ROOM_FULL:
-    case proto::Error::CODE_LIMIT:
-      return ResourceExhausted(message);
-    case proto::Error::CODE_VERSION:
-      return Unsupported(message);
-    default:
-      return IoError(message);
-  }
-}
-
-// ---- Connection ----
-
-Connection::Connection(uint32_t max_message_bytes) : socket_(ioc_), parser_(max_message_bytes) {}
-
-Connection::~Connection() { Close(); }
-
-Status Connection::Connect(const std::string& host_port, int timeout_ms) {
-  std::string host, port;
-  FACECAST_RETURN_IF_ERROR(SplitHostPort(host_port, &host, &port));
-  error_code ec;
-  tcp::resolver resolver(ioc_);
-  const auto endpoints = resolver.resolve(host, port, ec);
-  if (ec) return IoError("cannot resolve " + host_port + ": " + ec.message());
-  bool done = false;
-  error_code result;
-  asio::async_connect(socket_, endpoints, [&](error_code e, const tcp::endpoint&) {
-    result = e;
-    done = true;
-  });
-  if (!RunFor(ioc_, socket_, done, timeout_ms)) {
-    Close();
-    return IoError("cannot connect to " + host_port + ": timed out");
-  }
-  if (result) {
-    Close();
-    return IoError("cannot connect to " + host_port + ": " + result.message());
-  }
-  socket_.set_option(tcp::no_delay(true), ec);
-  return Status::Ok();
-}
-
-Status Connection::Handshake(const ClientOptions& options, proto::Role role,
-                             proto::Joined* joined, ServerError* error) {
-  proto::Envelope hello;
-  hello.mutable_hello()->set_protocol_version(kProtocolVersion);
-  hello.mutable_hello()->set_token(options.token);
-  hello.mutable_hello()->set_client_name(options.client_name);
-  proto::Envelope join;
-  join.mutable_join()->set_room(options.room);
-  join.mutable_join()->set_role(role);
-  FACECAST_RETURN_IF_ERROR(Send(hello, options.connect_timeout_ms));
-  FACECAST_RETURN_IF_ERROR(Send(join, options.connect_timeout_ms));
-  proto::Envelope reply;
-  Status s = Read(&reply, options.connect_timeout_ms);
-  if (s.code() == StatusCode::kNeedMoreInput) return IoError("no reply to Join from the server");
-  if (s.code() == StatusCode::kEndOfStream) return IoError("server closed during the handshake");
-  FACECAST_RETURN_IF_ERROR(s);
-  if (reply.has_error()) {
-    error->code = reply.error().code();
-    error->message = reply.error().message();
-    Close();
-    return StatusFromServerError(reply.error());
-  }
-  if (!reply.has_joined()) return InvalidData("server answered Join with an unexpected message");
-  *joined = reply.joined();
-  return Status::Ok();
-}
-
-Status Connection::Write(const std::vector<uint8_t>& framed, int timeout_ms) {
-  if (!socket_.is_open()) return IoError("not connected");
-  bool done = false;
-  error_code result;
-  asio::async_write(socket_, asio::buffer(framed), [&](error_code e, size_t) {
-    result = e;
-    done = true;
-  });
-  if (!RunFor(ioc_, socket_, done, timeout_ms)) {
-    Close();
-    return IoError("write timed out after " + std::to_string(timeout_ms) + " ms");
-  }
-  if (result) {
-    Close();
-    return IoError("connection lost: " + result.message());
-  }
-  return Status::Ok();
-}
-
-Status Connection::Send(const proto::Envelope& envelope, int timeout_ms) {
-  return Write(FrameMessage(envelope), timeout_ms);
-}
-
-Status Connection::Read(proto::Envelope* out, int timeout_ms) {
-  const Clock::time_point deadline = Clock::now() + milliseconds(timeout_ms);
-  for (;;) {
-    Status s = parser_.Next(out);
-    if (s.ok()) return s;
-    if (s.code() != StatusCode::kNeedMoreInput) {
-      Close();
-      return s;
-    }
-    if (!socket_.is_open()) return EndOfStream();
-    const auto left = std::chrono::duration_cast<milliseconds>(deadline - Clock::now()).count();
-    if (left <= 0) {
-      // Out of time: take only what the socket already holds, without waiting.
-      error_code ec;
-      if (socket_.available(ec) == 0 || ec)
-        return {StatusCode::kNeedMoreInput, "no message within the timeout"};
-      const size_t n = socket_.read_some(asio::buffer(buffer_), ec);
-      if (ec) {
-        Close();
-        return ec == asio::error::eof ? EndOfStream() : IoError("connection lost: " + ec.message());
-      }
-      bytes_read_ += n;
-      parser_.Feed(buffer_.data(), n);
-      if (Status again = parser_.Next(out); again.code() != StatusCode::kNeedMoreInput) {
-        if (!again.ok()) Close();
-        return again;
-      }
-      return {StatusCode::kNeedMoreInput, "no message within the timeout"};
-    }
-    bool done = false;
-    error_code result;
-    size_t n = 0;
-    socket_.async_read_some(asio::buffer(buffer_), [&](error_code e, size_t bytes) {
-      result = e;
-      n = bytes;
-      done = true;
-    });
-    if (!RunFor(ioc_, socket_, done, static_cast<int>(left)))
-      return {StatusCode::kNeedMoreInput, "no message within the timeout"};
-    if (result) {
-      Close();
-      if (result == asio::error::eof) return EndOfStream();
-      return IoError("connection lost: " + result.message());
-    }
-    bytes_read_ += n;
-    parser_.Feed(buffer_.data(), n);
-  }
-}
-
-void Connection::Close() {
-  error_code ignored;
-  if (socket_.is_open()) {
-    socket_.shutdown(tcp::socket::shutdown_both, ignored);
-    socket_.close(ignored);
-  }
 }
 
 // ---- Publisher ----
@@ -259,7 +71,7 @@ struct Publisher::Impl {
 
   Status Open() {
     auto c = std::make_unique<Connection>(options.max_message_bytes);
-    FACECAST_RETURN_IF_ERROR(c->Connect(options.server, options.connect_timeout_ms));
+    FACECAST_RETURN_IF_ERROR(c->Connect(options, options.connect_timeout_ms));
     proto::Joined joined;
     Status s = c->Handshake(options, proto::ROLE_PUBLISH, &joined, &server_error);
     if (!s.ok()) {
@@ -455,7 +267,7 @@ struct Subscriber::Impl {
       server_error = ServerError();
     }
     Connection c(options.max_message_bytes);
-    FACECAST_RETURN_IF_ERROR(c.Connect(options.server, options.connect_timeout_ms));
+    FACECAST_RETURN_IF_ERROR(c.Connect(options, options.connect_timeout_ms));
     proto::Joined j;
     ServerError e;
     Status s = c.Handshake(options, proto::ROLE_SUBSCRIBE, &j, &e);

@@ -29,7 +29,8 @@ struct ClientOptions {
   /// system's default store. The server certificate must also match the host name.
   std::string tls_ca_file;
   /// TLS: accept any server certificate (for tests and self-signed set-ups only; the
-  /// connection is then encrypted but not authenticated). Default false.
+  /// connection is then encrypted but not authenticated). Default false. Excludes
+  /// tls_ca_file. Both TLS fields are ignored by tcp:// and ws://.
   bool tls_insecure = false;
   std::string room;          ///< room to join (required)
   std::string token;         ///< token for `room` and the role (see `facecast token`)
@@ -49,6 +50,11 @@ struct ClientOptions {
   /// Largest message accepted from the server (bytes). Default 16 MiB.
   uint32_t max_message_bytes = 16u << 20;
 
+  /// kInvalidArgument with the reason: `server` not one of the forms above (unknown scheme,
+  /// no host or port, port outside 1..65535, a path on tcp:// or tls://, spaces or control
+  /// characters in the path), both tls_ca_file and tls_insecure, no room, non-positive
+  /// timeouts, backoff not 1 <= initial <= max, max_message_bytes below 1024. The CA file is
+  /// read at connect time.
   Status Validate() const;
 };
 
