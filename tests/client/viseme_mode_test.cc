@@ -346,13 +346,11 @@ class VisemeModeTest : public ::testing::Test {
   std::string address_;
 };
 
-// What one API subscriber saw: the header, every frame, and the byte counter at each.
+// What one API subscriber saw: the header and every frame.
 struct Received {
   std::mutex mutex;
   proto::StreamHeader header;
-  uint64_t bytes_at_header = 0;
   std::vector<proto::FramePacket> frames;
-  std::vector<uint64_t> bytes_at_frame;
   bool ended = false;
 };
 
@@ -360,15 +358,13 @@ struct Received {
 std::thread RunSubscriber(const ClientOptions& options, Received* received,
                           std::unique_ptr<Subscriber>* holder) {
   SubscriberCallbacks callbacks;
-  callbacks.on_header = [received, holder](const proto::StreamHeader& h) {
+  callbacks.on_header = [received](const proto::StreamHeader& h) {
     std::lock_guard<std::mutex> lock(received->mutex);
     received->header = h;
-    received->bytes_at_header = (*holder)->stats().bytes.load();
   };
-  callbacks.on_frame = [received, holder](proto::FramePacket& f) {
+  callbacks.on_frame = [received](proto::FramePacket& f) {
     std::lock_guard<std::mutex> lock(received->mutex);
     received->frames.push_back(f);
-    received->bytes_at_frame.push_back((*holder)->stats().bytes.load());
   };
   callbacks.on_end = [received, holder](const proto::EndOfStream&) {
     {
@@ -492,17 +488,14 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   }
 
   // Steady-state rate: the frame messages after the header, each as the server relays it
-  // (length prefix + Envelope); the socket counter of the subscriber agrees to within the
-  // messages buffered around the header and the end of the stream.
+  // (length prefix + Envelope): exactly what the publisher wrote for its frames.
   uint64_t frame_bytes = 0;
   for (const proto::FramePacket& packet : first.frames) {
     proto::Envelope envelope;
     *envelope.mutable_frame() = packet;
     frame_bytes += FrameMessage(envelope).size();
   }
-  const uint64_t socket_bytes = first.bytes_at_frame.back() - first.bytes_at_header;
-  EXPECT_LE(static_cast<double>(frame_bytes), 1.1 * static_cast<double>(socket_bytes) + 1024);
-  EXPECT_GE(static_cast<double>(frame_bytes), 0.9 * static_cast<double>(socket_bytes) - 1024);
+  EXPECT_EQ(frame_bytes, (*publisher)->stats().bytes_sent);
   const double seconds = n / 25.0;
   const double kbps = 8.0 * static_cast<double>(frame_bytes) / seconds / 1000.0;
   uint64_t audio_bytes = 0, viseme_bytes = 0;
@@ -511,11 +504,9 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   const double audio_kbps = 8.0 * static_cast<double>(audio_bytes) / seconds / 1000.0;
   const double viseme_kbps = 8.0 * static_cast<double>(viseme_bytes) / seconds / 1000.0;
   std::printf("viseme mode on the wire: library %zu bytes once, then %llu bytes in %d frames "
-              "(%.2f s): %.2f kbit/s = Opus %.2f + viseme packets %.2f + framing %.2f "
-              "(socket counter: %llu bytes)\n",
+              "(%.2f s): %.2f kbit/s = Opus %.2f + viseme packets %.2f + framing %.2f\n",
               first.header.visemes().library().size(), static_cast<unsigned long long>(frame_bytes),
-              n, seconds, kbps, audio_kbps, viseme_kbps, kbps - audio_kbps - viseme_kbps,
-              static_cast<unsigned long long>(socket_bytes));
+              n, seconds, kbps, audio_kbps, viseme_kbps, kbps - audio_kbps - viseme_kbps);
   RecordProperty("viseme_mode_kbit_per_s", std::to_string(kbps));
   EXPECT_LE(kbps, 32.0);
   EXPECT_GT(kbps, audio_kbps);
