@@ -5,6 +5,8 @@
 // check), bit 1 = the default 64 KiB control limit (else 256 bytes). The rest is the stream.
 // FACECAST_FUZZ_SECRET and FACECAST_FUZZ_NOW come from tests/fuzz/CMakeLists.txt, shared
 // with make_corpus.cc, which mints the seed tokens.
+#include <google/protobuf/stubs/logging.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -15,6 +17,12 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace facecast;
   using namespace facecast::server;
+  // protobuf logs every string field that is not UTF-8; the verdict is what is checked.
+  static const bool quiet = [] {
+    google::protobuf::SetLogHandler(nullptr);
+    return true;
+  }();
+  (void)quiet;
   if (size < 1) return 0;
   HandshakePolicy policy;
   policy.secret = FACECAST_FUZZ_SECRET;
