@@ -69,14 +69,14 @@ constexpr char kSubscribeUsage[] =
     "  --out DIR         decode every frame into DIR/frame_NNNNNN.ply (textured mesh)\n"
     "  --archive FILE    re-mux the coded frames into a Matroska archive\n"
     "  --stats           print one key=value line per second: fps, kbit/s, latency (default)\n"
-    "A viseme-mode stream (publish --source visemes) is synthesised from its viseme library:\n"
-    "--out writes the synthesised meshes, --archive encodes the synthesised frames losslessly\n"
-    "with the audio track into a normal archive, and at the end a line gives the stream's\n"
-    "steady-state rate (frame messages after the header, kbit/s).\n"
     "  --seconds N       stop after N seconds (default: until the stream ends or fails)\n"
     "  --until-end       with --seconds: also stop when the publisher ends its stream\n"
     "Without --seconds it exits 0 when the publisher ends its stream (EndOfStream) or\n"
     "disconnects; with --seconds it keeps waiting for the room's next stream.\n"
+    "A viseme-mode stream (publish --source visemes) is synthesised from its viseme library:\n"
+    "--out writes the synthesised meshes, --archive encodes the synthesised frames losslessly\n"
+    "with the audio track into a normal archive, and at the end a line gives the stream's\n"
+    "steady-state rate (frame messages after the header, kbit/s).\n"
     "The server is HOST:PORT or tcp://, tls://, ws://, wss://HOST:PORT[/PATH] (TLS: --ca FILE\n"
     "trusts that PEM CA file instead of the system store; --insecure skips verification).\n";
 

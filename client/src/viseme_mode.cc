@@ -70,17 +70,7 @@ Result<VisemePerformance> LoadVisemePerformance(const std::string& audio_path,
                                                 const std::string& transcript, bool moving_head,
                                                 std::vector<std::string>* warnings) {
   VisemePerformance performance;
-  Result<AudioClip> audio = ReadAudioFile(audio_path);
-  if (!audio.ok()) return audio.status().WithContext(audio_path);
-  if (audio->samples.empty()) return InvalidData(audio_path + ": the audio has no samples");
-  Result<PhonemeAnalysis> analysis = AnalyzePhonemes(*audio, transcript);
-  if (!analysis.ok()) return analysis.status().WithContext("phoneme analysis");
-  if (warnings)
-    for (const std::string& w : analysis->warnings) warnings->push_back(w);
-  if (analysis->visemes.empty()) return InvalidData("no phonemes found in the audio");
-  performance.timeline = std::move(analysis->visemes);
-  performance.audio = std::move(*audio);
-
+  // The library first (fast), so that a bad one fails before the phoneme analysis.
   std::error_code error;
   const uint64_t size = std::filesystem::file_size(library_path, error);
   if (error) return IoError("cannot read " + library_path + ": " + error.message());
@@ -93,6 +83,19 @@ Result<VisemePerformance> LoadVisemePerformance(const std::string& audio_path,
   if (!in || !in.read(reinterpret_cast<char*>(performance.library.data()),
                       static_cast<std::streamsize>(size)))
     return IoError("cannot read " + library_path);
+  Result<VisemeLibrary> check = DecodeVisemeLibrary(performance.library.data(), performance.library.size());
+  if (!check.ok()) return LibraryError(check.status()).WithContext(library_path);
+
+  Result<AudioClip> audio = ReadAudioFile(audio_path);
+  if (!audio.ok()) return audio.status().WithContext(audio_path);
+  if (audio->samples.empty()) return InvalidData(audio_path + ": the audio has no samples");
+  Result<PhonemeAnalysis> analysis = AnalyzePhonemes(*audio, transcript);
+  if (!analysis.ok()) return analysis.status().WithContext("phoneme analysis");
+  if (warnings)
+    for (const std::string& w : analysis->warnings) warnings->push_back(w);
+  if (analysis->visemes.empty()) return InvalidData("no phonemes found in the audio");
+  performance.timeline = std::move(analysis->visemes);
+  performance.audio = std::move(*audio);
 
   if (moving_head) {
     // A head tracker's output stands in: the procedural head's slow rigid motion.

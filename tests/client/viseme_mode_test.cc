@@ -650,7 +650,23 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
   const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) / "facecast_viseme_bad";
   std::filesystem::remove_all(dir);
 
-  // 1. Corrupt library.
+  // 0. The publisher checks its inputs before it connects.
+  const std::string wav = GetShared().wav_path, lib = GetShared().library_path;
+  ::testing::internal::CaptureStderr();
+  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
+                                       "t", "--source", "visemes", "--audio", wav, "--library", wav}),
+            1);
+  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
+                                       "t", "--source", "visemes", "--audio", wav}),
+            2);
+  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
+                                       "t", "--source", "synth", "--library", lib}),
+            2);
+  const std::string usage = ::testing::internal::GetCapturedStderr();
+  EXPECT_NE(usage.find("viseme library: not a viseme library"), std::string::npos) << usage;
+  EXPECT_NE(usage.find("needs --audio WAV and --library LIB"), std::string::npos) << usage;
+
+  // 1. Corrupt library in the header.
   {
     int rc = -1;
     ::testing::internal::CaptureStderr();

@@ -63,9 +63,10 @@ struct VisemePerformance {
 /// Builds a performance from files as `facecast publish --source visemes` does: the audio
 /// file (any format ReadAudioFile reads), phonemes by PocketSphinx (forced alignment of
 /// `transcript`, phone recognition when it is empty) mapped to visemes, the library file
-/// (at most 15 MiB, so that the header fits a live message; it is decoded to check it), and
-/// `moving_head` poses: the procedural head's slow rigid motion standing in for a head
-/// tracker (false: identity). Analysis warnings are appended to `warnings` (may be null).
+/// (at most 15 MiB, so that the header fits a live message; it is read and checked first),
+/// and `moving_head` poses, one per 40 ms frame: the procedural head's slow rigid motion
+/// standing in for a head tracker (false: identity). Analysis warnings are appended to
+/// `warnings` (may be null).
 Result<VisemePerformance> LoadVisemePerformance(const std::string& audio_path,
                                                 const std::string& library_path,
                                                 const std::string& transcript, bool moving_head,
