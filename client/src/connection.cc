@@ -154,6 +154,7 @@ class Connection::Stream {
 
 namespace {
 
+constexpr uint32_t kProtocolVersion = 1;  // Hello.protocol_version (docs/server.md)
 constexpr auto kGoodbyeTimeout = std::chrono::seconds(1);
 
 bool IsIpAddress(const std::string& host) {
@@ -502,7 +503,7 @@ Status Connection::Connect(const ClientOptions& options, int timeout_ms) {
 Status Connection::Handshake(const ClientOptions& options, proto::Role role,
                              proto::Joined* joined, ServerError* error) {
   proto::Envelope hello;
-  hello.mutable_hello()->set_protocol_version(1);
+  hello.mutable_hello()->set_protocol_version(kProtocolVersion);
   hello.mutable_hello()->set_token(options.token);
   hello.mutable_hello()->set_client_name(options.client_name);
   proto::Envelope join;
