@@ -112,11 +112,12 @@ Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry
   thread_local std::vector<uint32_t> vertex_of;
   thread_local std::vector<uint8_t> right_ok, down_ok;
   vertex_of.resize(pixels);
-  // Sized for the worst case, written through pointers, trimmed at the end.
-  mesh->positions.resize(pixels);
-  mesh->uvs.resize(pixels);
-  std::array<float, 3>* positions = mesh->positions.data();
-  std::array<float, 2>* uvs = mesh->uvs.data();
+  // Reserved for the worst case (capacity survives between frames), so appending never
+  // reallocates and nothing is zero-filled first.
+  mesh->positions.clear();
+  mesh->uvs.clear();
+  mesh->positions.reserve(pixels);
+  mesh->uvs.reserve(pixels);
   uint32_t vertices = 0;
   const uint8_t* code_bytes = frame.displacement.pixels.data();
   const float inv_w = 1.0f / w, inv_h = 1.0f / h;
@@ -131,20 +132,17 @@ Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry
       const auto& l = rays.local[k];
       const double d = code * step;  // eq. 4.9: x = c + D(i, j) v(i, j)
       vertex_of[k] = vertices;
-      positions[vertices] = {
+      mesh->positions.push_back({
           static_cast<float>(e.centre.x() + d * (l[0] * u1.x() + l[1] * u2.x() + l[2] * u3.x())),
           static_cast<float>(e.centre.y() + d * (l[0] * u1.y() + l[1] * u2.y() + l[2] * u3.y())),
-          static_cast<float>(e.centre.z() + d * (l[0] * u1.z() + l[1] * u2.z() + l[2] * u3.z()))};
-      uvs[vertices] = {(i + 0.5f) * inv_w, (j + 0.5f) * inv_h};
+          static_cast<float>(e.centre.z() + d * (l[0] * u1.z() + l[1] * u2.z() + l[2] * u3.z()))});
+      mesh->uvs.push_back({(i + 0.5f) * inv_w, (j + 0.5f) * inv_h});
       ++vertices;
     }
   }
-  mesh->positions.resize(vertices);
-  mesh->uvs.resize(vertices);
-
   // Step-discontinuity constraint on every grid edge, evaluated once per edge.
   const float max_edge2 = static_cast<float>(options.max_edge_mm * options.max_edge_mm);
-  const std::array<float, 3>* p = positions;
+  const std::array<float, 3>* p = mesh->positions.data();
   auto close = [&](uint32_t a, uint32_t b) {
     return a != kNone && b != kNone && SquaredDistance(p[a], p[b]) < max_edge2;
   };
@@ -157,9 +155,9 @@ Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry
       down_ok[k] = j + 1 < h && close(vertex_of[k], vertex_of[k + w]);
     }
   }
-  mesh->faces.resize(pixels * 2);
-  std::array<uint32_t, 3>* faces = mesh->faces.data();
-  size_t face_count = 0;
+  mesh->faces.clear();
+  mesh->faces.reserve(pixels * 2);
+  auto& faces = mesh->faces;
   for (int j = 0; j + 1 < h; ++j) {
     for (int i = 0; i + 1 < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
@@ -175,16 +173,15 @@ Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry
                              SquaredDistance(p[b], p[c]) <= SquaredDistance(p[a], p[d]));
       if (split_bc) {
         if (!close(b, c)) continue;
-        if (ab && ac) faces[face_count++] = {a, b, c};
-        if (bd && cd) faces[face_count++] = {c, b, d};
+        if (ab && ac) faces.push_back({a, b, c});
+        if (bd && cd) faces.push_back({c, b, d});
       } else {
         if (!close(a, d)) continue;
-        if (ab && bd) faces[face_count++] = {a, b, d};
-        if (cd && ac) faces[face_count++] = {a, d, c};
+        if (ab && bd) faces.push_back({a, b, d});
+        if (cd && ac) faces.push_back({a, d, c});
       }
     }
   }
-  mesh->faces.resize(face_count);
   mesh->texture = frame.texture;
   return Status::Ok();
 }

@@ -19,12 +19,14 @@ namespace {
 struct CodecRow {
   std::string displacement_codec, texture_codec;
   double encode_fps = 0, decode_fps = 0, decode_triangulate_fps = 0;
+  double triangulate_ms = 0;  ///< CPU time of TriangulateFrame alone, per frame
   double displacement_kbps = 0, texture_kbps = 0;
   bool bit_exact = true;
 };
 
 Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const StreamParams& params,
-                              VideoCodec displacement, VideoCodec texture, double fps) {
+                              VideoCodec displacement, VideoCodec texture, double fps,
+                              int repeat) {
   EncoderOptions options;
   options.displacement_codec = displacement;
   options.texture_codec = texture;
@@ -58,29 +60,38 @@ Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const S
   row.displacement_kbps = dbytes * 8 / seconds / 1000;
   row.texture_kbps = tbytes * 8 / seconds / 1000;
 
-  // Decode alone, then decode + triangulate, each over the whole sequence.
+  // Decode alone, then decode + triangulate, each over the whole sequence; each pass is run
+  // `repeat` times and the fastest kept (other processes on the machine only slow a run).
   const DisplacementQuantiser quantiser(params.range_mm);
   TriangulationOptions triangulation;
   triangulation.max_edge_mm = options.mesh_max_edge_mm;
   Mesh mesh;
-  for (int pass = 0; pass < 2; ++pass) {
+  for (int pass = 0; pass < 2 * repeat; ++pass) {
+    const bool triangulate = pass % 2 == 1;
     Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create((*encoder)->header());
     if (!decoder.ok()) return decoder.status();
     const double start = ThreadCpuSeconds();
+    double triangulate_seconds = 0;
     EllipsoidFrame frame;
     for (size_t k = 0; k < coded.size(); ++k) {
       FACECAST_RETURN_IF_ERROR((*decoder)->SendFrame(coded[k]));
       FACECAST_RETURN_IF_ERROR((*decoder)->ReceiveFrame(&frame));
-      if (pass == 1) {
+      if (triangulate) {
+        const double t0 = ThreadCpuSeconds();
         FACECAST_RETURN_IF_ERROR(
             TriangulateFrame(frame, params.map, quantiser, triangulation, &mesh));
+        triangulate_seconds += ThreadCpuSeconds() - t0;
       } else if (frame.displacement.pixels != frames[k].displacement.pixels ||
                  frame.texture.pixels != frames[k].texture.pixels) {
         row.bit_exact = false;
       }
     }
-    (pass == 0 ? row.decode_fps : row.decode_triangulate_fps) =
-        coded.size() / (ThreadCpuSeconds() - start);
+    const double pass_fps = coded.size() / (ThreadCpuSeconds() - start);
+    double& best = triangulate ? row.decode_triangulate_fps : row.decode_fps;
+    if (pass_fps > best) {
+      best = pass_fps;
+      if (triangulate) row.triangulate_ms = triangulate_seconds * 1000 / coded.size();
+    }
   }
   return row;
 }
@@ -95,13 +106,15 @@ struct DracoRow {
 int RunBench(int argc, char** argv) {
   std::vector<FlagSpec> flags = {{"out", "FILE.json", "write the results as JSON here", ""},
                                  {"frames", "N", "frames to code", "100"},
-                                 {"draco-frames", "N", "frames to compress with Draco", "25"}};
+                                 {"draco-frames", "N", "frames to compress with Draco", "25"},
+                                 {"repeat", "N", "decode passes per codec, fastest kept", "3"}};
   AppendHeadFlags(&flags);
   Args args("bench", "codec --out FILE.json [options]",
             "Benchmarks the lossless codec on the procedural head: encode fps, decode fps,\n"
             "decode+triangulate fps and kbit/s per track for each candidate codec, side by side\n"
             "with Draco compressing the same meshes frame by frame (qp 11 and 14). One thread,\n"
-            "so figures are per core. Prints a table; --out writes JSON.",
+            "so figures are per core (CPU time of this process); decoding is timed --repeat\n"
+            "times and the fastest pass kept. Prints a table; --out writes JSON.",
             flags);
   // Other benchmarks live beside the code they measure.
   if (argc >= 2 && (!std::strcmp(argv[1], "rig") || !std::strcmp(argv[1], "stereo")))
@@ -121,6 +134,8 @@ int RunBench(int argc, char** argv) {
   if (!count.ok()) return Fail("bench", count.status());
   Result<int> draco_count = args.GetInt("draco-frames", 1, 10000);
   if (!draco_count.ok()) return Fail("bench", draco_count.status());
+  Result<int> repeat = args.GetInt("repeat", 1, 100);
+  if (!repeat.ok()) return Fail("bench", repeat.status());
   Result<ProceduralHeadOptions> head_options = HeadOptionsFromArgs(args);
   if (!head_options.ok()) return Fail("bench", head_options.status());
 
@@ -143,7 +158,7 @@ int RunBench(int argc, char** argv) {
   std::vector<CodecRow> rows;
   for (const auto& [d, t] : candidates) {
     std::fprintf(stderr, "bench: %s + %s ...\n", VideoCodecName(d), VideoCodecName(t));
-    Result<CodecRow> row = MeasureCodec(frames, params, d, t, fps);
+    Result<CodecRow> row = MeasureCodec(frames, params, d, t, fps, *repeat);
     if (!row.ok()) return Fail("bench", row.status());
     rows.push_back(*row);
   }
@@ -190,13 +205,14 @@ int RunBench(int argc, char** argv) {
   std::printf("facecast bench codec: %d frames, map %dx%d, texture %dx%d, %.0f fps, 1 thread\n",
               *count, params.map.width, params.map.height, params.texture_width,
               params.texture_height, fps);
-  std::printf("%-9s %-9s %10s %10s %12s %11s %11s %10s %9s\n", "disp", "texture", "enc fps",
-              "dec fps", "dec+tri fps", "disp kbit/s", "tex kbit/s", "total kb/s", "exact");
+  std::printf("%-9s %-9s %10s %10s %12s %8s %11s %11s %10s %9s\n", "disp", "texture", "enc fps",
+              "dec fps", "dec+tri fps", "tri ms", "disp kbit/s", "tex kbit/s", "total kb/s",
+              "exact");
   std::vector<std::string> row_json;
   for (const CodecRow& r : rows) {
-    std::printf("%-9s %-9s %10.1f %10.1f %12.1f %11.0f %11.0f %10.0f %9s\n",
+    std::printf("%-9s %-9s %10.1f %10.1f %12.1f %8.2f %11.0f %11.0f %10.0f %9s\n",
                 r.displacement_codec.c_str(), r.texture_codec.c_str(), r.encode_fps, r.decode_fps,
-                r.decode_triangulate_fps, r.displacement_kbps, r.texture_kbps,
+                r.decode_triangulate_fps, r.triangulate_ms, r.displacement_kbps, r.texture_kbps,
                 r.displacement_kbps + r.texture_kbps, r.bit_exact ? "yes" : "NO");
     row_json.push_back(JsonObject()
                            .Add("displacement_codec", r.displacement_codec)
@@ -204,6 +220,7 @@ int RunBench(int argc, char** argv) {
                            .Add("encode_fps", r.encode_fps)
                            .Add("decode_fps", r.decode_fps)
                            .Add("decode_triangulate_fps", r.decode_triangulate_fps)
+                           .Add("triangulate_ms", r.triangulate_ms)
                            .Add("displacement_kbit_per_s", r.displacement_kbps)
                            .Add("texture_kbit_per_s", r.texture_kbps)
                            .Add("total_kbit_per_s", r.displacement_kbps + r.texture_kbps)
