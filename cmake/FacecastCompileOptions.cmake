@@ -10,7 +10,10 @@ if(FACECAST_SANITIZE)
     -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
     # GCC 12 reports false maybe-uninitialized warnings inside libstdc++ (std::regex,
     # std::function) when sanitizers are on; GCC's manual warns of such false positives.
-    $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
+    $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>
+    # Line tables only: full debug info (-g) makes sanitized compiles about three times
+    # slower (measured on session.cc, 85 s vs 27 s); ASan and UBSan reports keep file:line.
+    $<$<CXX_COMPILER_ID:GNU>:-g1> $<$<CXX_COMPILER_ID:Clang>:-gline-tables-only>)
   target_link_options(facecast_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 

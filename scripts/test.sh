@@ -29,7 +29,8 @@ if [ -f "$root/tests/fuzz/CMakeLists.txt" ] && [ "$fuzz_seconds" -gt 0 ]; then
   step "libFuzzer, ${fuzz_seconds}s per target"
   if [ ! -f "$root/build-fuzz/build.ninja" ]; then
     CC=clang CXX=clang++ cmake -S "$root" -B "$root/build-fuzz" -G Ninja \
-      -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBUILD_TESTING=ON -DFACECAST_FUZZ=ON \
+      -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
+      -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" -DBUILD_TESTING=ON -DFACECAST_FUZZ=ON \
       -DFACECAST_NETWORK=OFF >/dev/null
   fi
   # Every folder tests/fuzz/corpus/NAME is the seed corpus of the target fuzz_NAME.
