@@ -73,7 +73,7 @@ class SurfaceGrid {
     std::array<int, 3> centre;
     double outside = 0;  // how far p lies outside the grid's box
     for (int a = 0; a < 3; ++a) {
-      const double g = (p[a] - lo_[a]) / kCell;
+      const double g = std::clamp((p[a] - lo_[a]) / kCell, -1e6, 1e6);  // cast stays in range
       centre[a] = std::clamp(static_cast<int>(std::floor(g)), 0, size_[a] - 1);
       outside = std::max(outside, std::max(-g, g - size_[a]) * kCell);
     }
@@ -396,7 +396,7 @@ Result<std::vector<DracoPoint>> MeasureDraco(const Sequence& seq, int count) {
   }
   if (meshes.empty()) return InvalidArgument("no frames for Draco");
   std::vector<DracoPoint> draco;
-  for (int bits : {6, 7, 8, 9, 10, 11, 12, 14, 16}) {
+  for (int bits : {5, 6, 7, 8, 9, 10, 11, 12, 14, 16}) {
     DracoOptions options;
     options.position_bits = bits;
     double bytes = 0, rms = 0;
@@ -517,7 +517,7 @@ Result<Sequence> BuildFaceSequence(const std::string& name, const TriangleMesh& 
 cv::Scalar SourceColour(size_t index) {
   static const cv::Scalar kColours[] = {{200, 90, 20},  {40, 160, 40},  {180, 40, 160}, {20, 150, 200},
                                         {120, 120, 0},  {0, 90, 180},   {150, 60, 60},  {90, 90, 90},
-                                        {0, 160, 120},  {200, 140, 80}};
+                                        {0, 160, 120},  {60, 60, 230}};
   return kColours[index % (sizeof(kColours) / sizeof(kColours[0]))];
 }
 
@@ -578,7 +578,7 @@ void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco,
   cv::putText(image, "facecast lossy", cv::Point(w - right + 27, y + 5), cv::FONT_HERSHEY_SIMPLEX, 0.45,
               cv::Scalar(0, 0, 0));
   cv::rectangle(image, cv::Point(w - right + 11, y + 20), cv::Point(w - right + 19, y + 28), cv::Scalar(0, 0, 0), 1);
-  cv::putText(image, "Draco per frame, qp 6..16", cv::Point(w - right + 27, y + 29), cv::FONT_HERSHEY_SIMPLEX,
+  cv::putText(image, "Draco per frame, qp 5..16", cv::Point(w - right + 27, y + 29), cv::FONT_HERSHEY_SIMPLEX,
               0.45, cv::Scalar(0, 0, 0));
   ImageRgb8 rgb(w, h);
   for (int yy = 0; yy < h; ++yy)
@@ -604,7 +604,7 @@ int RunBenchRd(int argc, char** argv) {
                                  {"preset", "NAME", "x264/x265 preset of the lossy settings", "veryfast"},
                                  {"faces", "DIR", "folder of the shared face meshes (textured_face.obj, *.ply)",
                                   FacesFolderDefault()},
-                                 {"max-faces", "N", "how many face sources to use (-1 = all, 0 = none)", "-1"},
+                                 {"max-faces", "N", "how many face sources to use, textured_face first (-1 = all, 0 = none)", "3"},
                                  {"face-frames", "N", "frames per setting on each face", "25"}};
   AppendHeadFlags(&flags);
   Args args("bench", "rd --out FILE.json [--plot FILE.png] [options]",
