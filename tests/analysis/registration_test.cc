@@ -8,6 +8,8 @@
 #include <fstream>
 #include <random>
 
+#include <unistd.h>
+
 #include "facecast/capture/kdtree_icp.h"
 #include "facecast/capture/mesh_mapping.h"
 #include "facecast/capture/procedural_head.h"
@@ -299,8 +301,10 @@ TEST(AnalysisMeshMapping, SharedFaceRegistersBack) {
   EXPECT_LT(TranslationError(r->transform, m.inverse(), m * e.centre), 0.2);
 }
 
+// A file in the temporary folder, named per process (test binaries may run side by side).
 std::string WriteTemp(const std::string& name, const std::string& text) {
-  const std::string path = (std::filesystem::temp_directory_path() / name).string();
+  const std::string path =
+      (std::filesystem::temp_directory_path() / (std::to_string(::getpid()) + "_" + name)).string();
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
   f << text;
   return path;

@@ -10,6 +10,8 @@
 #include <map>
 #include <thread>
 
+#include <unistd.h>
+
 #include "facecast/capture/procedural_head.h"
 #include "facecast/client/commands.h"
 #include "facecast/codec/archive.h"
@@ -153,7 +155,11 @@ class LossyRelayTest : public ::testing::Test {
     server_ = std::move(*s);
     ASSERT_TRUE(server_->Start().ok());
     address_ = "127.0.0.1:" + std::to_string(server_->port());
-    tmp_ = std::filesystem::path(::testing::TempDir()) / "facecast_lossy_relay";
+    // One folder per test and process: ctest may run the tests side by side.
+    tmp_ = std::filesystem::path(::testing::TempDir()) /
+           ("facecast_lossy_relay_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
+            std::to_string(::getpid()));
     std::filesystem::remove_all(tmp_);
     std::filesystem::create_directories(tmp_);
   }
