@@ -452,14 +452,16 @@ TEST(AnalysisMeshMapping, TexturedQuadGivesTheExpectedTexels) {
   EXPECT_FALSE(MapMeshTexture(quad, texture, Eigen::Isometry3d::Identity(), e, g, 0, 40).ok());
 }
 
-// A face-like surface looking along +z: a cylinder across x, a nose bump at y = -20.
+// A face-like surface looking along +z: a cylinder across x, a nose bump at y = -20 and a
+// 3 mm deep mouth groove at y = -56.
 TriangleMesh SyntheticFace() {
   TriangleMesh mesh;
   const int nx = 61, ny = 91;
   for (int j = 0; j < ny; ++j)
     for (int i = 0; i < nx; ++i) {
       const double x = -60 + 2.0 * i, y = -100 + 2.0 * j;
-      const double z = 60 - x * x / 80 - y * y / 1000 + 20 * std::exp(-(x * x + (y + 20) * (y + 20)) / 100);
+      const double z = 60 - x * x / 80 - y * y / 1000 + 20 * std::exp(-(x * x + (y + 20) * (y + 20)) / 100) -
+                       3 * std::exp(-(y + 56) * (y + 56) / 8);
       mesh.vertices.emplace_back(x, y, z);
     }
   for (int j = 0; j + 1 < ny; ++j)
@@ -524,10 +526,16 @@ void ExpectJawOpensChinOnly(const TriangleMesh& mesh, double min_drop_mm, double
 }
 
 TEST(AnalysisFaceAnimation, JawKeepsTheUpperFaceAndMovesTheChin) {
-  ExpectJawOpensChinOnly(SyntheticFace(), 2.0, 10.0);
+  const TriangleMesh face = SyntheticFace();
+  Result<FaceJaw> jaw = FitFaceJaw(face);
+  ASSERT_TRUE(jaw.ok()) << jaw.status().message();
+  EXPECT_NEAR(jaw->nose_tip.y(), -20, 1e-9);
+  EXPECT_NEAR(jaw->chin_y_mm, -100, 1e-9);
+  EXPECT_NEAR(jaw->mouth_y_mm, -56, 1.01);  // the groove, found on the profile
+  ExpectJawOpensChinOnly(face, 2.0, 10.0);
   EXPECT_FALSE(FitFaceJaw(TriangleMesh{}).ok());
   FaceJawOptions bad;
-  bad.mouth_fraction = 1.5;
+  bad.mouth_search_from = 0.8;  // after mouth_search_to
   EXPECT_FALSE(FitFaceJaw(SyntheticFace(), bad).ok());
 }
 
@@ -539,6 +547,12 @@ TEST(AnalysisFaceAnimation, SharedTexturedFaceOpensItsJaw) {
   EXPECT_EQ(mesh->vertices.size(), 30204u);
   EXPECT_EQ(mesh->triangles.size(), 59697u);
   EXPECT_TRUE(mesh->textured());
+  Result<FaceJaw> jaw = FitFaceJaw(*mesh);
+  ASSERT_TRUE(jaw.ok()) << jaw.status().message();
+  // The stomion of this face lies 0.485 of the way from the nose tip to the chin.
+  const double fraction = (jaw->nose_tip.y() - jaw->mouth_y_mm) / (jaw->nose_tip.y() - jaw->chin_y_mm);
+  EXPECT_GT(fraction, 0.45);
+  EXPECT_LT(fraction, 0.52);
   ExpectJawOpensChinOnly(*mesh, 6.0, 6.0);
 }
 

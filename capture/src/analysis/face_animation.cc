@@ -21,7 +21,8 @@ double SmoothStep(double x) {
 }  // namespace
 
 Status FaceJawOptions::Validate() const {
-  if (!(mouth_fraction > 0 && mouth_fraction < 1)) return InvalidArgument("mouth_fraction outside (0, 1)");
+  if (!(mouth_search_from > 0 && mouth_search_from < mouth_search_to && mouth_search_to < 1))
+    return InvalidArgument("mouth search window not within (0, 1) in increasing order");
   if (!(axis_depth_fraction > 0 && axis_depth_fraction <= 1))
     return InvalidArgument("axis_depth_fraction outside (0, 1]");
   if (!(mouth_band_mm > 0 && mouth_band_mm < 200)) return InvalidArgument("mouth_band_mm outside (0, 200)");
@@ -56,7 +57,26 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
       jaw.chin_y_mm = std::min(jaw.chin_y_mm, v.y());
   if (jaw.nose_tip.y() - jaw.chin_y_mm < options.mouth_band_mm)
     return InvalidArgument("no chin below the nose tip (is the face looking along +z, y up?)");
-  jaw.mouth_y_mm = jaw.nose_tip.y() - options.mouth_fraction * (jaw.nose_tip.y() - jaw.chin_y_mm);
+  // The stomion: the deepest point of the mid-line profile (frontmost z per 2 mm of height)
+  // inside the search window.
+  const double span = jaw.nose_tip.y() - jaw.chin_y_mm;
+  const double top = jaw.nose_tip.y() - options.mouth_search_from * span;
+  const double bottom = jaw.nose_tip.y() - options.mouth_search_to * span;
+  constexpr double kBin = 2;  // mm
+  std::vector<double> front(static_cast<size_t>(std::ceil((top - bottom) / kBin)) + 1,
+                            -std::numeric_limits<double>::infinity());
+  for (const Eigen::Vector3d& v : mesh.vertices)
+    if (std::abs(v.x() - mid_x) <= 3 && v.y() <= top && v.y() >= bottom) {
+      const size_t bin = static_cast<size_t>((top - v.y()) / kBin);
+      front[bin] = std::max(front[bin], v.z());
+    }
+  int deepest = -1, filled = 0;
+  for (size_t b = 0; b < front.size(); ++b) {
+    if (!std::isfinite(front[b])) continue;
+    ++filled;
+    if (deepest < 0 || front[b] < front[static_cast<size_t>(deepest)]) deepest = static_cast<int>(b);
+  }
+  jaw.mouth_y_mm = filled >= 3 ? top - (deepest + 0.5) * kBin : 0.5 * (top + bottom);
   jaw.pivot = Eigen::Vector3d(mid_x, jaw.nose_tip.y(),
                               jaw.nose_tip.z() - options.axis_depth_fraction * (jaw.nose_tip.z() - lo.z()));
   jaw.axis = Eigen::Vector3d::UnitX();

@@ -104,10 +104,12 @@ Ellipsoid FaceEllipsoid(const TriangleMesh& mesh, double alpha);
 /// How FitFaceJaw places the mouth line, the jaw axis and the blend band on a face mesh
 /// looking along +z (x across, y up, mm).
 struct FaceJawOptions {
-  /// The mouth line lies this fraction of the way from the nose tip down to the chin
-  /// (menton), measured in y on the mid-line profile. Default 0.4 (the stomion of an
-  /// average face: the nose tip to menton distance is about 2.5 times the tip to stomion).
-  double mouth_fraction = 0.4;
+  /// The mouth line runs through the stomion, found as the deepest point (smallest z) of the
+  /// mid-line profile between these fractions of the way from the nose tip down to the chin
+  /// (menton); on the shared faces it lies at 0.43 .. 0.49. Defaults 0.35 and 0.55. A mesh
+  /// without a usable profile there gets the middle of the window.
+  double mouth_search_from = 0.35;
+  double mouth_search_to = 0.55;
   /// The jaw axis (parallel to x, through the ears) sits at the nose tip's height and this
   /// fraction of the way from the nose tip back to the mesh's rearmost point. Default 0.7.
   double axis_depth_fraction = 0.7;
@@ -125,19 +127,20 @@ struct FaceJawOptions {
 struct FaceJaw {
   Eigen::Vector3d pivot = Eigen::Vector3d::Zero();  ///< a point of the jaw axis, mm
   Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  ///< unit axis; + angle opens the mouth
-  double mouth_y_mm = 0;                            ///< height of the mouth line
-  Eigen::Vector3d nose_tip = Eigen::Vector3d::Zero();
-  double chin_y_mm = 0;                             ///< height of the menton
+  double mouth_y_mm = 0;                            ///< height of the mouth line, mm
+  Eigen::Vector3d nose_tip = Eigen::Vector3d::Zero();  ///< frontmost mid-line vertex, mm
+  double chin_y_mm = 0;                             ///< height of the menton, mm
   std::vector<double> weight;                       ///< per vertex, in [0, 1]
 };
 
 /// Fits the jaw rig: nose tip = the frontmost vertex within 10 mm of the mid-line (x of the
 /// bounding-box centre); menton = the lowest mid-line vertex less than 45 mm behind the nose
-/// tip; weight = smoothstep across the mouth line (1 below, over `mouth_band_mm`) times
-/// smoothstep across the vertical plane through the axis (1 in front, over `axis_band_mm`),
-/// so the displacement field is smooth: an edge of length l stays within l (1 + a + a r g) of
-/// it, a = opening angle, r = distance from the axis, g = the weight's largest gradient
-/// (1.5 / band per factor). Fails on an empty
+/// tip; stomion = the deepest point of the profile of the vertices within 3 mm of the
+/// mid-line (frontmost z per 2 mm of height); weight = smoothstep across the mouth line (1
+/// below, over `mouth_band_mm`) times smoothstep across the vertical plane through the axis
+/// (1 in front, over `axis_band_mm`). The motion is therefore smooth: after opening by `a`
+/// rad an edge of length l is at most l (1 + a + a r g) long, r the largest distance from
+/// the axis and g the weight's largest gradient (1.5 / band per factor). Fails on an empty
 /// mesh or a mesh without mid-line vertices below its nose tip.
 [[nodiscard]] Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& options = {});
 
@@ -152,11 +155,11 @@ TriangleMesh OpenJaw(const TriangleMesh& mesh, const FaceJaw& jaw, double angle_
 /// 0.65 deg about and 1.05 mm along each axis per frame, well inside thesis §5.1.2's 5 deg
 /// and 15 mm per frame.
 struct FaceMotion {
-  double rotation_deg = 8;
-  double translation_mm = 12;
-  double jaw_max_deg = 12;
-  double jaw_period_s = 1.2;
-  double fps = 25;
+  double rotation_deg = 8;     ///< amplitude about each axis, deg
+  double translation_mm = 12;  ///< amplitude along each axis, mm
+  double jaw_max_deg = 12;     ///< widest jaw opening, deg
+  double jaw_period_s = 1.2;   ///< one open-close cycle, s
+  double fps = 25;             ///< frames per second of the frame indices
   Status Validate() const;
   /// Head frame -> world at frame `index` (identity at frame 0).
   Eigen::Isometry3d Pose(int index, const Eigen::Vector3d& centre) const;
