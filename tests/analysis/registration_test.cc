@@ -549,7 +549,8 @@ TEST(AnalysisFaceAnimation, SharedTexturedFaceOpensItsJaw) {
   EXPECT_TRUE(mesh->textured());
   Result<FaceJaw> jaw = FitFaceJaw(*mesh);
   ASSERT_TRUE(jaw.ok()) << jaw.status().message();
-  // The stomion of this face lies 0.485 of the way from the nose tip to the chin.
+  // The stomion of this face lies 0.485 of the way from the nose tip to the chin (its
+  // profile dips 1.2 mm there between the lips).
   const double fraction = (jaw->nose_tip.y() - jaw->mouth_y_mm) / (jaw->nose_tip.y() - jaw->chin_y_mm);
   EXPECT_GT(fraction, 0.45);
   EXPECT_LT(fraction, 0.52);

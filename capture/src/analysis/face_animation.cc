@@ -57,26 +57,37 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
       jaw.chin_y_mm = std::min(jaw.chin_y_mm, v.y());
   if (jaw.nose_tip.y() - jaw.chin_y_mm < options.mouth_band_mm)
     return InvalidArgument("no chin below the nose tip (is the face looking along +z, y up?)");
-  // The stomion: the deepest point of the mid-line profile (frontmost z per 2 mm of height)
-  // inside the search window.
+  // The stomion: the deepest dip of the mid-line profile (frontmost z per 2 mm of height)
+  // inside the search window, a dip's depth being how far it lies behind the highest points
+  // within 6 mm above and below it, so a chin that recedes steadily does not count.
   const double span = jaw.nose_tip.y() - jaw.chin_y_mm;
   const double top = jaw.nose_tip.y() - options.mouth_search_from * span;
   const double bottom = jaw.nose_tip.y() - options.mouth_search_to * span;
   constexpr double kBin = 2;  // mm
-  std::vector<double> front(static_cast<size_t>(std::ceil((top - bottom) / kBin)) + 1,
-                            -std::numeric_limits<double>::infinity());
+  constexpr int kReach = 3;   // bins either side
+  const double profile_top = top + kReach * kBin;
+  const int bins = static_cast<int>(std::ceil((top - bottom) / kBin)) + 2 * kReach + 1;
+  std::vector<double> front(static_cast<size_t>(bins), -std::numeric_limits<double>::infinity());
   for (const Eigen::Vector3d& v : mesh.vertices)
-    if (std::abs(v.x() - mid_x) <= 3 && v.y() <= top && v.y() >= bottom) {
-      const size_t bin = static_cast<size_t>((top - v.y()) / kBin);
-      front[bin] = std::max(front[bin], v.z());
+    if (std::abs(v.x() - mid_x) <= 3 && v.y() <= profile_top) {
+      const int bin = static_cast<int>((profile_top - v.y()) / kBin);
+      if (bin < bins) front[static_cast<size_t>(bin)] = std::max(front[static_cast<size_t>(bin)], v.z());
     }
-  int deepest = -1, filled = 0;
-  for (size_t b = 0; b < front.size(); ++b) {
-    if (!std::isfinite(front[b])) continue;
-    ++filled;
-    if (deepest < 0 || front[b] < front[static_cast<size_t>(deepest)]) deepest = static_cast<int>(b);
+  double best_depth = 0;
+  jaw.mouth_y_mm = 0.5 * (top + bottom);  // no dip found: the middle of the window
+  for (int b = kReach; b < bins - kReach; ++b) {
+    if (!std::isfinite(front[static_cast<size_t>(b)])) continue;
+    double above = -std::numeric_limits<double>::infinity(), below = above;
+    for (int k = 1; k <= kReach; ++k) {
+      above = std::max(above, front[static_cast<size_t>(b - k)]);
+      below = std::max(below, front[static_cast<size_t>(b + k)]);
+    }
+    const double depth = std::min(above, below) - front[static_cast<size_t>(b)];
+    if (depth > best_depth) {
+      best_depth = depth;
+      jaw.mouth_y_mm = profile_top - (b + 0.5) * kBin;
+    }
   }
-  jaw.mouth_y_mm = filled >= 3 ? top - (deepest + 0.5) * kBin : 0.5 * (top + bottom);
   jaw.pivot = Eigen::Vector3d(mid_x, jaw.nose_tip.y(),
                               jaw.nose_tip.z() - options.axis_depth_fraction * (jaw.nose_tip.z() - lo.z()));
   jaw.axis = Eigen::Vector3d::UnitX();

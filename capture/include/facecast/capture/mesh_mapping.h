@@ -104,10 +104,10 @@ Ellipsoid FaceEllipsoid(const TriangleMesh& mesh, double alpha);
 /// How FitFaceJaw places the mouth line, the jaw axis and the blend band on a face mesh
 /// looking along +z (x across, y up, mm).
 struct FaceJawOptions {
-  /// The mouth line runs through the stomion, found as the deepest point (smallest z) of the
-  /// mid-line profile between these fractions of the way from the nose tip down to the chin
+  /// The mouth line runs through the stomion, found as the deepest dip of the mid-line
+  /// profile between these fractions of the way from the nose tip down to the chin
   /// (menton); on the shared faces it lies at 0.43 .. 0.49. Defaults 0.35 and 0.55. A mesh
-  /// without a usable profile there gets the middle of the window.
+  /// without a dip there gets the middle of the window.
   double mouth_search_from = 0.35;
   double mouth_search_to = 0.55;
   /// The jaw axis (parallel to x, through the ears) sits at the nose tip's height and this
@@ -135,8 +135,8 @@ struct FaceJaw {
 
 /// Fits the jaw rig: nose tip = the frontmost vertex within 10 mm of the mid-line (x of the
 /// bounding-box centre); menton = the lowest mid-line vertex less than 45 mm behind the nose
-/// tip; stomion = the deepest point of the profile of the vertices within 3 mm of the
-/// mid-line (frontmost z per 2 mm of height); weight = smoothstep across the mouth line (1
+/// tip; stomion = the deepest dip (below the highest points within 6 mm above and below) of
+/// the profile of the vertices within 3 mm of the mid-line (frontmost z per 2 mm); weight = smoothstep across the mouth line (1
 /// below, over `mouth_band_mm`) times smoothstep across the vertical plane through the axis
 /// (1 in front, over `axis_band_mm`). The motion is therefore smooth: after opening by `a`
 /// rad an edge of length l is at most l (1 + a + a r g) long, r the largest distance from
