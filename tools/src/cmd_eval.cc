@@ -523,7 +523,8 @@ int BenchRegistration(int argc, char** argv) {
             {{"json", "", "print JSON instead of a table", ""},
              {"size", "N", "map width and height (px)", "200"},
              {"pairs", "N", "map pairs per case", "10"},
-             {"repeat", "N", "registrations of every pair", "3"}});
+             {"repeat", "N", "registrations of every pair", "3"},
+             {"methods", "LIST", "map, kdtree or map,kdtree", "map,kdtree"}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -532,6 +533,11 @@ int BenchRegistration(int argc, char** argv) {
   Result<int> repeat = args.GetInt("repeat", 1, 1000);
   for (const Status& s : {size.status(), pairs.status(), repeat.status()})
     if (!s.ok()) return Fail("bench", s);
+  const std::string methods = args.Get("methods");
+  const bool run_map = methods == "map" || methods == "map,kdtree";
+  const bool run_kdtree = methods == "kdtree" || methods == "map,kdtree";
+  if (!run_map && !run_kdtree)
+    return Fail("bench", InvalidArgument("--methods must be map, kdtree or map,kdtree"));
   MapGeometry geometry;
   geometry.width = geometry.height = *size;
   ProceduralHeadOptions options;
@@ -575,6 +581,7 @@ int BenchRegistration(int argc, char** argv) {
   MapRegistrar registrar(geometry, RegistrationOptions{});
   for (const Case& c : cases) {
     for (int method = 0; method < 2; ++method) {
+      if ((method == 0 && !run_map) || (method == 1 && !run_kdtree)) continue;
       Row row;
       row.method = method == 0 ? "displacement-map ICP" : "k-d tree ICP (FLANN)";
       row.case_name = c.name;
@@ -629,7 +636,7 @@ int BenchRegistration(int argc, char** argv) {
     std::printf("%-22s %-22s %10.1f %12.4f %12.4f %8.1f %6d\n", r.case_name.c_str(),
                 r.method.c_str(), r.per_second, r.rotation_deg, r.translation_mm, r.iterations,
                 r.failures);
-  for (size_t k = 0; k + 1 < rows.size(); k += 2)
+  for (size_t k = 0; run_map && run_kdtree && k + 1 < rows.size(); k += 2)
     std::printf("speed-up on %s: %.1fx\n", rows[k].case_name.c_str(),
                 rows[k].per_second / rows[k + 1].per_second);
   return 0;
