@@ -233,23 +233,9 @@ Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(const proto::Stre
                                                                const VisemeReceiverOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (!IsVisemeModeHeader(header)) return InvalidArgument("not a viseme-mode stream header");
-  if (header.format_version() != proto::FORMAT_VERSION_CURRENT)
-    return Unsupported("stream format version " + std::to_string(header.format_version()) +
-                       " is not supported (this receiver reads version " +
-                       std::to_string(proto::FORMAT_VERSION_CURRENT) + ")");
-  if (header.units() != "mm") return InvalidData("stream units must be \"mm\"");
   if (header.has_displacement() || header.has_texture() || header.has_mask())
     return InvalidData("a viseme-mode stream header carries no video tracks");
-  const int64_t num = header.frame_rate().num(), den = header.frame_rate().den();
-  if (num <= 0 || den <= 0 || num < den || num > 240 * den)
-    return InvalidData("viseme mode: frame rate must be 1..240 fps");
-  if (header.gop_size() < 1 || header.gop_size() > 10000) return InvalidData("bad GOP size");
-  if (!(header.mesh().max_edge_mm() > 0 && header.mesh().max_edge_mm() < 1000))
-    return InvalidData("mesh max edge must be in (0, 1000) mm");
-  if (header.has_audio()) {
-    Status audio = ValidateAudioTrack(header.audio());
-    if (!audio.ok()) return audio.WithContext("stream header audio");
-  }
+  FACECAST_RETURN_IF_ERROR(ValidateStreamHeaderCommon(header, 1, 240, "viseme receiver"));
   Result<MapGeometry> map = FromProto(header.map());
   if (!map.ok()) return map.status().WithContext("stream header map");
 
@@ -284,7 +270,8 @@ Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(const proto::Stre
 
   std::unique_ptr<VisemeReceiver> receiver(new VisemeReceiver());
   receiver->header_ = header;
-  receiver->frame_rate_ = static_cast<double>(num) / static_cast<double>(den);
+  receiver->frame_rate_ = static_cast<double>(header.frame_rate().num()) /
+                         static_cast<double>(header.frame_rate().den());
   SynthesisOptions synthesis;
   synthesis.frame_rate = receiver->frame_rate_;
   synthesis.mode = options.blend;

@@ -198,12 +198,30 @@ proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOp
   return header;
 }
 
-Status ValidateStreamHeader(const proto::StreamHeader& header) {
+Status ValidateStreamHeaderCommon(const proto::StreamHeader& header, int min_fps, int max_fps,
+                                  const char* reader) {
   if (header.format_version() != proto::FORMAT_VERSION_CURRENT)
     return Unsupported("stream format version " + std::to_string(header.format_version()) +
-                       " is not supported (this decoder reads version " +
+                       " is not supported (this " + reader + " reads version " +
                        std::to_string(proto::FORMAT_VERSION_CURRENT) + ")");
   if (header.units() != "mm") return InvalidData("stream units must be \"mm\"");
+  const int64_t num = header.frame_rate().num(), den = header.frame_rate().den();
+  if (num <= 0 || den <= 0 || num < min_fps * den || num > max_fps * den)
+    return InvalidData("frame rate must be " + std::to_string(min_fps) + ".." +
+                       std::to_string(max_fps) + " fps");
+  if (header.gop_size() < 1 || header.gop_size() > 10000) return InvalidData("bad GOP size");
+  if (!(header.mesh().max_edge_mm() > 0 && header.mesh().max_edge_mm() < 1000))
+    return InvalidData("mesh max edge must be in (0, 1000) mm");
+  if (header.has_audio()) {
+    Status audio = ValidateAudioTrack(header.audio());
+    if (!audio.ok()) return audio.WithContext("stream header audio");
+  }
+  return Status::Ok();
+}
+
+Status ValidateStreamHeader(const proto::StreamHeader& header) {
+  // Any positive rate up to 1000 fps (a rate below 1 fps is a valid, if odd, time lapse).
+  FACECAST_RETURN_IF_ERROR(ValidateStreamHeaderCommon(header, 0, 1000, "decoder"));
   Result<MapGeometry> map = FromProto(header.map());
   if (!map.ok()) return map.status().WithContext("stream header map");
   const proto::Quantisation& q = header.quantisation();
@@ -237,16 +255,6 @@ Status ValidateStreamHeader(const proto::StreamHeader& header) {
   if (header.displacement().width() != header.map().width() ||
       header.displacement().height() != header.map().height())
     return InvalidData("displacement track size differs from the map geometry");
-  const int64_t num = header.frame_rate().num(), den = header.frame_rate().den();
-  if (num <= 0 || den <= 0 || num > 1000 * den)
-    return InvalidData("frame rate must be positive and at most 1000 fps");
-  if (header.gop_size() < 1 || header.gop_size() > 10000) return InvalidData("bad GOP size");
-  if (!(header.mesh().max_edge_mm() > 0 && header.mesh().max_edge_mm() < 1000))
-    return InvalidData("mesh max edge must be in (0, 1000) mm");
-  if (header.has_audio()) {
-    Status audio = ValidateAudioTrack(header.audio());
-    if (!audio.ok()) return audio.WithContext("stream header audio");
-  }
   return Status::Ok();
 }
 

@@ -92,6 +92,12 @@ proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOp
 const char* TrackPixelFormat(VideoCodec codec, TrackKind kind, bool lossless, int bits);
 /// Checks a header read from untrusted bytes: version, units, geometry, sizes, codecs.
 Status ValidateStreamHeader(const proto::StreamHeader& header);
+/// The part of ValidateStreamHeader that holds for every stream whatever it carries (video
+/// tracks or, in viseme mode, a viseme library): format version, units, a frame rate of
+/// `min_fps`..`max_fps` frames per second, GOP size, mesh parameters and the audio track.
+/// `reader` names the caller in the version message ("decoder", "viseme receiver").
+Status ValidateStreamHeaderCommon(const proto::StreamHeader& header, int min_fps, int max_fps,
+                                  const char* reader);
 /// Reads StreamParams back from a validated header.
 StreamParams StreamParamsFromHeader(const proto::StreamHeader& header);
 
