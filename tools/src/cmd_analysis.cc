@@ -10,6 +10,7 @@
 #include <iostream>
 #include <memory>
 #include <random>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -769,6 +770,31 @@ int64_t ArchiveBytes(const std::string& path) {
   return (*reader)->displacement_stats().bytes + (*reader)->texture_stats().bytes;
 }
 
+/// RMS over every frame's pixels measured both in the decoded archive and in `reference` of
+/// the displacement difference (mm): the coding error of a lossy archive, 0 for lossless.
+Result<double> CodingRms(const std::string& path, const std::vector<DisplacementMap>& reference) {
+  Result<DecodedSequence> decoded = ReadSequence(path);
+  if (!decoded.ok()) return decoded.status();
+  if (decoded->maps.size() != reference.size())
+    return Internal("the archive holds " + std::to_string(decoded->maps.size()) + " frames, not " +
+                    std::to_string(reference.size()));
+  double sum = 0;
+  size_t n = 0;
+  for (size_t t = 0; t < reference.size(); ++t) {
+    const DisplacementMap& a = decoded->maps[t];
+    const DisplacementMap& b = reference[t];
+    if (a.mask.size() != b.mask.size()) return Internal("map size changed in coding");
+    for (size_t k = 0; k < a.mask.size(); ++k) {
+      if (!a.mask[k] || !b.mask[k]) continue;
+      const double d = a.distance_mm[k] - b.distance_mm[k];
+      sum += d * d;
+      ++n;
+    }
+  }
+  if (n == 0) return InvalidData("no pixel is measured in both");
+  return std::sqrt(sum / n);
+}
+
 }  // namespace
 
 int RunRegister(int argc, char** argv) {
@@ -777,14 +803,20 @@ int RunRegister(int argc, char** argv) {
             "is registered to frame 0 (frame to frame, then a direct refinement), its map and\n"
             "texture are resampled onto the registered ellipsoid E_t = T_{0,t}^-1(E_0) and the\n"
             "stream carries E_t and the head pose T_{0,t}^-1. Prints the pose per frame and the\n"
-            "coded size of the maps before and after (same encoder settings).",
-            ArchiveFlags({}));
+            "coded size of the maps before and after (same encoder settings). With --baseline\n"
+            "the unregistered frames are also coded with the same settings, and the rates per\n"
+            "track and the RMS coding error of both archives are printed side by side.",
+            ArchiveFlags({{"baseline", "ARCHIVE",
+                           "also code the unregistered frames here with the same settings", ""}}));
   bool done = false;
   const int code = ParseArchiveCommand(&args, argc, argv, "register", &done);
   if (done) return code;
   const std::string in = args.positionals()[0], out = args.Get("output");
   Result<DecodedSequence> seq = ReadSequence(in);
   if (!seq.ok()) return Fail("register", seq.status());
+  const std::string baseline = args.Get("baseline");
+  std::optional<DecodedSequence> original;
+  if (!baseline.empty()) original = *seq;  // the unregistered frames, coded as they are
   std::vector<Ellipsoid> ellipsoids;
   for (const auto& f : seq->frames) ellipsoids.push_back(f.ellipsoid);
   Result<SequenceRegistration> reg = RegisterSequence(seq->maps, ellipsoids, seq->params.map);
@@ -805,6 +837,20 @@ int RunRegister(int argc, char** argv) {
   const int64_t before = ArchiveBytes(in);
   const int64_t after = stats.displacement_bytes + stats.texture_bytes;
   const double seconds = seq->frames.size() / (seq->params.frame_rate_num / static_cast<double>(seq->params.frame_rate_den));
+  auto kbps = [seconds](int64_t bytes) { return bytes * 8 / seconds / 1000; };
+  // Bit rate with and without registration at the same encoder settings (issue 6).
+  EncodeStats base_stats;
+  double base_rms = 0, registered_rms = 0;
+  if (original) {
+    Status coded = WriteSequence(*original, args, baseline, &base_stats);
+    if (!coded.ok()) return Fail("register", coded.WithContext("baseline"));
+    Result<double> b = CodingRms(baseline, original->maps);
+    Result<double> r = CodingRms(out, seq->maps);
+    if (!b.ok()) return Fail("register", b.status().WithContext("baseline"));
+    if (!r.ok()) return Fail("register", r.status());
+    base_rms = *b;
+    registered_rms = *r;
+  }
   if (args.Has("json")) {
     std::vector<std::string> poses;
     for (size_t t = 0; t < reg->to_first.size(); ++t) {
@@ -816,13 +862,24 @@ int RunRegister(int argc, char** argv) {
                           .Add("rms_mm", t ? reg->refinements[t].rms_mm : 0.0)
                           .str());
     }
-    std::cout << JsonObject()
-                     .Add("frames", static_cast<int>(seq->frames.size()))
+    JsonObject json;
+    json.Add("frames", static_cast<int>(seq->frames.size()))
                      .Add("input_map_kbps", before * 8 / seconds / 1000)
                      .Add("output_map_kbps", after * 8 / seconds / 1000)
-                     .AddRaw("poses", JsonArray(poses))
-                     .str()
-              << "\n";
+                     .AddRaw("poses", JsonArray(poses));
+    if (original) {
+      auto rates = [&](const EncodeStats& st, double rms) {
+        return JsonObject()
+            .Add("displacement_kbps", kbps(st.displacement_bytes))
+            .Add("mask_kbps", kbps(st.mask_bytes))
+            .Add("texture_kbps", kbps(st.texture_bytes))
+            .Add("coding_rms_mm", rms)
+            .str();
+      };
+      json.AddRaw("unregistered", rates(base_stats, base_rms))
+          .AddRaw("registered", rates(stats, registered_rms));
+    }
+    std::cout << json.str() << "\n";
     return 0;
   }
   for (size_t t = 0; t < reg->to_first.size(); ++t) {
@@ -833,6 +890,15 @@ int RunRegister(int argc, char** argv) {
   }
   std::printf("register: %zu frames -> %s; displacement+texture %.1f kbit/s before, %.1f kbit/s after\n",
               seq->frames.size(), out.c_str(), before * 8 / seconds / 1000, after * 8 / seconds / 1000);
+  if (original) {
+    std::printf("%-14s %18s %10s %13s %15s\n", "same settings", "displacement kb/s", "mask kb/s",
+                "texture kb/s", "coding RMS mm");
+    std::printf("%-14s %18.1f %10.1f %13.1f %15.4f\n", "unregistered",
+                kbps(base_stats.displacement_bytes), kbps(base_stats.mask_bytes),
+                kbps(base_stats.texture_bytes), base_rms);
+    std::printf("%-14s %18.1f %10.1f %13.1f %15.4f\n", "registered", kbps(stats.displacement_bytes),
+                kbps(stats.mask_bytes), kbps(stats.texture_bytes), registered_rms);
+  }
   return 0;
 }
 
