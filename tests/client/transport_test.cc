@@ -8,6 +8,8 @@
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <mutex>
@@ -35,8 +37,9 @@ const Certificate& TestCertificate() {
   static const Certificate made = [] {
     Certificate c;
     if (std::system("command -v openssl >/dev/null 2>&1") != 0) return c;
-    const std::filesystem::path dir =
-        std::filesystem::path(::testing::TempDir()) / "facecast_client_tls";
+    // One folder per process: ctest -j runs the tests of this file in parallel processes.
+    const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) /
+                                      ("facecast_client_tls_" + std::to_string(::getpid()));
     std::filesystem::create_directories(dir);
     c.cert = (dir / "cert.pem").string();
     c.key = (dir / "key.pem").string();
@@ -284,6 +287,14 @@ TEST(ClientTransports, CertificateForAnotherHostIsRefused) {
   std::unique_ptr<Server> server = StartServer(true);
   ASSERT_TRUE(server);
   // The certificate names 127.0.0.1 only; "localhost" reaches the same server.
+  {
+    boost::asio::io_context ioc;
+    boost::system::error_code ec;
+    bool loopback = false;
+    for (const auto& entry : boost::asio::ip::tcp::resolver(ioc).resolve("localhost", "1", ec))
+      loopback = loopback || entry.endpoint().address().to_string() == "127.0.0.1";
+    if (!loopback) GTEST_SKIP() << "localhost does not resolve to 127.0.0.1 here";
+  }
   for (const std::string& url :
        {Url("tls", server->port(), "localhost"), Url("wss", server->ws_port(), "localhost")}) {
     ClientOptions o = Options(url, "r", proto::ROLE_PUBLISH);
