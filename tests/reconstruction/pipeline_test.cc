@@ -1,4 +1,5 @@
 #include <cmath>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -129,6 +130,125 @@ TEST(Reconstructor, ProceduralHeadAtHalfResolution) {
   wrong = *images;
   wrong.units[0].left = GrayImage(10, 10);
   EXPECT_FALSE((*reconstructor)->Reconstruct(wrong, &e, 0, 0).ok());
+}
+
+// The brute-force definition: the first non-zero value of the window, rows then columns.
+std::vector<uint8_t> ReferenceDilate(const std::vector<uint8_t>& mask, int W, int H, int size) {
+  const int r = size / 2;
+  std::vector<uint8_t> tmp(mask.size(), 0), out(mask.size(), 0);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int k = std::max(0, x - r); k <= std::min(W - 1, x + r); ++k)
+        if (mask[static_cast<size_t>(y) * W + k]) {
+          tmp[static_cast<size_t>(y) * W + x] = mask[static_cast<size_t>(y) * W + k];
+          break;
+        }
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int k = std::max(0, y - r); k <= std::min(H - 1, y + r); ++k)
+        if (tmp[static_cast<size_t>(k) * W + x]) {
+          out[static_cast<size_t>(y) * W + x] = tmp[static_cast<size_t>(k) * W + x];
+          break;
+        }
+  return out;
+}
+
+TEST(Morphology, DilateAndErodeMatchTheBruteForceDefinition) {
+  std::mt19937 rng(7);
+  const int W = 37, H = 23;
+  for (int density : {2, 20, 60, 95}) {
+    std::vector<uint8_t> mask(static_cast<size_t>(W) * H);
+    for (auto& v : mask) v = static_cast<int>(rng() % 100) < density ? static_cast<uint8_t>(1 + rng() % 3) : 0;
+    for (int size : {1, 3, 5, 9, 13}) {
+      EXPECT_EQ(Dilate(mask, W, H, size), ReferenceDilate(mask, W, H, size)) << density << " " << size;
+      std::vector<uint8_t> inverse(mask.size());
+      for (size_t k = 0; k < mask.size(); ++k) inverse[k] = !mask[k];
+      std::vector<uint8_t> expected = ReferenceDilate(inverse, W, H, size);
+      for (auto& v : expected) v = !v;
+      EXPECT_EQ(Erode(mask, W, H, size), expected) << density << " " << size;
+    }
+  }
+}
+
+TEST(Triangulation, OnePassMeshEqualsRangeImageThenMesh) {
+  RigOptions rig_options;
+  rig_options.scale = 0.25;
+  auto rig = RigSimulator::Create(rig_options);
+  ASSERT_TRUE(rig.ok());
+  auto rect = ComputeRectification(CalibrationFromRig((*rig)->units()[1]));
+  ASSERT_TRUE(rect.ok());
+  FloatImage disparity(rect->width, rect->height), score(rect->width, rect->height);
+  std::mt19937 rng(3);
+  const float d0 = static_cast<float>(rect->DisparityAtDepth(700));
+  for (int y = 0; y < rect->height; ++y)
+    for (int x = 0; x < rect->width; ++x) {
+      const size_t k = static_cast<size_t>(y) * rect->width + x;
+      if (rng() % 10 == 0) continue;  // holes
+      // A smooth surface with a step (some faces dropped by the edge constraint).
+      disparity.values[k] = d0 + 0.01f * x + (x > rect->width / 2 ? 3.0f : 0.0f) + 0.001f * (rng() % 100);
+      score.values[k] = 0.5f + 0.001f * (rng() % 400);
+    }
+  const MeshingOptions options;
+  auto range = TriangulateDisparity(disparity, score, *rect);
+  ASSERT_TRUE(range.ok());
+  const TriangleMesh expected = MeshRangeImage(*range, options);
+  std::vector<int32_t> ids;
+  auto mesh = TriangulateAndMesh(disparity, score, *rect, options, &ids);
+  ASSERT_TRUE(mesh.ok());
+  ASSERT_GT(expected.faces.size(), 1000u);
+  ASSERT_EQ(mesh->vertices.size(), expected.vertices.size());
+  for (size_t v = 0; v < expected.vertices.size(); ++v) ASSERT_EQ(mesh->vertices[v], expected.vertices[v]) << v;
+  EXPECT_EQ(mesh->confidence, expected.confidence);
+  EXPECT_EQ(mesh->faces, expected.faces);
+  EXPECT_FALSE(TriangulateAndMesh(FloatImage(8, 8), score, *rect, options).ok());
+}
+
+TEST(Reconstructor, OutputDoesNotDependOnTheThreadCount) {
+  RigOptions rig_options;
+  rig_options.scale = 0.5;
+  auto rig = RigSimulator::Create(rig_options);
+  ASSERT_TRUE(rig.ok());
+  std::vector<StereoCalibration> pairs;
+  std::vector<CameraModel> colour;
+  for (const RigUnit& unit : (*rig)->units()) {
+    pairs.push_back(CalibrationFromRig(unit));
+    colour.push_back(unit.colour);
+  }
+  ProceduralHeadOptions head_options;
+  ProceduralHead head(head_options);
+  auto images = (*rig)->Render(MakeHeadMesh(head, 1, 200));
+  ASSERT_TRUE(images.ok());
+  const Ellipsoid e = head.FrameEllipsoid(1);
+  std::vector<Reconstruction> results;
+  for (int threads : {1, 2, 3}) {
+    ReconstructionOptions options;
+    options.map.width = options.map.height = 96;
+    options.texture.width = options.texture.height = 128;
+    options.stereo.guided_radius = 6;
+    options.threads = threads;
+    auto reconstructor = Reconstructor::Create(pairs, colour, options);
+    ASSERT_TRUE(reconstructor.ok()) << reconstructor.status().message();
+    auto rec = (*reconstructor)->Reconstruct(*images, &e, 1, 0);
+    ASSERT_TRUE(rec.ok()) << rec.status().message();
+    results.push_back(std::move(rec.value()));
+  }
+  const Reconstruction& a = results[0];
+  ASSERT_GT(a.fused.ValidCount(), 1000u);
+  EXPECT_GT(a.stats.filled, 0);
+  for (size_t t = 1; t < results.size(); ++t) {
+    const Reconstruction& b = results[t];
+    for (size_t u = 0; u < a.disparities.size(); ++u) {
+      EXPECT_EQ(a.disparities[u].disparity.values, b.disparities[u].disparity.values) << u;
+      EXPECT_EQ(a.meshes[u].faces, b.meshes[u].faces) << u;
+      EXPECT_EQ(a.views[u].map.distance_mm, b.views[u].map.distance_mm) << u;
+      EXPECT_EQ(a.views[u].weight, b.views[u].weight) << u;
+    }
+    EXPECT_EQ(a.fused.mask, b.fused.mask);
+    EXPECT_EQ(a.fused.distance_mm, b.fused.distance_mm);
+    EXPECT_EQ(a.stats.filled, b.stats.filled);
+    EXPECT_EQ(a.frame.displacement.pixels, b.frame.displacement.pixels);
+    EXPECT_EQ(a.frame.texture.pixels, b.frame.texture.pixels);
+  }
 }
 
 }  // namespace

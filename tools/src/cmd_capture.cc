@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <fstream>
 #include <iostream>
@@ -372,6 +373,8 @@ int RunCapture(int argc, char** argv) {
       {"map", "N", "displacement map N x N", "256"},
       {"scale", "S", "rig image scale (1 = 768x576)", "1"},
       {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range)", "6"},
+      {"threads", "N", "reconstruction threads (units, sweeps, mapping, hole filling, texture); same output for any N",
+       "2"},
       {"output", "ARCHIVE", "archive to write for the foundation decoder (also -o)", ""},
       {"dump", "DIR", "also write IR/colour images, disparities and maps of frame 0 here", ""},
       {"calibration", "FILE", "reconstruct with this saved calibration (one pair per unit, e.g. from `calibrate "
@@ -390,6 +393,8 @@ int RunCapture(int argc, char** argv) {
   Result<int> map = args.GetInt("map", 16, 2048);
   Result<double> scale = args.GetDouble("scale", 0.1, 2);
   Result<int> guided = args.GetInt("guided", 0, 1000);
+  Result<int> threads = args.GetInt("threads", 1, 64);
+  if (!threads.ok()) return Fail("capture", threads.status());
   if (!frames.ok() || !map.ok() || !scale.ok() || !guided.ok())
     return Fail("capture", !frames.ok() ? frames.status() : !map.ok() ? map.status() : !scale.ok() ? scale.status() : guided.status());
   RigOptions rig_options;
@@ -398,6 +403,7 @@ int RunCapture(int argc, char** argv) {
   rec_options.map.width = rec_options.map.height = *map;
   rec_options.texture.width = rec_options.texture.height = 2 * *map;
   rec_options.stereo.guided_radius = *guided;
+  rec_options.threads = *threads;
   Result<Scene> scene = MakeScene(rig_options, rec_options);
   if (!scene.ok()) return Fail("capture", scene.status());
   if (!args.Get("calibration").empty()) {
@@ -477,8 +483,8 @@ int RunCapture(int argc, char** argv) {
       args.Get("output"), &stats);
   progress.Finish();
   if (!status.ok()) return Fail("capture", status);
-  std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (2 threads)\n", stats.frames,
-              source.c_str(), args.Get("output").c_str(), stats.frames / std::max(reconstruct_seconds, 1e-9));
+  std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (%d threads)\n", stats.frames,
+              source.c_str(), args.Get("output").c_str(), stats.frames / std::max(reconstruct_seconds, 1e-9), *threads);
   return 0;
 }
 
@@ -582,90 +588,156 @@ int BenchStereo(int argc, char** argv) {
   return 0;
 }
 
+// Per-stage CPU ms of one frame (summed over units and threads).
+struct StageCpu {
+  double rectify = 0, stereo = 0, coarse = 0, dense = 0, consistency = 0, post = 0, triangulate = 0, map = 0,
+         fuse = 0, holes = 0, texture = 0;
+  void Add(const ReconstructionStats& s) {
+    rectify += s.rectify_cpu_ms;
+    stereo += s.stereo_cpu_ms;
+    for (const StereoStats& st : s.stereo) {
+      coarse += st.coarse_cpu_ms;
+      dense += st.dense_cpu_ms;
+      consistency += st.consistency_cpu_ms;
+      post += st.post_cpu_ms;
+    }
+    triangulate += s.triangulate_cpu_ms;
+    map += s.map_cpu_ms;
+    fuse += s.fuse_cpu_ms;
+    holes += s.holes_cpu_ms;
+    texture += s.texture_cpu_ms;
+  }
+};
+
 int BenchRig(int argc, char** argv) {
   std::vector<FlagSpec> flags = {
       {"scale", "S", "rig image scale (1 = 768x576)", "1"},
-      {"frames", "N", "frames to time", "2"},
-      {"threads", "N", "units reconstructed in parallel (1 = the single-thread figure)", "1"},
+      {"frames", "N", "frames to time (rendered once, reconstructed per pass)", "3"},
+      {"threads", "LIST", "thread counts to time, comma separated (units, mapping, hole filling and texture "
+       "run on a pool of this size)", "1,2"},
+      {"repeat", "N", "passes over the frames per thread count; the fastest pass is reported", "3"},
       {"guided", "R", "stereo dense search +-R px around the coarse pass (0 = full range, thesis)", "6"},
       {"skip-eval", "", "accepted for compatibility; the evaluations are in `facecast eval capture`", ""},
       {"json", "", "print JSON", ""},
   };
   Args args("bench rig", "[options]",
-            "Rig simulator speed (images/s) and per-stage reconstruction milliseconds for frames of\n"
-            "three units of the procedural head. The thesis's accuracy evaluations are run by\n"
-            "`facecast eval capture`.",
+            "Rig simulator speed (images/s) and reconstruction speed for frames of three units of the\n"
+            "procedural head: CPU ms per frame per stage (rendering excluded), frames per CPU-second and\n"
+            "wall-clock frames/s per thread count (fastest of --repeat passes). The thesis's accuracy\n"
+            "evaluations are run by `facecast eval capture`.",
             flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
   Result<double> scale = args.GetDouble("scale", 0.1, 2);
-  Result<int> frames = args.GetInt("frames", 1, 1000);
-  Result<int> threads = args.GetInt("threads", 1, 64);
+  Result<int> frames = args.GetInt("frames", 1, 100);
+  Result<int> repeat = args.GetInt("repeat", 1, 100);
   Result<int> guided = args.GetInt("guided", 0, 1000);
-  for (const Status& s : {scale.status(), frames.status(), threads.status(), guided.status()})
+  for (const Status& s : {scale.status(), frames.status(), repeat.status(), guided.status()})
     if (!s.ok()) return Fail("bench", s);
+  std::vector<int> thread_counts;
+  {
+    std::string list = args.Get("threads");
+    size_t at = 0;
+    while (at <= list.size()) {
+      const size_t comma = std::min(list.find(',', at), list.size());
+      const std::string item = list.substr(at, comma - at);
+      char* end = nullptr;
+      const long v = std::strtol(item.c_str(), &end, 10);
+      if (item.empty() || *end != 0 || v < 1 || v > 64)
+        return Fail("bench", InvalidArgument("--threads: expected a comma list of 1..64, got '" + list + "'"));
+      thread_counts.push_back(static_cast<int>(v));
+      if (thread_counts.size() > 8) return Fail("bench", InvalidArgument("--threads: at most 8 counts"));
+      at = comma + 1;
+    }
+  }
   RigOptions rig_options;
   rig_options.scale = *scale;
   ReconstructionOptions rec_options;
   rec_options.stereo.guided_radius = *guided;
-  rec_options.threads = *threads;
   Result<Scene> scene = MakeScene(rig_options, rec_options);
   if (!scene.ok()) return Fail("bench", scene.status());
   ProceduralHeadOptions head_options;
   ProceduralHead head(head_options);
-  JsonObject json;
-  double render_s = 0, rec_s = 0, rec_cpu_s = 0;
-  ReconstructionStats sum;
+  // Render every frame once: the reconstruction passes below time reconstruction only.
+  std::vector<RigFrame> rendered;
+  std::vector<Ellipsoid> ellipsoids;
+  double render_s = 0;
   for (int k = 0; k < *frames; ++k) {
     TriangleMesh mesh = MakeHeadMesh(head, static_cast<uint32_t>(k), 400);
-    double t0 = NowSeconds();
+    const double t0 = NowSeconds();
     Result<RigFrame> images = scene->rig->Render(mesh);
     render_s += NowSeconds() - t0;
     if (!images.ok()) return Fail("bench", images.status());
-    const Ellipsoid e = head.FrameEllipsoid(static_cast<uint32_t>(k));
-    t0 = NowSeconds();
-    const double c0 = CpuSeconds();
-    Result<Reconstruction> rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k), 0);
-    rec_s += NowSeconds() - t0;
-    rec_cpu_s += CpuSeconds() - c0;
-    if (!rec.ok()) return Fail("bench", rec.status());
-    const ReconstructionStats& s = rec->stats;
-    sum.rectify_ms += s.rectify_ms;
-    sum.stereo_ms += s.stereo_ms;
-    sum.triangulate_ms += s.triangulate_ms;
-    sum.map_ms += s.map_ms;
-    sum.fuse_ms += s.fuse_ms;
-    sum.holes_ms += s.holes_ms;
-    sum.texture_ms += s.texture_ms;
-    for (const StereoStats& st : s.stereo) {
-      sum.stereo.resize(1);
-      sum.stereo[0].coarse_ms += st.coarse_ms;
-      sum.stereo[0].dense_ms += st.dense_ms;
-      sum.stereo[0].consistency_ms += st.consistency_ms;
-      sum.stereo[0].post_ms += st.post_ms;
-    }
+    rendered.push_back(std::move(images.value()));
+    ellipsoids.push_back(head.FrameEllipsoid(static_cast<uint32_t>(k)));
   }
   const double n = *frames;
   const int images_per_frame = 3 * static_cast<int>(scene->rig->units().size());
   std::printf("rig simulator: %dx%d, %d units, supersample %d: %.2f images/s (%.2f s per frame of %d images)\n",
               rig_options.ScaledWidth(), rig_options.ScaledHeight(), rig_options.units, rig_options.supersample,
               images_per_frame * n / render_s, render_s / n, images_per_frame);
-  std::printf("reconstruction (%d thread(s), guided %d): %.2f frames per CPU-second (%.1f CPU ms per frame), "
-              "%.2f frames/s wall clock [target >= 5 frames/s]\n",
-              *threads, *guided, n / rec_cpu_s, 1000 * rec_cpu_s / n, n / rec_s);
-  std::printf("per-stage wall-clock ms per frame (inflated on a loaded machine by wall/CPU = %.2f), summed over units:\n",
-              rec_s / rec_cpu_s * std::max(1, *threads));
-  std::printf("  rectify %.1f | stereo %.1f (coarse %.1f, dense %.1f, consistency %.1f, post %.1f) | triangulate+mesh %.1f\n"
-              "  ellipsoidal mapping %.1f | fusion %.1f | hole filling %.1f | texture %.1f\n",
-              sum.rectify_ms / n, sum.stereo_ms / n, sum.stereo.empty() ? 0 : sum.stereo[0].coarse_ms / n,
-              sum.stereo.empty() ? 0 : sum.stereo[0].dense_ms / n, sum.stereo.empty() ? 0 : sum.stereo[0].consistency_ms / n,
-              sum.stereo.empty() ? 0 : sum.stereo[0].post_ms / n, sum.triangulate_ms / n, sum.map_ms / n, sum.fuse_ms / n,
-              sum.holes_ms / n, sum.texture_ms / n);
-  json.Add("images_per_second", images_per_frame * n / render_s).Add("frames_per_second", n / rec_s)
-      .Add("frames_per_cpu_second", n / rec_cpu_s).Add("threads", static_cast<int64_t>(*threads)).Add("rectify_ms", sum.rectify_ms / n)
-      .Add("stereo_ms", sum.stereo_ms / n).Add("triangulate_ms", sum.triangulate_ms / n).Add("map_ms", sum.map_ms / n)
-      .Add("fuse_ms", sum.fuse_ms / n).Add("holes_ms", sum.holes_ms / n).Add("texture_ms", sum.texture_ms / n);
+  JsonObject json;
+  json.Add("images_per_second", images_per_frame * n / render_s).Add("frames", static_cast<int64_t>(*frames));
+  std::vector<std::string> rows;
+  for (int threads : thread_counts) {
+    ReconstructionOptions o = rec_options;
+    o.threads = threads;
+    std::vector<StereoCalibration> pairs;
+    std::vector<CameraModel> colour;
+    for (const RigUnit& unit : scene->rig->units()) {
+      pairs.push_back(CalibrationFromRig(unit));
+      colour.push_back(unit.colour);
+    }
+    Result<std::unique_ptr<Reconstructor>> rec = Reconstructor::Create(pairs, colour, o);
+    if (!rec.ok()) return Fail("bench", rec.status());
+    double best_wall = 1e30, best_cpu = 1e30;
+    StageCpu best_stages;
+    for (int pass = 0; pass < *repeat; ++pass) {
+      double wall = 0, cpu = 0;
+      StageCpu stages;
+      for (int k = 0; k < *frames; ++k) {
+        const double t0 = NowSeconds(), c0 = CpuSeconds();
+        Result<Reconstruction> r = (*rec)->Reconstruct(rendered[k], &ellipsoids[k], static_cast<uint32_t>(k), 0);
+        wall += NowSeconds() - t0;
+        cpu += CpuSeconds() - c0;
+        if (!r.ok()) return Fail("bench", r.status());
+        stages.Add(r->stats);
+      }
+      best_wall = std::min(best_wall, wall);
+      if (cpu < best_cpu) {
+        best_cpu = cpu;
+        best_stages = stages;
+      }
+    }
+    const StageCpu& b = best_stages;
+    std::printf("reconstruction, %d thread(s), guided %d, fastest of %d passes over %d frames:\n"
+                "  %.2f frames/s wall clock [target >= 5 frames/s]; %.2f frames per CPU-second (%.1f CPU ms per frame)\n",
+                threads, *guided, *repeat, *frames, n / best_wall, n / best_cpu, 1000 * best_cpu / n);
+    std::printf("  CPU ms per frame, summed over units: rectify %.1f | stereo %.1f (coarse %.1f, dense %.1f, "
+                "consistency %.1f, post %.1f)\n  triangulate+mesh %.1f | ellipsoidal mapping %.1f | fusion %.1f | "
+                "hole filling %.1f | texture %.1f\n",
+                b.rectify / n, b.stereo / n, b.coarse / n, b.dense / n, b.consistency / n, b.post / n,
+                b.triangulate / n, b.map / n, b.fuse / n, b.holes / n, b.texture / n);
+    rows.push_back(JsonObject()
+                       .Add("threads", static_cast<int64_t>(threads))
+                       .Add("frames_per_second", n / best_wall)
+                       .Add("frames_per_cpu_second", n / best_cpu)
+                       .Add("cpu_ms_per_frame", 1000 * best_cpu / n)
+                       .Add("rectify_cpu_ms", b.rectify / n)
+                       .Add("stereo_cpu_ms", b.stereo / n)
+                       .Add("coarse_cpu_ms", b.coarse / n)
+                       .Add("dense_cpu_ms", b.dense / n)
+                       .Add("consistency_cpu_ms", b.consistency / n)
+                       .Add("post_cpu_ms", b.post / n)
+                       .Add("triangulate_cpu_ms", b.triangulate / n)
+                       .Add("map_cpu_ms", b.map / n)
+                       .Add("fuse_cpu_ms", b.fuse / n)
+                       .Add("holes_cpu_ms", b.holes / n)
+                       .Add("texture_cpu_ms", b.texture / n)
+                       .str());
+  }
+  json.AddRaw("reconstruction", JsonArray(rows)).Add("target_frames_per_second", 5.0);
   if (args.Has("json")) std::cout << json.str() << "\n";
   return 0;
 }

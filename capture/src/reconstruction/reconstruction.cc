@@ -6,6 +6,8 @@
 #include <cmath>
 #include <thread>
 
+#include <time.h>
+
 #include <Eigen/Dense>
 
 namespace facecast {
@@ -17,16 +19,40 @@ double Ms(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since).count();
 }
 
+// CPU ms consumed so far by the calling thread.
+double ThreadCpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
+// CPU ms consumed so far by the whole process (stages that run their own thread pools).
+double ProcessCpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
+// body(k) for k in [0, count) on up to `threads` threads (the caller is one); the items are
+// independent, so the result does not depend on the thread count. Returns the CPU ms all
+// participating threads spent.
 template <typename Body>
-void ParallelFor(int count, int threads, const Body& body) {
+double ParallelFor(int count, int threads, const Body& body) {
   std::atomic<int> next{0};
-  auto worker = [&] {
+  const int workers = std::max(1, std::min(threads, count));
+  std::vector<double> cpu(workers, 0.0);
+  auto worker = [&](int slot) {
+    const double c0 = ThreadCpuMs();
     for (int k = next++; k < count; k = next++) body(k);
+    cpu[slot] = ThreadCpuMs() - c0;
   };
   std::vector<std::thread> pool;
-  for (int k = 1; k < std::min(std::max(1, threads), count); ++k) pool.emplace_back(worker);
-  worker();
+  for (int k = 1; k < workers; ++k) pool.emplace_back(worker, k);
+  worker(0);
   for (auto& t : pool) t.join();
+  double total = 0;
+  for (double c : cpu) total += c;
+  return total;
 }
 
 // Bilinear sample of a map; false unless all four neighbours are valid.
@@ -74,6 +100,75 @@ Eigen::Vector3d TriangulatePoint(const Eigen::Matrix<double, 3, 4>& pl, const Ei
   return 0.5 * (xl.head<3>() + xr.head<3>());
 }
 
+namespace {
+
+// Eq. 3.11-3.13 for rectified pixels, with the inverses of M_l and M_r computed once.
+struct RectifiedTriangulator {
+  Eigen::Matrix4d il, ir;
+  Eigen::Vector4d delta;
+  explicit RectifiedTriangulator(const Rectification& rect) {
+    Eigen::Matrix4d ml = Eigen::Matrix4d::Identity(), mr = Eigen::Matrix4d::Identity();
+    ml.topRows<3>() = rect.left_projection;
+    mr.topRows<3>() = rect.right_projection;
+    il = ml.inverse();
+    ir = mr.inverse();
+    delta = ir.col(3) - il.col(3);
+  }
+  // World point of left pixel (x, y) with disparity d > 0; false when degenerate.
+  bool Point(int x, int y, float d, Eigen::Vector3f* out) const {
+    const Eigen::Vector4d p = il.leftCols<3>() * Eigen::Vector3d(x, y, 1.0);
+    const Eigen::Vector4d q = ir.leftCols<3>() * Eigen::Vector3d(x - d, y, 1.0);
+    // Normal equations of [p -q] (a b)^T = delta.
+    const double pp = p.dot(p), pq = p.dot(q), qq = q.dot(q);
+    const double det = pp * qq - pq * pq;
+    if (std::abs(det) < 1e-18) return false;
+    const double pd = p.dot(delta), qd = -q.dot(delta);
+    const double a = (qq * pd + pq * qd) / det, b = (pq * pd + pp * qd) / det;
+    const Eigen::Vector4d xl = a * p + il.col(3), xr = b * q + ir.col(3);
+    *out = (0.5 * (xl.head<3>() + xr.head<3>())).cast<float>();
+    return true;
+  }
+};
+
+// Fig. 3.13 on a grid of vertex ids (-1 = no vertex): the faces MeshRangeImage makes.
+void MeshGrid(const std::vector<int32_t>& id, int W, int H, double max_edge_mm, TriangleMesh* mesh) {
+  const float max2 = static_cast<float>(max_edge_mm * max_edge_mm);
+  const std::vector<Eigen::Vector3f>& v = mesh->vertices;
+  auto ok = [&](int32_t a, int32_t b) { return (v[a] - v[b]).squaredNorm() < max2; };
+  auto add = [&](int32_t a, int32_t b, int32_t c) {
+    if (ok(a, b) && ok(b, c) && ok(a, c))
+      mesh->faces.push_back({static_cast<uint32_t>(a), static_cast<uint32_t>(b), static_cast<uint32_t>(c)});
+  };
+  for (int y = 0; y + 1 < H; ++y) {
+    const int32_t* top = &id[static_cast<size_t>(y) * W];
+    const int32_t* bottom = top + W;
+    for (int x = 0; x + 1 < W; ++x) {
+      const int32_t a = top[x], b = top[x + 1], c = bottom[x], d = bottom[x + 1];
+      const int count = (a >= 0) + (b >= 0) + (c >= 0) + (d >= 0);
+      if (count < 3) continue;
+      if (count == 4) {
+        if ((v[a] - v[d]).squaredNorm() <= (v[b] - v[c]).squaredNorm()) {
+          add(a, c, d);
+          add(a, d, b);
+        } else {
+          add(a, c, b);
+          add(b, c, d);
+        }
+      } else if (a < 0) {
+        add(b, c, d);
+      } else if (b < 0) {
+        add(a, c, d);
+      } else if (c < 0) {
+        add(a, d, b);
+      } else {
+        add(a, c, b);
+      }
+    }
+  }
+}
+
+}  // namespace
+
 Result<RangeImage> TriangulateDisparity(const FloatImage& disparity, const FloatImage& score,
                                         const Rectification& rect) {
   if (disparity.width != rect.width || disparity.height != rect.height)
@@ -85,31 +180,48 @@ Result<RangeImage> TriangulateDisparity(const FloatImage& disparity, const Float
   range.points.assign(n, Eigen::Vector3f::Zero());
   range.score.assign(n, 0.0f);
   range.valid.assign(n, 0);
-  // Precompute the inverses once (eq. 3.13 is linear in a and b).
-  Eigen::Matrix4d ml = Eigen::Matrix4d::Identity(), mr = Eigen::Matrix4d::Identity();
-  ml.topRows<3>() = rect.left_projection;
-  mr.topRows<3>() = rect.right_projection;
-  const Eigen::Matrix4d il = ml.inverse(), ir = mr.inverse();
-  const Eigen::Vector4d delta = ir.col(3) - il.col(3);
+  const RectifiedTriangulator tri(rect);
   for (int y = 0; y < disparity.height; ++y)
     for (int x = 0; x < disparity.width; ++x) {
       const size_t k = static_cast<size_t>(y) * disparity.width + x;
       const float d = disparity.values[k];
-      if (d <= 0) continue;
-      const Eigen::Vector4d p = il.leftCols<3>() * Eigen::Vector3d(x, y, 1.0);
-      const Eigen::Vector4d q = ir.leftCols<3>() * Eigen::Vector3d(x - d, y, 1.0);
-      // Normal equations of [p -q] (a b)^T = delta.
-      const double pp = p.dot(p), pq = p.dot(q), qq = q.dot(q);
-      const double det = pp * qq - pq * pq;
-      if (std::abs(det) < 1e-18) continue;
-      const double pd = p.dot(delta), qd = -q.dot(delta);
-      const double a = (qq * pd + pq * qd) / det, b = (pq * pd + pp * qd) / det;
-      const Eigen::Vector4d xl = a * p + il.col(3), xr = b * q + ir.col(3);
-      range.points[k] = (0.5 * (xl.head<3>() + xr.head<3>())).cast<float>();
+      if (d <= 0 || !tri.Point(x, y, d, &range.points[k])) continue;
       range.score[k] = score.empty() ? 1.0f : std::max(1e-3f, score.values[k]);
       range.valid[k] = 1;
     }
   return range;
+}
+
+Result<TriangleMesh> TriangulateAndMesh(const FloatImage& disparity, const FloatImage& score,
+                                        const Rectification& rect, const MeshingOptions& options,
+                                        std::vector<int32_t>* ids) {
+  if (disparity.width != rect.width || disparity.height != rect.height)
+    return InvalidArgument("triangulation: disparity size does not match the rectification");
+  const int W = disparity.width, H = disparity.height;
+  const size_t n = disparity.values.size();
+  std::vector<int32_t> local;
+  std::vector<int32_t>& id = ids ? *ids : local;
+  id.resize(n);
+  size_t matched = 0;
+  for (float d : disparity.values) matched += d > 0;
+  TriangleMesh mesh;
+  mesh.vertices.reserve(matched);
+  mesh.confidence.reserve(matched);
+  mesh.faces.reserve(2 * matched);
+  const RectifiedTriangulator tri(rect);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t k = static_cast<size_t>(y) * W + x;
+      id[k] = -1;
+      const float d = disparity.values[k];
+      Eigen::Vector3f point;
+      if (d <= 0 || !tri.Point(x, y, d, &point)) continue;
+      id[k] = static_cast<int32_t>(mesh.vertices.size());
+      mesh.vertices.push_back(point);
+      mesh.confidence.push_back(score.empty() ? 1.0f : std::max(1e-3f, score.values[k]));
+    }
+  MeshGrid(id, W, H, options.max_edge_mm, &mesh);
+  return mesh;
 }
 
 Status MeshingOptions::Validate() const {
@@ -119,40 +231,14 @@ Status MeshingOptions::Validate() const {
 
 TriangleMesh MeshRangeImage(const RangeImage& range, const MeshingOptions& options) {
   TriangleMesh mesh;
-  std::vector<int64_t> id(range.points.size(), -1);
+  std::vector<int32_t> id(range.points.size(), -1);
   for (size_t k = 0; k < range.points.size(); ++k)
     if (range.valid[k]) {
-      id[k] = static_cast<int64_t>(mesh.vertices.size());
+      id[k] = static_cast<int32_t>(mesh.vertices.size());
       mesh.vertices.push_back(range.points[k]);
       mesh.confidence.push_back(range.score[k]);
     }
-  const float max2 = static_cast<float>(options.max_edge_mm * options.max_edge_mm);
-  auto ok = [&](int64_t a, int64_t b) { return (mesh.vertices[a] - mesh.vertices[b]).squaredNorm() < max2; };
-  auto add = [&](int64_t a, int64_t b, int64_t c) {
-    if (ok(a, b) && ok(b, c) && ok(a, c))
-      mesh.faces.push_back({static_cast<uint32_t>(a), static_cast<uint32_t>(b), static_cast<uint32_t>(c)});
-  };
-  const int W = range.width;
-  for (int y = 0; y + 1 < range.height; ++y)
-    for (int x = 0; x + 1 < W; ++x) {
-      const size_t k = static_cast<size_t>(y) * W + x;
-      const int64_t a = id[k], b = id[k + 1], c = id[k + W], d = id[k + W + 1];
-      const int count = (a >= 0) + (b >= 0) + (c >= 0) + (d >= 0);
-      if (count == 4) {
-        if ((mesh.vertices[a] - mesh.vertices[d]).squaredNorm() <= (mesh.vertices[b] - mesh.vertices[c]).squaredNorm()) {
-          add(a, c, d);
-          add(a, d, b);
-        } else {
-          add(a, c, b);
-          add(b, c, d);
-        }
-      } else if (count == 3) {
-        if (a < 0) add(b, c, d);
-        else if (b < 0) add(a, c, d);
-        else if (c < 0) add(a, d, b);
-        else add(a, c, b);
-      }
-    }
+  MeshGrid(id, range.width, range.height, options.max_edge_mm, &mesh);
   return mesh;
 }
 
@@ -179,13 +265,29 @@ ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid,
   view.multiple.assign(view.weight.size(), 0);
   const double max_span = 0.25 * (geometry.theta_max - geometry.theta_min);
   const Eigen::Vector3d c = ellipsoid.centre;
+  // Angles and map coordinates once per vertex (each is shared by about six faces).
+  struct VertexAngles {
+    double th, ph, col, row;
+    bool ok;
+  };
+  std::vector<VertexAngles> angles(mesh.vertices.size());
+  for (size_t v = 0; v < mesh.vertices.size(); ++v) {
+    VertexAngles& a = angles[v];
+    a.ok = ellipsoid.Angles(mesh.vertices[v].cast<double>(), &a.th, &a.ph);
+    if (!a.ok) continue;
+    a.col = geometry.Column(a.th);
+    a.row = geometry.Row(a.ph);
+  }
   for (const auto& f : mesh.faces) {
     double th[3], ph[3], col[3], row[3];
     bool ok = true;
     for (int k = 0; k < 3 && ok; ++k) {
-      ok = ellipsoid.Angles(mesh.vertices[f[k]].cast<double>(), &th[k], &ph[k]);
-      col[k] = geometry.Column(th[k]);
-      row[k] = geometry.Row(ph[k]);
+      const VertexAngles& a = angles[f[k]];
+      ok = a.ok;
+      th[k] = a.th;
+      ph[k] = a.ph;
+      col[k] = a.col;
+      row[k] = a.row;
     }
     if (!ok) continue;
     if (std::max({th[0], th[1], th[2]}) - std::min({th[0], th[1], th[2]}) > max_span) continue;  // wraps
@@ -254,6 +356,7 @@ Status HoleFillingOptions::Validate() const {
   if (closing_size < 1 || closing_size > 63 || neighbourhood_size < 1 || neighbourhood_size > 63)
     return InvalidArgument("hole filling sizes outside 1..63");
   if (!(beta >= 0) || max_radius < 1 || max_radius > 64) return InvalidArgument("bad hole filling beta or radius");
+  if (threads < 1 || threads > 64) return InvalidArgument("hole filling threads outside 1..64");
   return Status::Ok();
 }
 
@@ -268,37 +371,62 @@ int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
   for (size_t k = 0; k < m.size(); ++k) mn[k] = mn[k] && m[k];
   std::vector<double> filled_value(m.size(), 0.0);
   std::vector<uint8_t> filled(m.size(), 0);
-  int64_t count = 0;
-  const int r = options.max_radius;
+  const int r = options.max_radius, side = 2 * r + 1;
+  // Eq. 4.11 weights per offset, computed once (the same expression as per sample).
+  std::vector<double> weight(static_cast<size_t>(side) * side, 0.0);
+  for (int dy = -r; dy <= r; ++dy)
+    for (int dx = -r; dx <= r; ++dx) {
+      const double d2 = dx * dx + dy * dy;
+      weight[static_cast<size_t>(dy + r) * side + dx + r] = std::exp(-options.beta * d2) / d2;
+    }
+  // Rows of hole pixels in parallel: each pixel's fit reads only the input map.
+  std::vector<int> rows;
   for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      if (mh[map->Index(x, y)]) {
+        rows.push_back(y);
+        break;
+      }
+  ParallelFor(static_cast<int>(rows.size()), options.threads, [&](int row_index) {
+    const int y = rows[row_index];
     for (int x = 0; x < W; ++x) {
       if (!mh[map->Index(x, y)]) continue;
+      // Lower triangle of A^T W A (the part LDLT reads), accumulated as Eigen's outer product
+      // would: entry (i, j) += a_j * (w a_i).
       Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
       Eigen::Matrix<double, 6, 1> atb = Eigen::Matrix<double, 6, 1>::Zero();
       int samples = 0;
-      for (int dy = -r; dy <= r; ++dy)
-        for (int dx = -r; dx <= r; ++dx) {
-          const int sx = x + dx, sy = y + dy;
-          if (sx < 0 || sy < 0 || sx >= W || sy >= H || !mn[map->Index(sx, sy)]) continue;
-          const double d2 = dx * dx + dy * dy;
-          const double w = std::exp(-options.beta * d2) / d2;  // eq. 4.11
-          Eigen::Matrix<double, 6, 1> a;
-          a << 1, dx, dy, dx * dx, dy * dy, dx * dy;  // eq. 4.12
-          ata += w * a * a.transpose();
-          atb += w * map->distance_mm[map->Index(sx, sy)] * a;
+      for (int dy = std::max(-r, -y); dy <= std::min(r, H - 1 - y); ++dy) {
+        const uint8_t* mrow = &mn[map->Index(0, y + dy)];
+        const double* drow = &map->distance_mm[map->Index(0, y + dy)];
+        const double* wrow = &weight[static_cast<size_t>(dy + r) * side + r];
+        for (int dx = std::max(-r, -x); dx <= std::min(r, W - 1 - x); ++dx) {
+          if (!mrow[x + dx]) continue;
+          const double w = wrow[dx];
+          const double a[6] = {1.0, static_cast<double>(dx), static_cast<double>(dy), static_cast<double>(dx * dx),
+                               static_cast<double>(dy * dy), static_cast<double>(dx * dy)};  // eq. 4.12
+          for (int i = 0; i < 6; ++i) {
+            const double wa = w * a[i];
+            for (int j = 0; j <= i; ++j) ata(i, j) += a[j] * wa;
+          }
+          const double wd = w * drow[x + dx];
+          for (int i = 0; i < 6; ++i) atb(i) += wd * a[i];
           ++samples;
         }
+      }
       if (samples < 6) continue;
       const Eigen::Matrix<double, 6, 1> coefficients = ata.ldlt().solve(atb);
       if (!std::isfinite(coefficients(0)) || coefficients(0) <= 0) continue;
       filled_value[map->Index(x, y)] = coefficients(0);
       filled[map->Index(x, y)] = 1;
-      ++count;
     }
+  });
+  int64_t count = 0;
   for (size_t k = 0; k < m.size(); ++k)
     if (filled[k]) {
       map->distance_mm[k] = filled_value[k];
       map->mask[k] = 1;
+      ++count;
     }
   return count;
 }
@@ -308,6 +436,7 @@ Status TextureOptions::Validate() const {
     return InvalidArgument("texture size outside 2..4096");
   if (band_pixels < 1 || band_pixels > 256 || !(zone_rad > 0 && zone_rad < kPi / 2))
     return InvalidArgument("bad texture blending band");
+  if (threads < 1 || threads > 64) return InvalidArgument("texture threads outside 1..64");
   return Status::Ok();
 }
 
@@ -326,17 +455,41 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
     if (!ellipsoid.Angles(cameras[v].Centre(), &camera_theta[v], &phi)) camera_theta[v] = 0;
   }
   const size_t texels = static_cast<size_t>(options.width) * options.height;
-  std::vector<std::array<float, 3>> samples(texels * n_views);
-  std::vector<uint8_t> has(texels * n_views, 0);
-  std::vector<double> texel_theta(texels, 0.0);
-  for (int y = 0; y < options.height; ++y)
+  // Per-thread buffers kept between frames: fresh multi-MB allocations fault in new pages
+  // every frame, which on this VM cost more than the sampling itself.
+  // (Named through references: the worker threads below must use this thread's buffers.)
+  thread_local std::vector<std::array<float, 3>> tl_samples;
+  thread_local std::vector<uint8_t> tl_has;
+  thread_local std::vector<double> tl_texel_theta;
+  std::vector<std::array<float, 3>>& samples = tl_samples;
+  std::vector<uint8_t>& has = tl_has;
+  std::vector<double>& texel_theta = tl_texel_theta;
+  samples.resize(texels * n_views);  // read only where `has` is set
+  has.assign(texels * n_views, 0);
+  texel_theta.assign(texels, 0.0);
+  // Ellipsoid::Ray(theta, phi) with its sines and cosines tabulated per column and row (the
+  // same expression, so the same rays).
+  std::vector<double> sin_theta(options.width), cos_theta(options.width), sin_phi(options.height),
+      cos_phi(options.height);
+  for (int x = 0; x < options.width; ++x) {
+    sin_theta[x] = std::sin(tex_geometry.Theta(x));
+    cos_theta[x] = std::cos(tex_geometry.Theta(x));
+  }
+  for (int y = 0; y < options.height; ++y) {
+    sin_phi[y] = std::sin(tex_geometry.Phi(y));
+    cos_phi[y] = std::cos(tex_geometry.Phi(y));
+  }
+  ParallelFor(options.height, options.threads, [&](int y) {
+    const double phi = tex_geometry.Phi(y), cp = cos_phi[y];
     for (int x = 0; x < options.width; ++x) {
-      const double theta = tex_geometry.Theta(x), phi = tex_geometry.Phi(y);
+      const double theta = tex_geometry.Theta(x);
       const size_t t = static_cast<size_t>(y) * options.width + x;
       texel_theta[t] = theta;
       double d;
       if (!SampleMap(fused, geometry.Column(theta), geometry.Row(phi), &d)) continue;
-      const Eigen::Vector3d point = ellipsoid.centre + d * ellipsoid.Ray(theta, phi);
+      const Eigen::Vector3d e = cp * sin_theta[x] * ellipsoid.axis1 + sin_phi[y] * ellipsoid.axis2 +
+                                cp * cos_theta[x] * ellipsoid.axis3;
+      const Eigen::Vector3d point = ellipsoid.centre + d * e.normalized();
       const int mi = std::clamp(static_cast<int>(std::lround(geometry.Column(theta))), 0, geometry.width - 1);
       const int mj = std::clamp(static_cast<int>(std::lround(geometry.Row(phi))), 0, geometry.height - 1);
       for (int v = 0; v < n_views; ++v) {
@@ -350,6 +503,7 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
         has[t * n_views + v] = 1;
       }
     }
+  });
   // Eq. 4.13: gain and offset of each side camera relative to the centre one.
   std::vector<std::array<double, 6>> correction(n_views, {1, 1, 1, 0, 0, 0});
   if (options.gain_correction && centre_view >= 0 && centre_view < n_views) {
@@ -377,7 +531,8 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
     }
   }
   const double width = options.band_pixels * kPi / options.width;  // theta_width = m pi / n_i
-  for (size_t t = 0; t < texels; ++t) {
+  ParallelFor(options.height, options.threads, [&](int row) {
+   for (size_t t = static_cast<size_t>(row) * options.width; t < static_cast<size_t>(row + 1) * options.width; ++t) {
     double acc[3] = {0, 0, 0}, total = 0;
     const double theta = texel_theta[t];
     for (int v = 0; v < n_views; ++v) {
@@ -410,7 +565,8 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
     if (total <= 0) continue;
     for (int c = 0; c < 3; ++c)
       texture.pixels[t * 3 + c] = static_cast<uint8_t>(std::clamp(std::lround(acc[c] / total), 0L, 255L));
-  }
+   }
+  });
   return texture;
 }
 
@@ -464,34 +620,42 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
   Reconstruction out;
   out.meshes.resize(units);
   out.disparities.resize(units);
-  std::vector<RangeImage> ranges(units);
   std::vector<Status> status(units);
   std::vector<double> rectify_ms(units), stereo_ms(units), triangulate_ms(units);
+  std::vector<double> rectify_cpu(units), stereo_cpu(units), triangulate_cpu(units);
   ParallelFor(units, options_.threads, [&](int u) {
     auto t0 = std::chrono::steady_clock::now();
+    double c0 = ThreadCpuMs();
     const GrayImage l = rectifications_[u].RectifyLeft(images.units[u].left);
     const GrayImage r = rectifications_[u].RectifyRight(images.units[u].right);
     rectify_ms[u] = Ms(t0);
+    rectify_cpu[u] = ThreadCpuMs() - c0;
     StereoOptions so = options_.stereo;
     so.min_disparity = ranges_[u].first;
     so.max_disparity = ranges_[u].second;
-    so.threads = std::max(1, options_.stereo.threads);
+    // Sweeps on every thread too: a unit left alone in the last round (3 units, 2 threads)
+    // still uses both cores; the sweep's output does not depend on its thread count.
+    so.threads = std::max(options_.stereo.threads, options_.threads);
     t0 = std::chrono::steady_clock::now();
+    c0 = ThreadCpuMs();
     Result<StereoResult> match = MatchStereo(l, r, so);
     stereo_ms[u] = Ms(t0);
+    stereo_cpu[u] = ThreadCpuMs() - c0;
     if (!match.ok()) {
       status[u] = match.status().WithContext("unit " + std::to_string(u));
       return;
     }
     t0 = std::chrono::steady_clock::now();
-    Result<RangeImage> range = TriangulateDisparity(match->disparity, match->score, rectifications_[u]);
-    if (!range.ok()) {
-      status[u] = range.status();
+    c0 = ThreadCpuMs();
+    Result<TriangleMesh> mesh =
+        TriangulateAndMesh(match->disparity, match->score, rectifications_[u], options_.meshing);
+    if (!mesh.ok()) {
+      status[u] = mesh.status();
       return;
     }
-    out.meshes[u] = MeshRangeImage(*range, options_.meshing);
+    out.meshes[u] = std::move(mesh.value());
     triangulate_ms[u] = Ms(t0);
-    ranges[u] = std::move(range.value());
+    triangulate_cpu[u] = ThreadCpuMs() - c0;
     out.disparities[u] = std::move(match.value());
   });
   for (int u = 0; u < units; ++u) {
@@ -499,6 +663,12 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
     out.stats.rectify_ms += rectify_ms[u];
     out.stats.stereo_ms += stereo_ms[u];
     out.stats.triangulate_ms += triangulate_ms[u];
+    out.stats.rectify_cpu_ms += rectify_cpu[u];
+    // The sweep helpers' CPU is reported by the matcher, not seen by this thread's clock.
+    const StereoStats& st = out.disparities[u].stats;
+    out.stats.stereo_cpu_ms += std::max(stereo_cpu[u], st.coarse_cpu_ms + st.dense_cpu_ms + st.consistency_cpu_ms +
+                                                           st.post_cpu_ms);
+    out.stats.triangulate_cpu_ms += triangulate_cpu[u];
     out.stats.stereo.push_back(out.disparities[u].stats);
   }
   Ellipsoid e;
@@ -512,21 +682,32 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
   }
   auto t0 = std::chrono::steady_clock::now();
   out.views.resize(units);
-  ParallelFor(units, options_.threads, [&](int u) { out.views[u] = MapMeshToEllipsoid(out.meshes[u], e, options_.map); });
+  out.stats.map_cpu_ms = ParallelFor(
+      units, options_.threads, [&](int u) { out.views[u] = MapMeshToEllipsoid(out.meshes[u], e, options_.map); });
   out.stats.map_ms = Ms(t0);
   t0 = std::chrono::steady_clock::now();
+  double c0 = ThreadCpuMs();
   out.fused = FuseViews(out.views);
   out.stats.fuse_ms = Ms(t0);
+  out.stats.fuse_cpu_ms = ThreadCpuMs() - c0;
   out.stats.mapped = static_cast<int64_t>(out.fused.ValidCount());
   for (const ViewMap& v : out.views) out.stats.non_injective += v.non_injective;
   t0 = std::chrono::steady_clock::now();
-  out.stats.filled = FillHoles(&out.fused, options_.holes);
+  c0 = ProcessCpuMs();
+  HoleFillingOptions holes = options_.holes;
+  holes.threads = std::max(holes.threads, options_.threads);
+  out.stats.filled = FillHoles(&out.fused, holes);
   out.stats.holes_ms = Ms(t0);
+  out.stats.holes_cpu_ms = ProcessCpuMs() - c0;
   t0 = std::chrono::steady_clock::now();
+  c0 = ProcessCpuMs();
   std::vector<ImageRgb8> colour_images;
   for (const RigUnitImages& im : images.units) colour_images.push_back(im.colour);
-  out.frame.texture = BlendTexture(out.fused, out.views, e, options_.map, colour_, colour_images, units / 2, options_.texture);
+  TextureOptions texture = options_.texture;
+  texture.threads = std::max(texture.threads, options_.threads);
+  out.frame.texture = BlendTexture(out.fused, out.views, e, options_.map, colour_, colour_images, units / 2, texture);
   out.stats.texture_ms = Ms(t0);
+  out.stats.texture_cpu_ms = ProcessCpuMs() - c0;
   out.frame.displacement = DisplacementQuantiser(options_.range_mm).Pack(out.fused);
   out.frame.ellipsoid = e;
   out.frame.index = index;

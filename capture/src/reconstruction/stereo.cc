@@ -9,6 +9,8 @@
 #include <thread>
 #include <vector>
 
+#include <time.h>
+
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
@@ -20,6 +22,30 @@ constexpr float kNone = -2.0f;
 
 double Ms(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since).count();
+}
+
+// CPU ms consumed so far by the calling thread.
+double ThreadCpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
+}
+
+// Runs `worker` on the calling thread and threads - 1 helpers; adds the helpers' CPU ms to
+// *helper_cpu_ms (the caller's own CPU is measured by the caller).
+template <typename Worker>
+void RunWorkers(int threads, const Worker& worker, double* helper_cpu_ms) {
+  std::vector<double> cpu(std::max(0, threads - 1), 0.0);
+  std::vector<std::thread> pool;
+  for (int k = 1; k < threads; ++k)
+    pool.emplace_back([&, k] {
+      const double c0 = ThreadCpuMs();
+      worker();
+      cpu[k - 1] = ThreadCpuMs() - c0;
+    });
+  worker();
+  for (auto& t : pool) t.join();
+  for (double c : cpu) *helper_cpu_ms += c;
 }
 
 // Box mean and 1/sqrt(sum of squared deviations) of every (2w+1)^2 window; inv = 0 where the
@@ -93,7 +119,7 @@ struct Sweep {
 
 void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_w,
               const std::vector<WindowStats>& left_stats, const std::vector<WindowStats>& right_stats,
-              int tile, int threads, Sweep* sweep) {
+              int tile, int threads, Sweep* sweep, double* helper_cpu_ms) {
   const int W = left.width, H = left.height;
   const size_t n = static_cast<size_t>(W) * H;
   sweep->peaks.assign(n * kPeaks, Peak{});
@@ -208,10 +234,7 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
       }
     }
   };
-  std::vector<std::thread> pool;
-  for (int k = 1; k < threads; ++k) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+  RunWorkers(threads, worker, helper_cpu_ms);
   (void)max_w;
 }
 
@@ -249,6 +272,10 @@ struct Workspace {
   std::vector<float> mean_l, inv_l;
   std::vector<float> right_sum[16], right_inv[16];
   Sweep coarse, dense;
+  // Post-processing buffers.
+  std::vector<int8_t> chosen;
+  std::vector<uint8_t> mask, mask_scratch, mask_tmp;
+  std::vector<int> next, label;
 };
 
 std::mutex g_workspace_mutex;
@@ -291,7 +318,7 @@ inline void BoxStats(const uint32_t* s, const uint32_t* q, size_t stride, int x,
 }
 
 void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int max_w, double min_texture,
-                  int tile, int threads, Workspace* ws, Sweep* sweep) {
+                  int tile, int threads, Workspace* ws, Sweep* sweep, double* helper_cpu_ms) {
   const int W = left.width, H = left.height;
   const size_t n = static_cast<size_t>(W) * H, stride = W + 1;
   sweep->peaks.resize(n * kPeaks);  // no reset: npeaks says how many are valid
@@ -444,10 +471,7 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
       }
     }
   };
-  std::vector<std::thread> pool;
-  for (int k = 1; k < threads; ++k) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+  RunWorkers(threads, worker, helper_cpu_ms);
 }
 
 std::vector<WindowStats> StatsFor(const GrayImage& image, int min_w, int max_w, double min_texture) {
@@ -498,22 +522,54 @@ double SubPixel(const Peak& peak, int samples) {
 
 }  // namespace
 
+namespace {
+
+// Dilate into caller-owned buffers (reused across frames: no fresh pages per call). Each
+// output is the first non-zero value of its square window (left to right, then top to
+// bottom), found in O(1) from the position of the next non-zero value.
+void DilateInto(const std::vector<uint8_t>& mask, int width, int height, int size, std::vector<uint8_t>* out,
+                std::vector<uint8_t>* tmp, std::vector<int>* next_buffer) {
+  const int r = size / 2;
+  tmp->resize(mask.size());
+  out->resize(mask.size());
+  next_buffer->resize(static_cast<size_t>(std::max(width, height)) + 1);
+  int* next = next_buffer->data();
+  for (int y = 0; y < height; ++y) {
+    const uint8_t* row = &mask[static_cast<size_t>(y) * width];
+    next[width] = width;
+    for (int x = width - 1; x >= 0; --x) next[x] = row[x] ? x : next[x + 1];
+    uint8_t* o = &(*tmp)[static_cast<size_t>(y) * width];
+    for (int x = 0; x < width; ++x) {
+      const int k = next[std::max(0, x - r)];
+      o[x] = k <= std::min(width - 1, x + r) ? row[k] : 0;
+    }
+  }
+  const uint8_t* t = tmp->data();
+  for (int x = 0; x < width; ++x) {
+    next[height] = height;
+    for (int y = height - 1; y >= 0; --y) next[y] = t[static_cast<size_t>(y) * width + x] ? y : next[y + 1];
+    for (int y = 0; y < height; ++y) {
+      const int k = next[std::max(0, y - r)];
+      (*out)[static_cast<size_t>(y) * width + x] = k <= std::min(height - 1, y + r) ? t[static_cast<size_t>(k) * width + x] : 0;
+    }
+  }
+}
+
+// Erode(mask) in place: the complement of the dilated complement.
+void ErodeInPlace(std::vector<uint8_t>* mask, int width, int height, int size, std::vector<uint8_t>* scratch,
+                  std::vector<uint8_t>* tmp, std::vector<int>* next) {
+  for (uint8_t& v : *mask) v = !v;
+  DilateInto(*mask, width, height, size, scratch, tmp, next);
+  for (size_t k = 0; k < mask->size(); ++k) (*mask)[k] = !(*scratch)[k];
+}
+
+}  // namespace
+
 std::vector<uint8_t> Dilate(const std::vector<uint8_t>& mask, int width, int height, int size) {
   if (size <= 1) return mask;
-  const int r = size / 2;
-  std::vector<uint8_t> tmp(mask.size(), 0), out(mask.size(), 0);
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) {
-      uint8_t v = 0;
-      for (int k = std::max(0, x - r); k <= std::min(width - 1, x + r) && !v; ++k) v = mask[static_cast<size_t>(y) * width + k];
-      tmp[static_cast<size_t>(y) * width + x] = v;
-    }
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x) {
-      uint8_t v = 0;
-      for (int k = std::max(0, y - r); k <= std::min(height - 1, y + r) && !v; ++k) v = tmp[static_cast<size_t>(k) * width + x];
-      out[static_cast<size_t>(y) * width + x] = v;
-    }
+  std::vector<uint8_t> out, tmp;
+  std::vector<int> next;
+  DilateInto(mask, width, height, size, &out, &tmp, &next);
   return out;
 }
 
@@ -554,6 +610,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   const int W = left.width, H = left.height;
   if (W < 32 || H < 32) return InvalidArgument("stereo: images smaller than 32x32");
   const auto start = std::chrono::steady_clock::now();
+  const double cpu_start = ThreadCpuMs();
+  double helper_cpu = 0;  // sweep helper threads' CPU ms of the current stage
   WorkspaceLease workspace;
   StereoResult result;
   StereoStats& stats = result.stats;
@@ -578,12 +636,12 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
         sweep.window[p] = static_cast<uint8_t>(cw);
       }
     if (options.fast_sweep) {
-      RunSweepFast(hl, hr, cw, cw, options.min_texture, 32, options.threads, &*workspace, &sweep);
+      RunSweepFast(hl, hr, cw, cw, options.min_texture, 32, options.threads, &*workspace, &sweep, &helper_cpu);
     } else {
       const std::vector<WindowStats> cl = StatsFor(hl, cw, cw, options.min_texture);
       const std::vector<WindowStats> cr = StatsFor(hr, cw, cw, options.min_texture);
       RunSweep(hl, hr, cw, cw, cl, cr, std::max(16, (hl.height + options.threads - 1) / options.threads),
-               options.threads, &sweep);
+               options.threads, &sweep, &helper_cpu);
     }
     double mean, sigma;
     int64_t count;
@@ -601,6 +659,9 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       }
   }
   stats.coarse_ms = Ms(start);
+  double cpu_mark = ThreadCpuMs();
+  stats.coarse_cpu_ms = cpu_mark - cpu_start + helper_cpu;
+  helper_cpu = 0;
 
   // ---- Pass 2: dense matching with the adaptive window (Table 3.1). ----
   const auto dense_start = std::chrono::steady_clock::now();
@@ -654,14 +715,17 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
     }
   if (options.fast_sweep) {
     RunSweepFast(left, right, min_w, max_w, options.min_texture, options.guided_radius > 0 ? 24 : 32, options.threads,
-                 &*workspace, &sweep);
+                 &*workspace, &sweep, &helper_cpu);
   } else {
     const std::vector<WindowStats> ls = StatsFor(left, min_w, max_w, options.min_texture);
     const std::vector<WindowStats> rs = StatsFor(right, min_w, max_w, options.min_texture);
     const int tile = options.guided_radius > 0 ? 32 : std::max(16, (H + options.threads - 1) / options.threads);
-    RunSweep(left, right, min_w, max_w, ls, rs, options.guided_radius > 0 ? 32 : tile, options.threads, &sweep);
+    RunSweep(left, right, min_w, max_w, ls, rs, options.guided_radius > 0 ? 32 : tile, options.threads, &sweep,
+             &helper_cpu);
   }
   stats.dense_ms = Ms(dense_start);
+  stats.dense_cpu_ms = ThreadCpuMs() - cpu_mark + helper_cpu;
+  cpu_mark = ThreadCpuMs();
 
   // ---- Neighbourhood consistency (§3.3.5) with the mutual constraint. ----
   const auto nc_start = std::chrono::steady_clock::now();
@@ -670,7 +734,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   stats.t2 = stats.mean_best - options.t2_sigmas * stats.sigma_best;
   const float t1 = static_cast<float>(stats.t1), t2 = static_cast<float>(stats.t2);
   const size_t n = static_cast<size_t>(W) * H;
-  std::vector<int8_t> chosen(n, -1);
+  std::vector<int8_t>& chosen = workspace->chosen;
+  chosen.assign(n, -1);
   auto mutual_ok = [&](size_t p, int d) {
     if (options.mutual_tolerance < 0) return true;
     const int x = static_cast<int>(p % W), xr = x - d;
@@ -748,6 +813,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
     }
   }
   stats.consistency_ms = Ms(nc_start);
+  stats.consistency_cpu_ms = ThreadCpuMs() - cpu_mark;
+  cpu_mark = ThreadCpuMs();
 
   // ---- Sub-pixel disparity, ordering constraint, silhouette filter, largest component. ----
   const auto post_start = std::chrono::steady_clock::now();
@@ -781,15 +848,21 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       }
     }
   }
-  std::vector<uint8_t> mask(n);
+  std::vector<uint8_t>& mask = workspace->mask;
+  mask.resize(n);
   for (size_t p = 0; p < n; ++p) mask[p] = result.disparity.values[p] > 0;
-  if (options.closing_size > 1)
-    mask = Erode(Dilate(mask, W, H, options.closing_size), W, H, options.closing_size);
-  if (options.erosion_size > 1) mask = Erode(mask, W, H, options.erosion_size);
+  if (options.closing_size > 1) {
+    DilateInto(mask, W, H, options.closing_size, &workspace->mask_scratch, &workspace->mask_tmp, &workspace->next);
+    mask.swap(workspace->mask_scratch);
+    ErodeInPlace(&mask, W, H, options.closing_size, &workspace->mask_scratch, &workspace->mask_tmp, &workspace->next);
+  }
+  if (options.erosion_size > 1)
+    ErodeInPlace(&mask, W, H, options.erosion_size, &workspace->mask_scratch, &workspace->mask_tmp, &workspace->next);
   for (size_t p = 0; p < n; ++p)
     if (!mask[p]) result.disparity.values[p] = result.score.values[p] = 0;
   if (options.largest_component) {
-    std::vector<int> label(n, -1);
+    std::vector<int>& label = workspace->label;
+    label.assign(n, -1);
     std::vector<size_t> stack;
     int best_label = -1;
     size_t best_size = 0;
@@ -825,6 +898,7 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   }
   for (size_t p = 0; p < n; ++p) stats.valid += result.disparity.values[p] > 0;
   stats.post_ms = Ms(post_start);
+  stats.post_cpu_ms = ThreadCpuMs() - cpu_mark;
   stats.total_ms = Ms(start);
   return result;
 }

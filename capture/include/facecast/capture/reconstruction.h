@@ -49,6 +49,14 @@ struct MeshingOptions {
 /// shorter diagonal) or one (3 valid); vertex confidence = NCC score.
 TriangleMesh MeshRangeImage(const RangeImage& range, const MeshingOptions& options);
 
+/// MeshRangeImage(TriangulateDisparity(...)) in one pass, without the full-frame range
+/// image: the same vertices (raster order of the matched pixels), confidences and faces.
+/// `ids` (optional, caller-owned) is a reusable per-pixel vertex-id buffer.
+Result<TriangleMesh> TriangulateAndMesh(const FloatImage& disparity, const FloatImage& score,
+                                        const Rectification& rectification,
+                                        const MeshingOptions& options,
+                                        std::vector<int32_t>* ids = nullptr);
+
 /// Eq. 4.3-4.4: centre (mean x, mean y, min z) of the points, axes along the world axes,
 /// |v1| = |v2| = radius, |v3| = alpha * radius.
 Ellipsoid EllipsoidFromPoints(const std::vector<Eigen::Vector3f>& points, double alpha,
@@ -75,6 +83,7 @@ struct HoleFillingOptions {
   int neighbourhood_size = 5; ///< px; dilation of the hole mask giving its support M_n
   double beta = 0.05;         ///< 1/px^2, the vicinity parameter of eq. 4.11
   int max_radius = 12;        ///< px; support samples considered around each hole pixel
+  int threads = 1;            ///< rows of hole pixels fitted in parallel (same result for any count)
   Status Validate() const;
 };
 /// §4.2.1: fills the identified holes with a moving-least-squares quadratic (eq. 4.10-4.12)
@@ -87,6 +96,7 @@ struct TextureOptions {
   double zone_rad = 3.14159265358979323846 / 8;  ///< theta of the blending bands (eq. 4.15)
   int band_pixels = 9;                  ///< m of theta_width = m pi / n_i
   bool gain_correction = true;          ///< eq. 4.13 per side camera and channel
+  int threads = 1;                      ///< texel rows sampled in parallel (same result for any count)
   Status Validate() const;
 };
 /// §4.3: the texture map over the same angular domain. Each texel's surface point (the
@@ -108,13 +118,21 @@ struct ReconstructionOptions {
   HoleFillingOptions holes;
   TextureOptions texture;
   double range_mm = DisplacementQuantiser::kDefaultRangeMm;
-  int threads = 2;              ///< units reconstructed in parallel
+  /// Units (rectify, stereo, triangulation), views (mapping), hole pixels and texels are
+  /// processed on this many threads; the output does not depend on it. It overrides the
+  /// stereo, hole filling and texture thread counts when larger.
+  int threads = 2;
   Status Validate() const;
 };
 
 struct ReconstructionStats {
+  /// Wall-clock ms; the per-unit stages (rectify, stereo, triangulate) are summed over units.
   double rectify_ms = 0, stereo_ms = 0, triangulate_ms = 0, map_ms = 0, fuse_ms = 0,
          holes_ms = 0, texture_ms = 0, total_ms = 0;
+  /// CPU ms of the same stages, summed over every thread that worked on them (hole filling
+  /// and texture: the process's CPU while they ran).
+  double rectify_cpu_ms = 0, stereo_cpu_ms = 0, triangulate_cpu_ms = 0, map_cpu_ms = 0,
+         fuse_cpu_ms = 0, holes_cpu_ms = 0, texture_cpu_ms = 0;
   std::vector<StereoStats> stereo;
   int64_t mapped = 0, filled = 0, non_injective = 0;
 };

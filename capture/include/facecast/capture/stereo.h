@@ -66,7 +66,9 @@ struct StereoOptions {
 };
 
 struct StereoStats {
-  double coarse_ms = 0, dense_ms = 0, consistency_ms = 0, post_ms = 0, total_ms = 0;
+  double coarse_ms = 0, dense_ms = 0, consistency_ms = 0, post_ms = 0, total_ms = 0;  ///< wall clock
+  /// CPU ms of each stage: the calling thread's plus the sweep worker threads' (all cores).
+  double coarse_cpu_ms = 0, dense_cpu_ms = 0, consistency_cpu_ms = 0, post_cpu_ms = 0;
   double mean_best = 0, sigma_best = 0, t1 = 0, t2 = 0;  ///< NCC statistics (Table 3.2)
   int64_t candidates = 0;    ///< pixels with a textured window
   int64_t seeds = 0;         ///< single peak above t1 (first iteration)
