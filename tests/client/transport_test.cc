@@ -27,42 +27,18 @@ using namespace facecast::server::testing;  // NOLINT
 using server::Server;
 using server::ServerOptions;
 
-/// A self-signed certificate for the address 127.0.0.1 (and no host name), made once.
-struct Certificate {
-  std::string cert, key;
-  bool ok = false;
-};
-
-const Certificate& TestCertificate() {
-  static const Certificate made = [] {
-    Certificate c;
-    if (std::system("command -v openssl >/dev/null 2>&1") != 0) return c;
-    // One folder per process: ctest -j runs the tests of this file in parallel processes.
-    const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) /
-                                      ("facecast_client_tls_" + std::to_string(::getpid()));
-    std::filesystem::create_directories(dir);
-    c.cert = (dir / "cert.pem").string();
-    c.key = (dir / "key.pem").string();
-    const std::string command =
-        "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 "
-        "-subj /CN=127.0.0.1 -addext subjectAltName=IP:127.0.0.1 -keyout " + c.key +
-        " -out " + c.cert + " >/dev/null 2>&1";
-    c.ok = std::system(command.c_str()) == 0;
-    return c;
-  }();
-  return made;
-}
+const TestCertificate& Certificate() { return SelfSignedCertificate(); }
 
 #define REQUIRE_CERTIFICATE()                                                  \
-  if (!TestCertificate().ok) GTEST_SKIP() << "openssl command-line tool missing or failed"
+  if (!Certificate().ok) GTEST_SKIP() << "openssl command-line tool missing or failed"
 
 /// A server with a stream and a WebSocket listener, with TLS on both when `tls`.
 std::unique_ptr<Server> StartServer(bool tls) {
   ServerOptions o = TestOptions();
   o.ws_listen = "127.0.0.1:0";
   if (tls) {
-    o.tls_cert_file = TestCertificate().cert;
-    o.tls_key_file = TestCertificate().key;
+    o.tls_cert_file = Certificate().cert;
+    o.tls_key_file = Certificate().key;
   }
   auto s = Server::Create(o);
   if (!s.ok()) return nullptr;
@@ -242,7 +218,7 @@ TEST(ClientTransports, TlsCarriesTheStream) {
   std::unique_ptr<Server> server = StartServer(true);
   ASSERT_TRUE(server);
   ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "tls", Url("tls", server->port()), Url("tls", server->port()),
-            TestCertificate().cert));
+            Certificate().cert));
   server->Stop();
 }
 
@@ -251,10 +227,10 @@ TEST(ClientTransports, WssCarriesTheStream) {
   std::unique_ptr<Server> server = StartServer(true);
   ASSERT_TRUE(server);
   ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "wss", Url("wss", server->ws_port()) + "/", Url("wss", server->ws_port()),
-            TestCertificate().cert));
+            Certificate().cert));
   // tls publisher, wss subscriber.
   ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "tls-wss", Url("tls", server->port()), Url("wss", server->ws_port()),
-            TestCertificate().cert));
+            Certificate().cert));
   server->Stop();
 }
 
@@ -298,7 +274,7 @@ TEST(ClientTransports, CertificateForAnotherHostIsRefused) {
   for (const std::string& url :
        {Url("tls", server->port(), "localhost"), Url("wss", server->ws_port(), "localhost")}) {
     ClientOptions o = Options(url, "r", proto::ROLE_PUBLISH);
-    o.tls_ca_file = TestCertificate().cert;
+    o.tls_ca_file = Certificate().cert;
     auto publisher = Publisher::Connect(o);
     ASSERT_FALSE(publisher.ok()) << url;
     EXPECT_NE(publisher.status().message().find("not valid for host 'localhost'"),
@@ -391,7 +367,7 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
   const std::filesystem::path dir =
       std::filesystem::path(::testing::TempDir()) / "facecast_wss_subscribe";
   std::filesystem::remove_all(dir);
-  const std::string ca = TestCertificate().cert;
+  const std::string ca = Certificate().cert;
   int subscribe_rc = -1;
   std::thread subscriber([&] {
     subscribe_rc = invoke(RunSubscribeCommand,

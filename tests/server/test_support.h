@@ -12,11 +12,15 @@
 
 #include <chrono>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "facecast/codec/framing.h"
 #include "facecast/proto/stream.pb.h"
@@ -256,6 +260,34 @@ inline bool WaitUntil(const std::function<bool()>& predicate, int timeout_ms = 1
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   return predicate();
+}
+
+/// A self-signed certificate and key for the address 127.0.0.1 (no host name), made once per
+/// process at test time by the openssl command-line tool; `ok` is false when the tool is
+/// missing or failed (tests then skip). One folder per process: ctest -j runs tests of one
+/// binary in parallel processes.
+struct TestCertificate {
+  std::string cert, key;
+  bool ok = false;
+};
+
+inline const TestCertificate& SelfSignedCertificate() {
+  static const TestCertificate made = [] {
+    TestCertificate c;
+    if (std::system("command -v openssl >/dev/null 2>&1") != 0) return c;
+    const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) /
+                                      ("facecast_tls_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    c.cert = (dir / "cert.pem").string();
+    c.key = (dir / "key.pem").string();
+    const std::string command =
+        "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 "
+        "-subj /CN=127.0.0.1 -addext subjectAltName=IP:127.0.0.1 -keyout " + c.key +
+        " -out " + c.cert + " >/dev/null 2>&1";
+    c.ok = std::system(command.c_str()) == 0;
+    return c;
+  }();
+  return made;
 }
 
 }  // namespace facecast::server::testing

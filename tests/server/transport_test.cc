@@ -137,17 +137,10 @@ TEST(Transports, WebSocketAndTcpShareOneStream) {
 }
 
 TEST(Transports, TlsAndWssWithASelfSignedCertificate) {
-  if (std::system("command -v openssl >/dev/null 2>&1") != 0)
-    GTEST_SKIP() << "openssl command-line tool not installed";
-  const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) / "facecast_tls";
-  std::filesystem::create_directories(dir);
-  const std::string cert = (dir / "cert.pem").string();
-  const std::string key = (dir / "key.pem").string();
-  const std::string command =
-      "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 "
-      "-subj /CN=127.0.0.1 -addext subjectAltName=IP:127.0.0.1 -keyout " + key + " -out " +
-      cert + " >/dev/null 2>&1";
-  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  const TestCertificate& certificate = SelfSignedCertificate();
+  if (!certificate.ok) GTEST_SKIP() << "openssl command-line tool missing or failed";
+  const std::string& cert = certificate.cert;
+  const std::string& key = certificate.key;
 
   ServerOptions o = TestOptions();
   o.ws_listen = "127.0.0.1:0";
