@@ -1,6 +1,7 @@
 // facecast-server: the fan-out server as a program. A thin layer over facecast::server.
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <google/protobuf/stubs/logging.h>
 
 #include <csignal>
 #include <cstdio>
@@ -35,6 +36,18 @@ constexpr char kUsage[] =
     "Command-line flags override the config file. SIGINT/SIGTERM stop gracefully.\n"
     "Log lines on stderr are key=value.\n";
 
+// protobuf logs an ERROR line for every message whose string fields hold invalid UTF-8
+// before it refuses the message, so a hostile peer could fill stderr with them; the session
+// already reports the refusal. Its lines go to the structured log at debug level (fatal ones
+// at error level).
+void ProtobufLog(google::protobuf::LogLevel level, const char* filename, int line,
+                 const std::string& message) {
+  using facecast::server::LogLevel;
+  facecast::server::Log(level >= google::protobuf::LOGLEVEL_FATAL ? LogLevel::kError : LogLevel::kDebug,
+                        "protobuf", {{"at", std::string(filename) + ":" + std::to_string(line)},
+                                     {"message", message}});
+}
+
 int UsageError(const std::string& message) {
   std::fprintf(stderr, "facecast-server: %s\n(see facecast-server --help)\n", message.c_str());
   return 2;
@@ -43,6 +56,7 @@ int UsageError(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  google::protobuf::SetLogHandler(&ProtobufLog);
   using facecast::server::ServerOptions;
   std::string config;
   std::vector<std::pair<std::string, std::string>> overrides;
