@@ -271,6 +271,7 @@ struct Workspace {
   std::vector<uint32_t> sum_left, sq_left, sum_right, sq_right;
   std::vector<float> mean_l, inv_l;
   std::vector<float> right_sum[16], right_inv[16];
+  std::vector<uint8_t> rows_needed[16];
   Sweep coarse, dense;
   // Post-processing buffers.
   std::vector<int8_t> chosen;
@@ -334,11 +335,15 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
   // Left statistics for each pixel's own window; right statistics for every window size.
   ws->mean_l.assign(n, 0.0f);
   ws->inv_l.assign(n, 0.0f);
+  // Rows holding a pixel to match with window w: the only rows whose right statistics for w
+  // are read (a pixel reads its own row, at in-image windows).
+  for (int w = min_w; w <= max_w; ++w) ws->rows_needed[w].assign(H, 0);
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
       const size_t p = static_cast<size_t>(y) * W + x;
       if (sweep->lo[p] > sweep->hi[p]) continue;
       const int w = sweep->window[p];
+      if (w >= min_w && w <= max_w) ws->rows_needed[w][y] = 1;
       if (y < w || y >= H - w || x < w || x >= W - w) continue;
       const double count = (2.0 * w + 1) * (2.0 * w + 1);
       float sum, inv;
@@ -350,14 +355,16 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
   for (int w = min_w; w <= max_w; ++w) {
     std::vector<float>& rs = ws->right_sum[w];
     std::vector<float>& ri = ws->right_inv[w];
-    rs.assign(n, 0.0f);
-    ri.assign(n, 0.0f);
+    rs.resize(n);  // entries of rows not computed below are never read
+    ri.resize(n);
     const double count = (2.0 * w + 1) * (2.0 * w + 1), min_var = min_texture * min_texture * count;
-    for (int y = w; y < H - w; ++y)
+    for (int y = w; y < H - w; ++y) {
+      if (!ws->rows_needed[w][y]) continue;
       for (int x = w; x < W - w; ++x) {
         const size_t p = static_cast<size_t>(y) * W + x;
         BoxStats(ws->sum_right.data(), ws->sq_right.data(), stride, x, y, w, count, min_var, &rs[p], &ri[p]);
       }
+    }
   }
   const float* mean_l = ws->mean_l.data();
   const float* inv_l = ws->inv_l.data();
