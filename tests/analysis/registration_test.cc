@@ -584,5 +584,27 @@ TEST(AnalysisFaceAnimation, MotionIsSmoothAndWithinThesisLimits) {
   EXPECT_FALSE(bad.Validate().ok());
 }
 
+// The fan shortcut (RegistrationOptions::fan_shortcut) only skips triangles that cannot be
+// the closest: the pose, iterations and pairs are the same with it off, and a registrar reused
+// for another pair (its per-point cache is reset per call) gives what a fresh one gives.
+TEST_F(Head, FanShortcutIsExactAndNotCarriedAcrossCalls) {
+  const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
+  const Eigen::Isometry3d m = Motion(4, {1, -0.5, 0.2}, {-8, 6, 10});
+  const DisplacementMap q = Map(m);
+  RegistrationOptions full;
+  full.fan_shortcut = false;
+  Result<Registration> a = RegisterMaps(p, world_, q, world_, geometry_, full);
+  MapRegistrar registrar(geometry_, RegistrationOptions{});
+  const DisplacementMap other = Map(Motion(2, {0, 1, 0}, {5, 0, 0}));
+  ASSERT_TRUE(registrar.Register(p, world_, other, world_).ok());
+  Result<Registration> b = registrar.Register(p, world_, q, world_);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->iterations, b->iterations);
+  EXPECT_EQ(a->correspondences, b->correspondences);
+  EXPECT_LT((a->transform.matrix() - b->transform.matrix()).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_NEAR(a->rms_mm, b->rms_mm, 1e-12);
+  EXPECT_LT(RotationError(b->transform, m.inverse()) / kDeg, 0.15);
+}
+
 }  // namespace
 }  // namespace facecast

@@ -157,6 +157,17 @@ struct MapRegistrar::Impl {
   std::vector<int> q_pixel;
   std::vector<int32_t> keys, previous_keys;
   std::vector<int> level_points;
+  // Exact shortcut of the fan search between passes: the fan triangle closest to a point
+  // stays the closest while the point moves less than half the margin between the best and
+  // the second-best triangle distance (point-to-set distances are 1-Lipschitz). Indexed by
+  // q point; `centre` -1 = nothing cached.
+  struct Cached {
+    Eigen::Vector3d z = Eigen::Vector3d::Zero();  // p-local position at the full fan test
+    double margin2 = 0;                           // (second - best distance)^2 / 4, mm^2
+    int centre = -1;
+    int triangle = -1;
+  };
+  std::vector<Cached> cache;
 
   // One lookup-and-closest-point pass (Algorithm 2 line 5) over `points` at state s.
   // keys[k] = p pixel * 8 + fan triangle, or -1 when q point k has no partner.
@@ -190,16 +201,25 @@ struct MapRegistrar::Impl {
       const double ap2 = ap.squaredNorm();
       Eigen::Vector3d e[8];
       double dot[8], norm2[8];
+      Cached* cached = constraints || !options.fan_shortcut ? nullptr : &cache[points[k]];
+      const bool reuse = cached && cached->centre == centre &&
+                         (z - cached->z).squaredNorm() < cached->margin2;
+      const uint8_t search_mask =
+          reuse ? static_cast<uint8_t>(1u << cached->triangle) : ring_mask;
+      const uint8_t ring_needed =
+          reuse ? static_cast<uint8_t>((1u << cached->triangle) | (1u << ((cached->triangle + 1) & 7)))
+                : static_cast<uint8_t>(ring_mask | (ring_mask << 1) | (ring_mask >> 7));
       for (int r = 0; r < 8; ++r) {
-        if (!((ring_mask | (ring_mask << 1) | (ring_mask >> 7)) & (1u << r))) continue;
+        if (!(ring_needed & (1u << r))) continue;
         e[r] = zp[centre + ring_offset[r]] - a;
         dot[r] = e[r].dot(ap);
         norm2[r] = e[r].squaredNorm();
       }
       double best = std::numeric_limits<double>::infinity(), best_v = 0, best_w = 0;
+      double second = std::numeric_limits<double>::infinity();
       int best_triangle = -1;
       for (int t = 0; t < 8; ++t) {
-        if (!(ring_mask & (1u << t))) continue;  // triangle t needs ring t and t + 1
+        if (!(search_mask & (1u << t))) continue;  // triangle t needs ring t and t + 1
         const int c = (t + 1) & 7;
         const double d1 = dot[t], d2 = dot[c], nb = norm2[t], nc = norm2[c];
         const double bc = e[t].dot(e[c]);
@@ -226,14 +246,26 @@ struct MapRegistrar::Impl {
         const double d2sum = ap2 - 2 * (v * d1 + wt * d2) + v * v * nb + 2 * v * wt * bc +
                              wt * wt * nc;
         if (d2sum < best) {
+          second = best;
           best = d2sum;
           best_v = v;
           best_w = wt;
           best_triangle = t;
+        } else if (d2sum < second) {
+          second = d2sum;
         }
       }
       best = std::max(best, 0.0);
       if (best_triangle < 0) continue;
+      if (cached && !reuse) {
+        // Half the margin between the best and second-best triangle, squared: how far the
+        // point may move before another triangle of this fan could be the closest.
+        const double margin = 0.5 * (std::sqrt(std::max(second, 0.0)) - std::sqrt(best));
+        cached->z = z;
+        cached->centre = centre;
+        cached->triangle = best_triangle;
+        cached->margin2 = std::isfinite(margin) && margin > 0 ? margin * margin : 0;
+      }
       const Eigen::Vector3d closest =
           a + best_v * e[best_triangle] + best_w * e[(best_triangle + 1) & 7];
       if (best_triangle < 0 || best > max_d2) continue;
@@ -343,6 +375,7 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   if (valid_p_rigid < static_cast<size_t>(o.min_correspondences))
     return InvalidData("too few measurements in the rigid part of p (" +
                        std::to_string(valid_p_rigid) + ")");
+  m.cache.assign(m.xq.size(), Impl::Cached{});
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   for (const Eigen::Vector3d& x : m.xq) centroid += x;
   centroid /= static_cast<double>(m.xq.size());

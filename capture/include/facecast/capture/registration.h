@@ -59,6 +59,12 @@ struct RegistrationOptions {
   /// the estimate cycle with a tiny amplitude instead of settling.
   double stall_fraction = 1e-3;
   int stall_iterations = 3;
+  /// Exact shortcut of the fan search in the full-resolution Procrustes passes: a q point that
+  /// looks up the same p pixel as in its last full fan test and has moved less than half the
+  /// margin between that test's best and second-best triangle distance keeps its triangle
+  /// (point-to-triangle distances are 1-Lipschitz), so only that triangle is evaluated. Same
+  /// pairs, same result as off; off = every fan searched in every pass.
+  bool fan_shortcut = true;
   /// Fewer correspondences than this in the rigid part is a failure, not a pose.
   int min_correspondences = 200;
   /// The pose must be observable: the smallest eigenvalue of the normalised point-to-plane
