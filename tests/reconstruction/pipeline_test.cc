@@ -1,6 +1,7 @@
 #include <cmath>
 #include <random>
 
+#include <Eigen/Dense>
 #include <gtest/gtest.h>
 
 #include "facecast/capture/procedural_head.h"
@@ -80,6 +81,75 @@ TEST(HoleFilling, MovingLeastSquaresRestoresAQuadratic) {
       ASSERT_TRUE(map.mask[map.Index(i, j)]);
       EXPECT_NEAR(map.distance_mm[map.Index(i, j)], f(i, j), 0.05);
     }
+}
+
+// The straightforward eq. 4.10-4.12 fit (every window offset, Eigen's outer products), as
+// FillHoles was written before its speed-up.
+int64_t ReferenceFillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
+  const int W = map->width, H = map->height;
+  const std::vector<uint8_t>& m = map->mask;
+  const std::vector<uint8_t> mc = Erode(Dilate(m, W, H, options.closing_size), W, H, options.closing_size);
+  std::vector<uint8_t> mh(m.size());
+  for (size_t k = 0; k < m.size(); ++k) mh[k] = mc[k] && !m[k];
+  std::vector<uint8_t> mn = Dilate(mh, W, H, options.neighbourhood_size);
+  for (size_t k = 0; k < m.size(); ++k) mn[k] = mn[k] && m[k];
+  std::vector<double> value(m.size(), 0.0);
+  std::vector<uint8_t> filled(m.size(), 0);
+  int64_t count = 0;
+  const int r = options.max_radius;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      if (!mh[map->Index(x, y)]) continue;
+      Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> atb = Eigen::Matrix<double, 6, 1>::Zero();
+      int samples = 0;
+      for (int dy = -r; dy <= r; ++dy)
+        for (int dx = -r; dx <= r; ++dx) {
+          const int sx = x + dx, sy = y + dy;
+          if (sx < 0 || sy < 0 || sx >= W || sy >= H || !mn[map->Index(sx, sy)]) continue;
+          const double d2 = dx * dx + dy * dy;
+          const double w = std::exp(-options.beta * d2) / d2;
+          Eigen::Matrix<double, 6, 1> a;
+          a << 1, dx, dy, dx * dx, dy * dy, dx * dy;
+          ata += w * a * a.transpose();
+          atb += w * map->distance_mm[map->Index(sx, sy)] * a;
+          ++samples;
+        }
+      if (samples < 6) continue;
+      const Eigen::Matrix<double, 6, 1> c = ata.ldlt().solve(atb);
+      if (!std::isfinite(c(0)) || c(0) <= 0) continue;
+      value[map->Index(x, y)] = c(0);
+      filled[map->Index(x, y)] = 1;
+      ++count;
+    }
+  for (size_t k = 0; k < m.size(); ++k)
+    if (filled[k]) {
+      map->distance_mm[k] = value[k];
+      map->mask[k] = 1;
+    }
+  return count;
+}
+
+TEST(HoleFilling, FastFitIsBitIdenticalToTheStraightforwardOne) {
+  std::mt19937 rng(11);
+  DisplacementMap map(90, 70);
+  for (int j = 0; j < 70; ++j)
+    for (int i = 0; i < 90; ++i) {
+      map.distance_mm[map.Index(i, j)] = 100 + 0.2 * i + 8 * std::sin(0.1 * j) + 0.01 * (rng() % 100);
+      map.mask[map.Index(i, j)] = (i - 45) * (i - 45) + (j - 35) * (j - 35) < 900 && rng() % 7 != 0;
+    }
+  for (int j = 30; j < 34; ++j)
+    for (int i = 40; i < 47; ++i) map.mask[map.Index(i, j)] = 0;  // one larger hole
+  for (int threads : {1, 2, 3}) {
+    DisplacementMap fast = map, reference = map;
+    HoleFillingOptions options;
+    options.threads = threads;
+    const int64_t filled = FillHoles(&fast, options);
+    EXPECT_GT(filled, 100);
+    EXPECT_EQ(filled, ReferenceFillHoles(&reference, options));
+    EXPECT_EQ(fast.mask, reference.mask);
+    EXPECT_EQ(fast.distance_mm, reference.distance_mm);
+  }
 }
 
 TEST(Reconstructor, ProceduralHeadAtHalfResolution) {
