@@ -18,13 +18,6 @@ namespace {
 
 using namespace facecast::server::testing;  // NOLINT
 
-int Invoke(int (*command)(int, char**), std::vector<std::string> args) {
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  return command(static_cast<int>(args.size()), argv.data());
-}
-
 TEST(TokenCommand, PrintsAVerifiableToken) {
   ::testing::internal::CaptureStdout();
   const int rc = Invoke(RunTokenCommand, {"token", "--room", "demo", "--role", "subscribe", "--ttl",

@@ -358,19 +358,13 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
   REQUIRE_CERTIFICATE();
   std::unique_ptr<Server> server = StartServer(true);
   ASSERT_TRUE(server);
-  auto invoke = [](int (*command)(int, char**), std::vector<std::string> args) {
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    return command(static_cast<int>(args.size()), argv.data());
-  };
   const std::filesystem::path dir =
       std::filesystem::path(::testing::TempDir()) / "facecast_wss_subscribe";
   std::filesystem::remove_all(dir);
   const std::string ca = Certificate().cert;
   int subscribe_rc = -1;
   std::thread subscriber([&] {
-    subscribe_rc = invoke(RunSubscribeCommand,
+    subscribe_rc = Invoke(RunSubscribeCommand,
                           {"subscribe", "--server", Url("wss", server->ws_port()) + "/live",
                            "--ca", ca, "--room", "cli", "--token",
                            Token("cli", proto::ROLE_SUBSCRIBE), "--seconds", "60",
@@ -379,7 +373,7 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
   ASSERT_TRUE(WaitUntil([&] {
     return MetricValue(server->MetricsText(), "facecast_subscribers") == 1;
   }));
-  EXPECT_EQ(invoke(RunPublishCommand,
+  EXPECT_EQ(Invoke(RunPublishCommand,
                    {"publish", "--server", Url("tls", server->port()), "--ca", ca, "--room", "cli",
                     "--token", Token("cli", proto::ROLE_PUBLISH), "--source", "synth",
                     "--seconds", "0.4"}),
@@ -391,7 +385,7 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
     if (entry.path().extension() == ".ply" && entry.file_size() > 1000) ++plys;
   EXPECT_EQ(plys, 10u);  // 0.4 s at 25 fps
   // Without --ca the command refuses the certificate and exits non-zero.
-  EXPECT_EQ(invoke(RunSubscribeCommand,
+  EXPECT_EQ(Invoke(RunSubscribeCommand,
                    {"subscribe", "--server", Url("wss", server->ws_port()), "--room", "cli",
                     "--token", Token("cli", proto::ROLE_SUBSCRIBE), "--seconds", "5"}),
             1);

@@ -32,13 +32,6 @@ using namespace facecast::server::testing;  // NOLINT
 
 constexpr char kSentence[] = "Hello, would you like a cup of coffee?";
 
-int Invoke(int (*command)(int, char**), std::vector<std::string> args) {
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  return command(static_cast<int>(args.size()), argv.data());
-}
-
 // Built once: a small library from the viseme-driven head saying every viseme, a sentence
 // spoken by espeak-ng (WAV + its true timing) and the publisher's performance of it.
 struct Shared {

@@ -262,6 +262,15 @@ inline bool WaitUntil(const std::function<bool()>& predicate, int timeout_ms = 1
   return predicate();
 }
 
+/// Runs a facecast subcommand's entry point (RunPublishCommand, ...) with `args` as argv
+/// (args[0] is the subcommand name) and returns its exit code.
+inline int Invoke(int (*command)(int, char**), std::vector<std::string> args) {
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  return command(static_cast<int>(args.size()), argv.data());
+}
+
 /// A self-signed certificate and key for the address 127.0.0.1 (no host name), made once per
 /// process at test time by the openssl command-line tool; `ok` is false when the tool is
 /// missing or failed (tests then skip). One folder per process: ctest -j runs tests of one
