@@ -69,9 +69,11 @@ TEST(Alignment, BlockMatchingRecoversATranslation) {
   EXPECT_EQ(f->dx[f->Index(64, 10)], 0.f);
   // Sub-pixel refinement beats integer vectors on a fractional motion.
   const Frame q2 = MakeFrame(2.5, 1.5);
-  AlignmentOptions integer;
+  AlignmentOptions block;  // block matching alone (the refinement would even out both)
+  block.refinement = FlowRefinement::kNone;
+  AlignmentOptions integer = block;
   integer.subpixel = false;
-  Result<FlowField> fs = EstimateFlow(p.texture, p.shape, q2.texture, q2.shape);
+  Result<FlowField> fs = EstimateFlow(p.texture, p.shape, q2.texture, q2.shape, block);
   Result<FlowField> fi = EstimateFlow(p.texture, p.shape, q2.texture, q2.shape, integer);
   ASSERT_TRUE(fs.ok() && fi.ok());
   EXPECT_LT(MeanError(*fs, 2.5, 1.5), MeanError(*fi, 2.5, 1.5));
@@ -125,6 +127,7 @@ TEST(Alignment, RecursiveAlignmentFollowsLargeMotion) {
   EXPECT_LT(MeanError(recursive->to_first[4], 0, -8), 0.3);
   SequenceAlignmentOptions direct;
   direct.recursive = false;
+  direct.flow.refinement = FlowRefinement::kNone;  // the search radius alone limits it
   Result<SequenceAlignment> direct_only = AlignSequence(textures, shapes, direct);
   ASSERT_TRUE(direct_only.ok());
   EXPECT_GT(MeanError(direct_only->to_first[4], 0, -8), 2.0);
@@ -138,6 +141,85 @@ TEST(Alignment, RecursiveAlignmentFollowsLargeMotion) {
     }
   EXPECT_LT(diff / count, 3.0);
   ASSERT_EQ(recursive->displacements[4].width, kSize);
+}
+
+// The aperture problem of §5.3.1: on a straight horizontal edge (the lip line) a block sees
+// no horizontal structure, so block matching cannot find the along-edge component of a
+// diagonal motion; the variational refinement carries it in from the textured parts around.
+TEST(Alignment, VariationalRefinementRecoversTheAlongEdgeComponent) {
+  constexpr double kEdgeRow = 92, kBand = 12;  // uniform band around the edge, rows 80..104
+  auto make = [&](double sx, double sy) {
+    Frame f{TextureMap(kSize, kSize), DisplacementMap(kSize, kSize)};
+    for (int y = 0; y < kSize; ++y)
+      for (int x = 0; x < kSize; ++x) {
+        const double xs = x - sx, ys = y - sy;
+        const double t = std::abs(ys - kEdgeRow) < kBand
+                             ? 70 + 120 / (1 + std::exp(-(ys - kEdgeRow) / 1.0))
+                             : TextureValue(xs, ys);
+        uint8_t* p = f.texture.At(x, y);
+        p[0] = p[1] = p[2] = static_cast<uint8_t>(std::clamp(std::lround(t), 0L, 255L));
+        f.shape.distance_mm[f.shape.Index(x, y)] = 100;  // flat: shape says nothing
+        f.shape.mask[f.shape.Index(x, y)] = 1;
+      }
+    return f;
+  };
+  const Frame p = make(0, 0), q = make(2, 2);  // F_{p,q} = (2, 2)
+  AlignmentOptions block;
+  block.use_shape = false;
+  block.refinement = FlowRefinement::kNone;
+  AlignmentOptions refined = block;
+  refined.refinement = FlowRefinement::kVariational;
+  Result<FlowField> fb = EstimateFlow(p.texture, p.shape, q.texture, q.shape, block);
+  Result<FlowField> fr = EstimateFlow(p.texture, p.shape, q.texture, q.shape, refined);
+  ASSERT_TRUE(fb.ok() && fr.ok());
+  // Mean error of each component on the edge (rows 90..94, columns 40..88).
+  auto edge_error = [](const FlowField& f, bool horizontal) {
+    double sum = 0;
+    int count = 0;
+    for (int y = 90; y <= 94; ++y)
+      for (int x = 40; x < 88; ++x) {
+        sum += std::abs((horizontal ? f.dx[f.Index(x, y)] : f.dy[f.Index(x, y)]) - 2.0);
+        ++count;
+      }
+    return sum / count;
+  };
+  // Across the edge both are right; along it only the refinement is.
+  EXPECT_LT(edge_error(*fb, false), 0.3);
+  EXPECT_LT(edge_error(*fr, false), 0.3);
+  EXPECT_GT(edge_error(*fb, true), 1.5);
+  EXPECT_LT(edge_error(*fr, true), 0.3);
+  // On the textured parts the refinement keeps the block-matching accuracy.
+  EXPECT_LT(MeanError(*fr, 2, 2), 0.3);
+}
+
+TEST(Alignment, ThesisConfigurationIsSelectableAndOptionsAreChecked) {
+  AlignmentOptions thesis;
+  thesis.subpixel = false;
+  thesis.median_size = 0;
+  thesis.refinement = FlowRefinement::kNone;
+  EXPECT_TRUE(thesis.Validate().ok());
+  const Frame p = MakeFrame(0, 0), q = MakeFrame(3, -2);
+  Result<FlowField> f = EstimateFlow(p.texture, p.shape, q.texture, q.shape, thesis);
+  ASSERT_TRUE(f.ok());
+  // Integer vectors only.
+  for (int y = 74; y < 112; ++y)
+    for (int x = 36; x < 92; ++x) ASSERT_EQ(f->dx[f->Index(x, y)], std::round(f->dx[f->Index(x, y)]));
+  EXPECT_LT(MeanError(*f, 3, -2), 0.2);
+  AlignmentOptions bad;
+  bad.variational.smoothness = 0;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = {};
+  bad.variational.levels = 0;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = {};
+  bad.variational.median_size = 4;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = {};
+  bad.use_texture = false;
+  bad.variational.shape_weight = 0;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad.refinement = FlowRefinement::kNone;  // block matching on shape alone is fine
+  EXPECT_TRUE(bad.Validate().ok());
 }
 
 TEST(Alignment, BadInputFails) {

@@ -339,6 +339,45 @@ Eigen::Vector2d TexturePixel(const Eigen::Vector3d& d, const MapGeometry& textur
   return {texture_grid.Column(theta), texture_grid.Row(phi)};
 }
 
+/// The exact F(t,0) of the procedural head on the texture grid (dense ground truth): a pixel
+/// of frame t seen below the lip seam moved down with the jaw (the head's Locate), so its
+/// frame-0 position is its closed-mouth coordinates'. Pixels in the open mouth (no frame-0
+/// counterpart), unmeasured ones and those outside `region` (fractions of the texture size,
+/// as AlignmentOptions) are marked invalid.
+struct DenseTruth {
+  FlowField flow;
+  std::vector<uint8_t> valid;
+};
+DenseTruth TrueFlowToFirst(double opening, const MapGeometry& texture_grid, const AlignmentOptions& region) {
+  const int w = texture_grid.width, h = texture_grid.height;
+  DenseTruth truth{FlowField(w, h), std::vector<uint8_t>(static_cast<size_t>(w) * h, 0)};
+  const Ellipsoid head_frame = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, texture_grid.alpha);
+  const int x0 = static_cast<int>(std::floor(region.region_left * w));
+  const int x1 = static_cast<int>(std::ceil(region.region_right * w));
+  const int y0 = static_cast<int>(std::floor(region.region_top * h));
+  const int y1 = static_cast<int>(std::ceil(region.region_bottom * h));
+  for (int y = std::max(y0, 0); y < std::min(y1, h); ++y)
+    for (int x = std::max(x0, 0); x < std::min(x1, w); ++x) {
+      const Eigen::Vector3d d = head_frame.Ray(texture_grid.Theta(x), texture_grid.Phi(y));
+      const double lon = std::atan2(d.x(), d.z()), lat = std::asin(std::clamp(d.y(), -1.0, 1.0));
+      if (lat <= -1.15 || std::abs(lon) >= 1.40) continue;  // not measured (neck, behind the ears)
+      double lat0 = lat;
+      if (opening > 0 && lat < kLipSeamLat) {
+        const double t = std::clamp((lat + 1.3) / 0.4, 0.0, 1.0);  // SmoothStep(-1.3, -0.9, lat)
+        const double shift = kJawDropRad * opening * std::exp(-std::pow(lon / 0.55, 2)) * t * t * (3 - 2 * t);
+        if (lat >= kLipSeamLat - shift) continue;  // inside the open mouth
+        lat0 = lat + shift;
+      }
+      const Eigen::Vector3d d0(std::cos(lat0) * std::sin(lon), std::sin(lat0), std::cos(lat0) * std::cos(lon));
+      const Eigen::Vector2d x_0 = TexturePixel(d0, texture_grid);
+      const size_t k = truth.flow.Index(x, y);
+      truth.flow.dx[k] = static_cast<float>(x_0.x() - x);
+      truth.flow.dy[k] = static_cast<float>(x_0.y() - y);
+      truth.valid[k] = 1;
+    }
+  return truth;
+}
+
 cv::Mat GreyMat(const TextureMap& t) {
   cv::Mat m(t.height, t.width, CV_8UC1);
   for (int y = 0; y < t.height; ++y)
@@ -362,6 +401,7 @@ FlowField FromCv(const cv::Mat& flow) {
 struct MethodResult {
   std::string name;
   double rms_px = 0, max_px = 0, seconds = 0;
+  double epe_px = 0, epe_moving_px = 0;  // dense mean end-point error: all valid / moving pixels
   std::vector<double> per_frame_rms;
   std::vector<double> per_feature_rms;
 };
@@ -374,12 +414,17 @@ int EvalAlignment(int argc, char** argv) {
             "F(t,0); the error is their distance from the features' frame-0 position (RMS over\n"
             "features and frames; thesis: 4.267 px before, 0.735 px after, manual ground truth).\n"
             "Side by side on the same grey textures: OpenCV Farneback and DIS optical flow,\n"
-            "directly t -> 0 and chained frame to frame like §5.3.3.",
+            "directly t -> 0 and chained frame to frame like §5.3.3. Dense measure: mean\n"
+            "end-point error of F(t,0) against the head's exact flow over the lower-face window\n"
+            "(open-mouth pixels left out), over all pixels and over those moving > 1 px.",
             {{"json", "", "print JSON instead of tables", ""},
              {"frames", "N", "frames (25 fps; 3 syllables/s)", "10"},
              {"texture", "N", "texture width and height (px; the thesis's 512)", "512"},
              {"seed", "N", "procedural head seed", "1"},
-             {"thesis-only", "", "only the thesis configuration and the baselines (faster)", ""}});
+             {"smoothness", "A", "variational smoothness alpha of the refined rows", "15"},
+             {"shape-weight", "B", "variational shape weight of the refined rows", "1"},
+             {"thesis-only", "", "only the thesis configuration and the baselines (faster)", ""},
+             {"quick", "", "only the thesis, the refined default and the baselines", ""}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -389,6 +434,14 @@ int EvalAlignment(int argc, char** argv) {
   for (const Status& s : {frames.status(), texture.status(), seed.status()})
     if (!s.ok()) return Fail("eval alignment", s);
   const bool json = args.Has("json");
+  VariationalOptions variational;
+  Result<double> smoothness = args.GetDouble("smoothness", 1e-3, 1000);
+  Result<double> shape_weight = args.GetDouble("shape-weight", 0, 100);
+  for (const Status& s : {smoothness.status(), shape_weight.status()})
+    if (!s.ok()) return Fail("eval alignment", s);
+  variational.smoothness = *smoothness;
+  variational.shape_weight = *shape_weight;
+  if (Status v = variational.Validate(); !v.ok()) return Fail("eval alignment", v);
 
   ProceduralHeadOptions head_options;
   head_options.texture_width = head_options.texture_height = *texture;
@@ -400,6 +453,7 @@ int EvalAlignment(int argc, char** argv) {
   std::vector<TextureMap> textures;
   std::vector<DisplacementMap> maps;
   std::vector<std::vector<Eigen::Vector2d>> truth;  // [t][feature]
+  std::vector<DenseTruth> dense;                     // [t]
   double model_check = 0;  // colour mismatch at the tracked features (grey levels)
   for (int t = 0; t < *frames; ++t) {
     DisplacementMap gt;
@@ -417,6 +471,7 @@ int EvalAlignment(int argc, char** argv) {
       for (int c = 0; c < 3; ++c) model_check = std::max(model_check, std::abs(double(now[c]) - closed[c]));
     }
     truth.push_back(std::move(features));
+    dense.push_back(TrueFlowToFirst(opening, texture_grid, AlignmentOptions()));
   }
   auto score = [&](const std::string& name, const std::vector<FlowField>& to_first, double seconds) {
     MethodResult r;
@@ -448,6 +503,25 @@ int EvalAlignment(int argc, char** argv) {
       }
       r.per_feature_rms.push_back(std::sqrt(fs / (*frames - 1)));
     }
+    double epe = 0, epe_moving = 0;
+    size_t n = 0, n_moving = 0;
+    for (int t = 1; t < *frames; ++t) {
+      const DenseTruth& d = dense[t];
+      for (size_t k = 0; k < d.valid.size(); ++k) {
+        if (!d.valid[k]) continue;
+        const double u = to_first.empty() ? 0.0 : to_first[t].dx[k];
+        const double v = to_first.empty() ? 0.0 : to_first[t].dy[k];
+        const double e = std::hypot(u - d.flow.dx[k], v - d.flow.dy[k]);
+        epe += e;
+        ++n;
+        if (std::hypot(d.flow.dx[k], d.flow.dy[k]) > 1.0) {
+          epe_moving += e;
+          ++n_moving;
+        }
+      }
+    }
+    r.epe_px = epe / std::max<size_t>(n, 1);
+    r.epe_moving_px = epe_moving / std::max<size_t>(n_moving, 1);
     return r;
   };
   std::vector<MethodResult> results;
@@ -464,22 +538,39 @@ int EvalAlignment(int argc, char** argv) {
   SequenceAlignmentOptions thesis;
   thesis.flow.subpixel = false;
   thesis.flow.median_size = 0;
-  Status s = run_proposed("proposed, thesis (integer, recursive + direct)", thesis);
+  thesis.flow.refinement = FlowRefinement::kNone;
+  Status s = run_proposed("thesis: block matching (integer, recursive + direct)", thesis);
   if (!s.ok()) return Fail("eval alignment", s);
   if (!args.Has("thesis-only")) {
-    s = run_proposed("proposed + sub-pixel + median 5", SequenceAlignmentOptions());
+    SequenceAlignmentOptions refined;
+    refined.flow.variational = variational;
+    s = run_proposed("block matching + variational (default)", refined);
+    if (!s.ok()) return Fail("eval alignment", s);
+  }
+  if (!args.Has("thesis-only") && !args.Has("quick")) {
+    SequenceAlignmentOptions plain;
+    plain.flow.refinement = FlowRefinement::kNone;
+    s = run_proposed("block matching + sub-pixel + median 5", plain);
+    if (!s.ok()) return Fail("eval alignment", s);
+    SequenceAlignmentOptions from_thesis = thesis;
+    from_thesis.flow.refinement = FlowRefinement::kVariational;
+    from_thesis.flow.variational = variational;
+    s = run_proposed("thesis block matching + variational", from_thesis);
+    if (!s.ok()) return Fail("eval alignment", s);
+    SequenceAlignmentOptions zero;
+    zero.flow.variational = variational;
+    zero.flow.variational.init_from_block_matching = false;
+    s = run_proposed("variational from zero flow (no block matching)", zero);
     if (!s.ok()) return Fail("eval alignment", s);
     SequenceAlignmentOptions direct;
+    direct.flow.variational = variational;
     direct.recursive = false;
-    s = run_proposed("proposed + sub-pixel, direct only", direct);
+    s = run_proposed("block matching + variational, direct only", direct);
     if (!s.ok()) return Fail("eval alignment", s);
     SequenceAlignmentOptions texture_only;
+    texture_only.flow.variational = variational;
     texture_only.flow.use_shape = false;
-    s = run_proposed("proposed, texture only", texture_only);
-    if (!s.ok()) return Fail("eval alignment", s);
-    SequenceAlignmentOptions shape_only;
-    shape_only.flow.use_texture = false;
-    s = run_proposed("proposed, shape only", shape_only);
+    s = run_proposed("block matching + variational, texture only", texture_only);
     if (!s.ok()) return Fail("eval alignment", s);
   }
 
@@ -527,6 +618,8 @@ int EvalAlignment(int argc, char** argv) {
                          .Add("rms_px", r.rms_px)
                          .Add("max_px", r.max_px)
                          .Add("cpu_seconds", r.seconds)
+                         .Add("dense_epe_px", r.epe_px)
+                         .Add("dense_epe_moving_px", r.epe_moving_px)
                          .AddRaw("per_frame", JsonArray(per_frame))
                          .str());
     }
@@ -545,11 +638,12 @@ int EvalAlignment(int argc, char** argv) {
               "0.735 px after alignment; target <= 0.7 px). Jaw-model check: colour at the tracked\n"
               "features differs from frame 0 by at most %.0f grey levels.\n\n",
               *frames, *texture, *texture, model_check);
-  std::printf("%-48s %8s %8s %8s |", "method", "RMS px", "max px", "CPU s");
+  std::printf("%-52s %8s %8s %8s %8s %8s |", "method", "RMS px", "max px", "EPE px", "EPE mov", "CPU s");
   for (const LipFeature& f : kLipFeatures) std::printf(" %16s", f.name);
   std::printf("\n");
   for (const MethodResult& r : results) {
-    std::printf("%-48s %8.3f %8.3f %8.2f |", r.name.c_str(), r.rms_px, r.max_px, r.seconds);
+    std::printf("%-52s %8.3f %8.3f %8.3f %8.3f %8.2f |", r.name.c_str(), r.rms_px, r.max_px, r.epe_px,
+                r.epe_moving_px, r.seconds);
     for (double v : r.per_feature_rms) std::printf(" %16.3f", v);
     std::printf("\n");
   }

@@ -399,6 +399,251 @@ Result<FlowField> Search(const MatchInputs& in, const AlignmentOptions& o, int r
   return flow;
 }
 
+// ---------------------------------------------------------------------------------------------
+// Variational refinement (beyond the thesis, VariationalOptions)
+
+/// A float image plane.
+struct Plane {
+  int w = 0, h = 0;
+  std::vector<float> v;
+  Plane() = default;
+  Plane(int width, int height) : w(width), h(height), v(static_cast<size_t>(width) * height, 0.f) {}
+  float& operator()(int x, int y) { return v[static_cast<size_t>(y) * w + x]; }
+  float operator()(int x, int y) const { return v[static_cast<size_t>(y) * w + x]; }
+  /// Bilinear sample, coordinates clamped to the plane.
+  float Sample(float x, float y) const {
+    x = std::clamp(x, 0.f, static_cast<float>(w - 1));
+    y = std::clamp(y, 0.f, static_cast<float>(h - 1));
+    const int x0 = std::min(static_cast<int>(x), std::max(w - 2, 0));
+    const int y0 = std::min(static_cast<int>(y), std::max(h - 2, 0));
+    const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
+    const float fx = x - x0, fy = y - y0;
+    const float top = (*this)(x0, y0) + fx * ((*this)(x1, y0) - (*this)(x0, y0));
+    const float bottom = (*this)(x0, y1) + fx * ((*this)(x1, y1) - (*this)(x0, y1));
+    return top + fy * (bottom - top);
+  }
+};
+
+/// Binomial [1 4 6 4 1]/16 blur, then every second pixel: pixel i of the result is pixel 2i.
+Plane Downsample(const Plane& p) {
+  static constexpr float k[5] = {1 / 16.f, 4 / 16.f, 6 / 16.f, 4 / 16.f, 1 / 16.f};
+  Plane rows((p.w + 1) / 2, p.h);
+  for (int y = 0; y < p.h; ++y)
+    for (int i = 0; i < rows.w; ++i) {
+      float s = 0;
+      for (int t = -2; t <= 2; ++t) s += k[t + 2] * p(std::clamp(2 * i + t, 0, p.w - 1), y);
+      rows(i, y) = s;
+    }
+  Plane out(rows.w, (p.h + 1) / 2);
+  for (int j = 0; j < out.h; ++j)
+    for (int i = 0; i < out.w; ++i) {
+      float s = 0;
+      for (int t = -2; t <= 2; ++t) s += k[t + 2] * rows(i, std::clamp(2 * j + t, 0, p.h - 1));
+      out(i, j) = s;
+    }
+  return out;
+}
+
+/// Five-point derivatives [1 -8 0 8 -1] / 12 along x and y, clamped at the border.
+void Derivatives(const Plane& p, Plane* gx, Plane* gy) {
+  *gx = Plane(p.w, p.h);
+  *gy = Plane(p.w, p.h);
+  auto at = [&](int x, int y) { return p(std::clamp(x, 0, p.w - 1), std::clamp(y, 0, p.h - 1)); };
+  for (int y = 0; y < p.h; ++y)
+    for (int x = 0; x < p.w; ++x) {
+      (*gx)(x, y) = (at(x - 2, y) - 8 * at(x - 1, y) + 8 * at(x + 1, y) - at(x + 2, y)) / 12.f;
+      (*gy)(x, y) = (at(x, y - 2) - 8 * at(x, y - 1) + 8 * at(x, y + 1) - at(x, y + 2)) / 12.f;
+    }
+}
+
+void MedianPlane(Plane* p, int side) {
+  const int half = side / 2;
+  const Plane src = *p;
+  std::vector<float> window;
+  for (int y = 0; y < p->h; ++y)
+    for (int x = 0; x < p->w; ++x) {
+      window.clear();
+      for (int yy = std::max(0, y - half); yy < std::min(p->h, y + half + 1); ++yy)
+        for (int xx = std::max(0, x - half); xx < std::min(p->w, x + half + 1); ++xx)
+          window.push_back(src(xx, yy));
+      std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
+      (*p)(x, y) = window[window.size() / 2];
+    }
+}
+
+/// One image channel of the data term at one pyramid level.
+struct Channel {
+  Plane p, q;   // frame p and frame q over the window
+  float weight = 0;
+};
+
+/// Refines (u, v) on one pyramid level: warping, lagged diffusivity, SOR.
+void RefineLevel(const std::vector<Channel>& channels, const VariationalOptions& o, Plane* u, Plane* v) {
+  const int w = u->w, h = u->h;
+  const size_t n = static_cast<size_t>(w) * h;
+  const float alpha = static_cast<float>(o.smoothness);
+  constexpr float kEpsData2 = 1.0f, kEpsSmooth2 = 1e-4f;
+  constexpr float kOmega = 1.8f;
+  std::vector<Plane> qx(channels.size()), qy(channels.size()), px(channels.size()), py(channels.size());
+  for (size_t c = 0; c < channels.size(); ++c) {
+    Derivatives(channels[c].q, &qx[c], &qy[c]);
+    Derivatives(channels[c].p, &px[c], &py[c]);
+  }
+  // Per channel and pixel: gradient (ix, iy) and temporal difference it of the warped q.
+  std::vector<std::vector<float>> ix(channels.size(), std::vector<float>(n)),
+      iy(channels.size(), std::vector<float>(n)), it(channels.size(), std::vector<float>(n));
+  std::vector<uint8_t> inside(n);
+  std::vector<float> a11(n), a12(n), a22(n), b1(n), b2(n), diff(n);
+  Plane du(w, h), dv(w, h);
+  for (int warp = 0; warp < o.warps; ++warp) {
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const size_t k = static_cast<size_t>(y) * w + x;
+        const float sx = x + u->v[k], sy = y + v->v[k];
+        inside[k] = sx >= 0 && sx <= w - 1 && sy >= 0 && sy <= h - 1;
+        for (size_t c = 0; c < channels.size(); ++c) {
+          // Gradients averaged between the warped q and p (symmetric linearisation).
+          ix[c][k] = 0.5f * (qx[c].Sample(sx, sy) + px[c].v[k]);
+          iy[c][k] = 0.5f * (qy[c].Sample(sx, sy) + py[c].v[k]);
+          it[c][k] = channels[c].q.Sample(sx, sy) - channels[c].p.v[k];
+        }
+      }
+    std::fill(du.v.begin(), du.v.end(), 0.f);
+    std::fill(dv.v.begin(), dv.v.end(), 0.f);
+    for (int outer = 0; outer < o.irls; ++outer) {
+      // Lagged weights: data psi'(r) and the diffusivity psi_s' of the current total flow.
+      for (size_t k = 0; k < n; ++k) {
+        a11[k] = a12[k] = a22[k] = b1[k] = b2[k] = 0;
+        if (!inside[k]) continue;
+        for (size_t c = 0; c < channels.size(); ++c) {
+          const float r = it[c][k] + ix[c][k] * du.v[k] + iy[c][k] * dv.v[k];
+          const float wd = channels[c].weight / std::sqrt(r * r + kEpsData2);
+          a11[k] += wd * ix[c][k] * ix[c][k];
+          a12[k] += wd * ix[c][k] * iy[c][k];
+          a22[k] += wd * iy[c][k] * iy[c][k];
+          b1[k] -= wd * ix[c][k] * it[c][k];
+          b2[k] -= wd * iy[c][k] * it[c][k];
+        }
+      }
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const int xr = std::min(x + 1, w - 1), yd = std::min(y + 1, h - 1);
+          const size_t k = static_cast<size_t>(y) * w + x;
+          const size_t kr = static_cast<size_t>(y) * w + xr, kd = static_cast<size_t>(yd) * w + x;
+          const float ux = u->v[kr] + du.v[kr] - u->v[k] - du.v[k];
+          const float uy = u->v[kd] + du.v[kd] - u->v[k] - du.v[k];
+          const float vx = v->v[kr] + dv.v[kr] - v->v[k] - dv.v[k];
+          const float vy = v->v[kd] + dv.v[kd] - v->v[k] - dv.v[k];
+          diff[k] = alpha / std::sqrt(ux * ux + uy * uy + vx * vx + vy * vy + kEpsSmooth2);
+        }
+      for (int sweep = 0; sweep < o.sor; ++sweep)
+        for (int y = 0; y < h; ++y)
+          for (int x = 0; x < w; ++x) {
+            const size_t k = static_cast<size_t>(y) * w + x;
+            float sum_w = 0, su = 0, sv = 0;
+            auto neighbour = [&](size_t m) {
+              const float e = 0.5f * (diff[k] + diff[m]);
+              sum_w += e;
+              su += e * (u->v[m] + du.v[m] - u->v[k]);
+              sv += e * (v->v[m] + dv.v[m] - v->v[k]);
+            };
+            if (x > 0) neighbour(k - 1);
+            if (x + 1 < w) neighbour(k + 1);
+            if (y > 0) neighbour(k - w);
+            if (y + 1 < h) neighbour(k + w);
+            const float d1 = a11[k] + sum_w, d2 = a22[k] + sum_w;
+            if (d1 > 1e-12f) du.v[k] += kOmega * ((b1[k] - a12[k] * dv.v[k] + su) / d1 - du.v[k]);
+            if (d2 > 1e-12f) dv.v[k] += kOmega * ((b2[k] - a12[k] * du.v[k] + sv) / d2 - dv.v[k]);
+          }
+    }
+    for (size_t k = 0; k < n; ++k) {
+      u->v[k] += du.v[k];
+      v->v[k] += dv.v[k];
+    }
+    if (o.median_size > 0) {
+      MedianPlane(u, o.median_size);
+      MedianPlane(v, o.median_size);
+    }
+  }
+}
+
+/// The variational refinement of `initial` (block matching) over the region plus a margin of
+/// `margin` px; the result is zero outside the region like the block matching's.
+FlowField RefineVariational(const MatchInputs& in, const AlignmentOptions& o, const FlowField& initial,
+                            int margin) {
+  const VariationalOptions& vo = o.variational;
+  const Region& r = in.region;
+  const int wx0 = std::max(0, r.x0 - margin), wx1 = std::min(in.w, r.x1 + margin);
+  const int wy0 = std::max(0, r.y0 - margin), wy1 = std::min(in.h, r.y1 + margin);
+  const int ww = wx1 - wx0, wh = wy1 - wy0;
+  // Level-0 channels over the window.
+  std::vector<Channel> base;
+  auto add = [&](const std::vector<int>& fp, const std::vector<int>& fq, float scale, float weight) {
+    Channel c;
+    c.p = Plane(ww, wh);
+    c.q = Plane(ww, wh);
+    c.weight = weight;
+    for (int y = 0; y < wh; ++y)
+      for (int x = 0; x < ww; ++x) {
+        const size_t g = static_cast<size_t>(y + wy0) * in.w + (x + wx0);
+        c.p(x, y) = fp[g] * scale;
+        c.q(x, y) = fq[g] * scale;
+      }
+    base.push_back(std::move(c));
+  };
+  if (o.use_texture) add(in.grey_p, in.grey_q, 1.f, 1.f);
+  if (o.use_shape && vo.shape_weight > 0)
+    add(in.shape_p, in.shape_q, 1.f / kShapeFixedPoint, static_cast<float>(vo.shape_weight));
+  // The initial flow over the window: the region's flow, extended to the margin by the
+  // nearest region pixel.
+  Plane u0(ww, wh), v0(ww, wh);
+  if (vo.init_from_block_matching)
+    for (int y = 0; y < wh; ++y)
+      for (int x = 0; x < ww; ++x) {
+        const int gx = std::clamp(x + wx0, r.x0, r.x1 - 1), gy = std::clamp(y + wy0, r.y0, r.y1 - 1);
+        u0(x, y) = initial.dx[initial.Index(gx, gy)];
+        v0(x, y) = initial.dy[initial.Index(gx, gy)];
+      }
+  // Pyramids (level 0 = full resolution); stop before a level gets smaller than 8 px.
+  std::vector<std::vector<Channel>> pyramid = {base};
+  std::vector<Plane> pu = {u0}, pv = {v0};
+  while (static_cast<int>(pyramid.size()) < vo.levels && pyramid.back()[0].p.w >= 16 &&
+         pyramid.back()[0].p.h >= 16) {
+    std::vector<Channel> next;
+    for (const Channel& c : pyramid.back()) next.push_back({Downsample(c.p), Downsample(c.q), c.weight});
+    pyramid.push_back(std::move(next));
+    Plane nu = Downsample(pu.back()), nv = Downsample(pv.back());
+    for (float& f : nu.v) f *= 0.5f;
+    for (float& f : nv.v) f *= 0.5f;
+    pu.push_back(std::move(nu));
+    pv.push_back(std::move(nv));
+  }
+  const int top = static_cast<int>(pyramid.size()) - 1;
+  Plane u = pu[top], v = pv[top];
+  for (int level = top; level >= 0; --level) {
+    if (level < top) {
+      // Up one level: pixel i here is pixel i / 2 of the coarser level; vectors double.
+      const Plane& shape = pyramid[level][0].p;
+      Plane uu(shape.w, shape.h), vv(shape.w, shape.h);
+      for (int y = 0; y < shape.h; ++y)
+        for (int x = 0; x < shape.w; ++x) {
+          uu(x, y) = 2.f * u.Sample(0.5f * x, 0.5f * y);
+          vv(x, y) = 2.f * v.Sample(0.5f * x, 0.5f * y);
+        }
+      u = std::move(uu);
+      v = std::move(vv);
+    }
+    RefineLevel(pyramid[level], vo, &u, &v);
+  }
+  FlowField out(in.w, in.h);
+  for (int y = r.y0; y < r.y1; ++y)
+    for (int x = r.x0; x < r.x1; ++x) {
+      out.dx[out.Index(x, y)] = u(x - wx0, y - wy0);
+      out.dy[out.Index(x, y)] = v(x - wx0, y - wy0);
+    }
+  return out;
+}
+
 int ScaledRadius(int radius_512, int width) {
   return std::clamp(static_cast<int>(std::lround(radius_512 * width / 512.0)), 1, 127);
 }
@@ -417,6 +662,25 @@ Status AlignmentOptions::Validate() const {
   if (median_size != 0 && (median_size < 3 || median_size > 15 || median_size % 2 == 0))
     return InvalidArgument("median size must be 0 or odd 3..15");
   if (!use_texture && !use_shape) return InvalidArgument("alignment needs texture or shape");
+  if (refinement != FlowRefinement::kNone && refinement != FlowRefinement::kVariational)
+    return InvalidArgument("unknown flow refinement");
+  if (refinement == FlowRefinement::kVariational) {
+    FACECAST_RETURN_IF_ERROR(variational.Validate());
+    if (!use_texture && variational.shape_weight <= 0)
+      return InvalidArgument("variational refinement without texture needs shape_weight > 0");
+  }
+  return Status::Ok();
+}
+
+Status VariationalOptions::Validate() const {
+  if (!(smoothness > 0 && smoothness <= 1000)) return InvalidArgument("smoothness outside (0, 1000]");
+  if (!(shape_weight >= 0 && shape_weight <= 100)) return InvalidArgument("shape weight outside [0, 100]");
+  if (levels < 1 || levels > 8) return InvalidArgument("pyramid levels outside 1..8");
+  if (warps < 1 || warps > 50) return InvalidArgument("warps outside 1..50");
+  if (irls < 1 || irls > 20) return InvalidArgument("lagged-diffusivity iterations outside 1..20");
+  if (sor < 1 || sor > 200) return InvalidArgument("SOR sweeps outside 1..200");
+  if (median_size != 0 && (median_size < 3 || median_size > 15 || median_size % 2 == 0))
+    return InvalidArgument("variational median size must be 0 or odd 3..15");
   return Status::Ok();
 }
 
@@ -440,7 +704,10 @@ Result<FlowField> EstimateFlow(const TextureMap& texture_p, const DisplacementMa
                                const AlignmentOptions& options) {
   Result<MatchInputs> in = Prepare(texture_p, displacement_p, texture_q, displacement_q, options);
   if (!in.ok()) return in.status();
-  return Search(*in, options, ScaledRadius(options.search_radius, in->w));
+  const int radius = ScaledRadius(options.search_radius, in->w);
+  Result<FlowField> matched = Search(*in, options, radius);
+  if (!matched.ok() || options.refinement == FlowRefinement::kNone) return matched;
+  return RefineVariational(*in, options, *matched, radius + 8);
 }
 
 Result<SequenceAlignment> AlignSequence(const std::vector<TextureMap>& textures,

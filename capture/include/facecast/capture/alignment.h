@@ -16,6 +16,35 @@
 
 namespace facecast {
 
+/// Beyond the thesis: what follows the block matching of eq. 5.8.
+enum class FlowRefinement {
+  kNone,         ///< eq. 5.8 block matching only (the thesis)
+  kVariational,  ///< then the variational refinement of VariationalOptions
+};
+
+/// Beyond the thesis: a coarse-to-fine variational refinement of the block-matching flow.
+/// It minimises over the lower-face window
+///   sum_x psi(T_q(x + F) - T_p(x)) + shape_weight * psi(S_q(x + F) - S_p(x))
+///         + smoothness * psi_s(|grad F_x|^2 + |grad F_y|^2)
+/// with texture T and shape S in the grey levels of eq. 5.8 and the Charbonnier penalties
+/// psi(r) = sqrt(r^2 + 1) and psi_s(g) = sqrt(g + 0.01^2) (robust to the mouth's occlusions,
+/// edge preserving). Solved on a factor-2 pyramid, starting at the coarsest level from the
+/// block-matching flow, by warping, lagged diffusivity and SOR sweeps. The smoothness term fills
+/// in the along-edge component that block matching leaves undetermined on a straight edge (the
+/// aperture problem of §5.3.1: the lip line), from the corners and texture around it.
+struct VariationalOptions {
+  double smoothness = 15;     ///< alpha: grey levels per unit of flow gradient; (0, 1000]
+  double shape_weight = 1;    ///< weight of the shape term relative to texture; [0, 100]
+  int levels = 4;             ///< pyramid levels (1 = full resolution only); 1..8
+  int warps = 5;              ///< warping iterations per level; 1..50
+  int irls = 3;               ///< lagged-diffusivity iterations per warp; 1..20
+  int sor = 10;               ///< SOR sweeps per lagged-diffusivity iteration; 1..200
+  int median_size = 5;        ///< median of the flow after every warp (0 = off, odd 3..15)
+  bool init_from_block_matching = true;  ///< false: start from zero flow (ablation)
+
+  Status Validate() const;
+};
+
 /// Options of the flow estimation (§5.3.1). Defaults are the thesis's unless noted.
 struct AlignmentOptions {
   int texture_block = 5;   ///< |B_t| side, px of the texture grid (thesis 5x5); odd, 1..31
@@ -39,6 +68,11 @@ struct AlignmentOptions {
   /// fig. 5.21 and 5.24).
   bool use_texture = true;
   bool use_shape = true;
+  /// Beyond the thesis: refinement of the block-matching flow. Default kVariational (chosen
+  /// by measurement, docs/analysis.md); kNone with subpixel = false and median_size = 0 is
+  /// the thesis's method exactly.
+  FlowRefinement refinement = FlowRefinement::kVariational;
+  VariationalOptions variational;
 
   Status Validate() const;
 };
