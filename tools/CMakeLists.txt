@@ -15,6 +15,7 @@ add_executable(facecast
   src/cmd_encode.cc
   src/cmd_decode.cc
   src/cmd_inspect.cc
+  src/cmd_transcode.cc
   src/cmd_conformance.cc
   src/cmd_bench.cc
   src/cmd_bench_rd.cc

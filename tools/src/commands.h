@@ -30,6 +30,7 @@ int RunBenchFilterAlign(int argc, char** argv);  ///< `bench filter|alignment`, 
 int RunBenchSpeak(int argc, char** argv);        ///< `bench speak`, cmd_speak.cc
 // Archive-to-archive analysis (thesis ch. 5), tools/src/cmd_analysis.cc.
 int RunRegister(int argc, char** argv);
+int RunTranscode(int argc, char** argv);
 int RunFilter(int argc, char** argv);
 int RunAlign(int argc, char** argv);
 // Speech (thesis ch. 6): tools/src/cmd_phonemes.cc and tools/src/cmd_speak.cc.

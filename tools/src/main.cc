@@ -22,6 +22,7 @@ const Command kCommands[] = {
     {"encode", facecast::tools::RunEncode, "encode a sequence folder into an archive"},
     {"decode", facecast::tools::RunDecode, "reference decoder: archive to meshes"},
     {"inspect", facecast::tools::RunInspect, "stream header and per-track statistics"},
+    {"transcode", facecast::tools::RunTranscode, "re-code an archive with other settings, with its rate and error"},
     {"conformance", facecast::tools::RunConformance, "check this decoder against test vectors"},
     {"capture", facecast::tools::RunCapture, "reconstruct EllipsoidFrames from rig images"},
     {"calibrate", facecast::tools::RunCalibrate, "chessboard calibration of a stereo pair"},

@@ -124,7 +124,8 @@ Status DecodeArchive(const std::string& archive_path,
     if (!created.ok()) return created.status();
     audio_decoder = std::move(*created);
   }
-  *frames = 0;
+  int count = 0;
+  if (frames) *frames = 0;
   for (;;) {
     EncodedFrame coded;
     Status status = (*reader)->Read(&coded);
@@ -148,9 +149,10 @@ Status DecodeArchive(const std::string& archive_path,
     if (received.code() == StatusCode::kNeedMoreInput) continue;
     FACECAST_RETURN_IF_ERROR(received.WithContext("frame " + std::to_string(coded.header.pts())));
     FACECAST_RETURN_IF_ERROR(on_frame(header, std::move(frame)));
-    ++*frames;
+    ++count;
+    if (frames) *frames = count;
   }
-  if (*frames == 0) return InvalidData(archive_path + " holds no complete frame");
+  if (count == 0) return InvalidData(archive_path + " holds no complete frame");
   return Status::Ok();
 }
 

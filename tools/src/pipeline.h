@@ -46,7 +46,8 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
 
 /// Calls `on_frame` for every decoded frame of an archive; stops at the first error that
 /// the callback returns. With `audio_pcm`, the audio track (if any) is decoded into it
-/// (interleaved, 48 kHz); a corrupted audio packet is replaced by silence.
+/// (interleaved, 48 kHz); a corrupted audio packet is replaced by silence. `frames` (the
+/// count decoded) and `decode_seconds` may be null.
 Status DecodeArchive(const std::string& archive_path,
                      const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>&
                          on_frame,

@@ -1,0 +1,65 @@
+#include "facecast/capture/online_registration.h"
+
+#include <string>
+#include <utility>
+
+namespace facecast {
+
+OnlineRegistration::OnlineRegistration(const MapGeometry& geometry,
+                                       const SequenceRegistrationOptions& options)
+    : geometry_(geometry), options_(options), registrar_(geometry, options.icp) {}
+
+Status OnlineRegistration::SetReference(const DisplacementMap& map, const Ellipsoid& ellipsoid) {
+  FACECAST_RETURN_IF_ERROR(options_.Validate());
+  FACECAST_RETURN_IF_ERROR(geometry_.Validate());
+  FACECAST_RETURN_IF_ERROR(ellipsoid.Validate());
+  if (map.width != geometry_.width || map.height != geometry_.height)
+    return InvalidArgument("reference map is " + std::to_string(map.width) + "x" +
+                           std::to_string(map.height) + ", the geometry " +
+                           std::to_string(geometry_.width) + "x" + std::to_string(geometry_.height));
+  reference_ = map;
+  reference_ellipsoid_ = ellipsoid;
+  previous_ = map;
+  previous_ellipsoid_ = ellipsoid;
+  registered_ = ellipsoid;
+  to_first_ = Eigen::Isometry3d::Identity();
+  last_step_ = last_refinement_ = Registration();
+  has_reference_ = true;
+  return Status::Ok();
+}
+
+Result<Ellipsoid> OnlineRegistration::Register(const DisplacementMap& map,
+                                               const Ellipsoid& measured_on) {
+  if (!has_reference_) return InvalidArgument("the reference frame is not set");
+  // T_{t-1,t} from the identity (constant velocity is not assumed), as RegisterSequence.
+  Result<Registration> step = registrar_.Register(previous_, previous_ellipsoid_, map, measured_on);
+  if (!step.ok()) return step.status().WithContext("frame-to-frame registration");
+  Eigen::Isometry3d product = to_first_ * step->transform;
+  Registration refined = *step;
+  if (options_.direct_refinement) {
+    Result<Registration> direct =
+        registrar_.Register(reference_, reference_ellipsoid_, map, measured_on, product);
+    if (!direct.ok()) return direct.status().WithContext("direct registration to frame 0");
+    refined = *direct;
+    product = direct->transform;
+  }
+  last_step_ = *step;
+  last_refinement_ = refined;
+  to_first_ = product;
+  // E_t carries E_0 with the head (see SequenceRegistration::ellipsoids).
+  registered_ = reference_ellipsoid_.Transformed(product.inverse());
+  previous_ = map;
+  previous_ellipsoid_ = measured_on;
+  return registered_;
+}
+
+Status OnlineRegistration::Accept(const DisplacementMap& map_on_registered) {
+  if (!has_reference_) return InvalidArgument("the reference frame is not set");
+  if (map_on_registered.width != geometry_.width || map_on_registered.height != geometry_.height)
+    return InvalidArgument("map size differs from the geometry");
+  previous_ = map_on_registered;
+  previous_ellipsoid_ = registered_;
+  return Status::Ok();
+}
+
+}  // namespace facecast
