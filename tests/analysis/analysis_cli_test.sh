@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# CLI checks of facecast register|filter|align: a small synthesised archive goes through each
+# CLI checks of facecast register|filter|align|transcode and capture --register: a small synthesised archive goes through each
 # command; bad input (missing file, truncated archive, one frame, no output) fails with exit 1/2.
 set -u
 FACECAST="$1"
@@ -14,6 +14,18 @@ grep -q '"poses"' "$WORK/reg.json" || fail "register json"
 "$FACECAST" align "$WORK/filt.mkv" -o "$WORK/al.mkv" --flows "$WORK/flows" >/dev/null 2>&1 || fail align
 [ -s "$WORK/flows/flow_00003.flo" ] || fail "flow file"
 "$FACECAST" inspect "$WORK/al.mkv" >/dev/null 2>&1 || fail "aligned archive unreadable"
+# transcode: the lossless archive re-coded lossy, rates and errors printed and the result readable.
+"$FACECAST" transcode "$WORK/in.mkv" -o "$WORK/lossy.mkv" --bitrate 300k --json > "$WORK/tc.json" || fail transcode
+grep -q '"total_kbps"' "$WORK/tc.json" && grep -q '"displacement_rms_mm"' "$WORK/tc.json" || fail "transcode json"
+"$FACECAST" inspect "$WORK/lossy.mkv" >/dev/null 2>&1 || fail "transcoded archive unreadable"
+"$FACECAST" transcode "$WORK/in.mkv" -o "$WORK/in.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "transcode onto itself"
+"$FACECAST" transcode "$WORK/in.mkv" -o "$WORK/x.mkv" --max-error -1 2>/dev/null; [ $? -eq 1 ] || fail "negative bound"
+"$FACECAST" transcode "$WORK/missing.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "transcode missing"
+# capture --register: registration in the capture loop (small rig images and maps).
+"$FACECAST" capture --source head --frames 3 --scale 0.5 --map 48 --register -o "$WORK/cap.mkv" > "$WORK/cap.log" 2>&1 \
+  || { cat "$WORK/cap.log"; fail "capture --register"; }
+grep -q "mean head-pose error" "$WORK/cap.log" || fail "capture --register pose report"
+"$FACECAST" inspect "$WORK/cap.mkv" >/dev/null 2>&1 || fail "registered capture unreadable"
 # Bad input.
 "$FACECAST" register "$WORK/missing.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "missing file"
 head -c 3000 "$WORK/in.mkv" > "$WORK/cut.mkv"

@@ -16,6 +16,7 @@
 #include "args.h"
 #include "commands.h"
 #include "facecast/capture/calibration.h"
+#include "facecast/capture/online_registration.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/reconstruction.h"
 #include "facecast/capture/rig.h"
@@ -379,6 +380,10 @@ int RunCapture(int argc, char** argv) {
       {"dump", "DIR", "also write IR/colour images, disparities and maps of frame 0 here", ""},
       {"calibration", "FILE", "reconstruct with this saved calibration (one pair per unit, e.g. from `calibrate "
        "--simulate DIR --all-units`) instead of the simulator's exact cameras", ""},
+      {"register", "", "register every frame to frame 0 in the loop (thesis 5.1, Algorithm 3 frame by frame): "
+       "each frame is reconstructed on the last registered ellipsoid, registered, and reconstructed again on "
+       "its own E_t, so the stream carries the estimated head pose and stabilised maps and textures (twice "
+       "the reconstruction work)", ""},
   };
   Args args("capture", "[--source head|plane|sphere|FILE.ply] --frames N -o ARCHIVE",
             "Simulates the three-unit IR stereo rig on a scene, reconstructs every frame (rectify,\n"
@@ -439,6 +444,9 @@ int RunCapture(int argc, char** argv) {
   Ellipsoid first;
   bool have_first = false;
   double reconstruct_seconds = 0;
+  const bool register_frames = args.Has("register");
+  OnlineRegistration online(rec_options.map);
+  double pose_rotation_error_deg = 0, pose_translation_error_mm = 0;  // procedural head only
   EncodeStats stats;
   Progress progress("capture", *frames);
   Status status = EncodeToArchive(
@@ -449,19 +457,46 @@ int RunCapture(int argc, char** argv) {
         Result<RigFrame> images = scene->rig->Render(*mesh);
         if (!images.ok()) return images.status();
         const double t0 = NowSeconds();
-        // The procedural head's pose is known exactly (the stand-in for ch. 5 registration);
-        // other scenes keep the frame-0 ellipsoid of eq. 4.3.
-        Ellipsoid e = source == "head" ? head.FrameEllipsoid(static_cast<uint32_t>(k)) : first;
+        // With --register every frame after the first is reconstructed on the last registered
+        // ellipsoid. Without it the procedural head's exactly known pose stands in for ch. 5
+        // registration, and other scenes keep the frame-0 ellipsoid of eq. 4.3.
+        Ellipsoid e = register_frames && online.has_reference() ? online.predicted()
+                      : source == "head" ? head.FrameEllipsoid(static_cast<uint32_t>(k))
+                                         : first;
         Result<Reconstruction> rec = scene->reconstructor->Reconstruct(
             *images, source == "head" || have_first ? &e : nullptr, static_cast<uint32_t>(k),
             static_cast<int64_t>(std::llround(k * 1e6 / 25.0)));
-        reconstruct_seconds += NowSeconds() - t0;
         if (!rec.ok()) return rec.status();
+        if (register_frames && !online.has_reference()) {
+          FACECAST_RETURN_IF_ERROR(online.SetReference(rec->fused, rec->frame.ellipsoid));
+        } else if (register_frames) {
+          // Reconstructed on E_{t-1} (`e` for k > 0), registered to frame 0, then
+          // reconstructed again on E_t: the map and texture come straight from the cameras.
+          Result<Ellipsoid> registered = online.Register(rec->fused, e);
+          if (!registered.ok())
+            return registered.status().WithContext("registering frame " + std::to_string(k));
+          e = *registered;
+          rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k),
+                                                 static_cast<int64_t>(std::llround(k * 1e6 / 25.0)));
+          if (!rec.ok()) return rec.status();
+          FACECAST_RETURN_IF_ERROR(online.Accept(rec->fused));
+        }
+        reconstruct_seconds += NowSeconds() - t0;
         if (!have_first) {
           first = rec->frame.ellipsoid;
           have_first = true;
         }
-        if (source == "head") rec->frame.pose = head.HeadPose(static_cast<uint32_t>(k));
+        if (register_frames) {
+          rec->frame.pose = online.head_pose();
+          if (source == "head") {
+            const Eigen::Isometry3d truth = head.HeadPose(static_cast<uint32_t>(k)).ToIsometry();
+            const Eigen::Isometry3d estimate = rec->frame.pose.ToIsometry();
+            pose_rotation_error_deg += RotationError(estimate, truth) * 180 / 3.14159265358979323846;
+            pose_translation_error_mm += TranslationError(estimate, truth, first.centre);
+          }
+        } else if (source == "head") {
+          rec->frame.pose = head.HeadPose(static_cast<uint32_t>(k));
+        }
         if (k == 0 && !args.Get("dump").empty()) {
           const std::string dir = args.Get("dump");
           if (std::system(("mkdir -p '" + dir + "'").c_str()) == 0) {
@@ -485,6 +520,10 @@ int RunCapture(int argc, char** argv) {
   if (!status.ok()) return Fail("capture", status);
   std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (%d threads)\n", stats.frames,
               source.c_str(), args.Get("output").c_str(), stats.frames / std::max(reconstruct_seconds, 1e-9), *threads);
+  if (register_frames && source == "head" && stats.frames > 1)
+    std::printf("registration in the loop: mean head-pose error %.4f deg, %.4f mm (against the procedural "
+                "head's true pose)\n", pose_rotation_error_deg / (stats.frames - 1),
+                pose_translation_error_mm / (stats.frames - 1));
   return 0;
 }
 
