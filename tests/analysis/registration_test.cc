@@ -301,6 +301,49 @@ TEST(AnalysisMeshMapping, SharedFaceRegistersBack) {
   EXPECT_LT(TranslationError(r->transform, m.inverse(), m * e.centre), 0.2);
 }
 
+TEST(AnalysisMeshMapping, LargeTranslationIsRecoveredByTheFurtherStarts) {
+  // A shared face moved 40 mm (no rotation): from the identity the rigid rows of the two maps
+  // show different parts of the face and ICP settles about 33 mm off with an RMS of ~4 mm;
+  // the further starts (centroid start, every row of q) find the pose.
+  const std::string path = std::string(FACECAST_SHARED_DATA) + "/faces/f18.ply";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shared face data at " << path;
+  Result<TriangleMesh> mesh = ReadPly(path);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+  const MapGeometry g = Geometry(128);
+  const Ellipsoid e = FaceEllipsoid(*mesh, g.alpha);
+  Result<DisplacementMap> p = MapMesh(*mesh, Eigen::Isometry3d::Identity(), e, g);
+  ASSERT_TRUE(p.ok());
+  Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+  m.translation() = 40 * Eigen::Vector3d(0.694, 0.250, -0.676).normalized();
+  Result<DisplacementMap> q = MapMesh(*mesh, m, e, g);
+  ASSERT_TRUE(q.ok());
+  RegistrationOptions one_start;
+  one_start.restart_rms_mm = 0;
+  Result<Registration> single = RegisterMaps(*p, e, *q, e, g, one_start);
+  ASSERT_TRUE(single.ok()) << single.status().message();
+  EXPECT_EQ(single->starts, 1);
+  EXPECT_GT(single->rms_mm, 1.0);
+  EXPECT_GT(TranslationError(single->transform, m.inverse(), m * e.centre), 10.0);
+  Result<Registration> r = RegisterMaps(*p, e, *q, e, g);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_GE(r->starts, 2);
+  EXPECT_LT(r->rms_mm, 0.5);
+  EXPECT_LT(RotationError(r->transform, m.inverse()) / kDeg, 0.2);
+  EXPECT_LT(TranslationError(r->transform, m.inverse(), m * e.centre), 0.2);
+  // A small motion ends below the RMS bound at the first start: the pose is that of one start.
+  m.translation() = Eigen::Vector3d(3, -2, 4);
+  q = MapMesh(*mesh, m, e, g);
+  ASSERT_TRUE(q.ok());
+  Result<Registration> small = RegisterMaps(*p, e, *q, e, g);
+  Result<Registration> small_single = RegisterMaps(*p, e, *q, e, g, one_start);
+  ASSERT_TRUE(small.ok() && small_single.ok());
+  EXPECT_EQ(small->starts, 1);
+  EXPECT_TRUE(small->transform.isApprox(small_single->transform, 1e-12));
+  RegistrationOptions bad;
+  bad.restart_rms_mm = -1;
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
 // A file in the temporary folder, named per process (test binaries may run side by side).
 std::string WriteTemp(const std::string& name, const std::string& text) {
   const std::string path =

@@ -141,6 +141,7 @@ Status RegistrationOptions::Validate() const {
   if (min_correspondences < 6) return InvalidArgument("min correspondences must be >= 6");
   if (!(min_observability >= 0 && min_observability < 1))
     return InvalidArgument("min observability must be in [0, 1)");
+  if (!(restart_rms_mm >= 0)) return InvalidArgument("restart RMS must be >= 0 mm");
   return Status::Ok();
 }
 
@@ -356,17 +357,32 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         if (ring[t] && ring[(t + 1) & 7]) bits |= static_cast<uint8_t>(1u << t);
       m.ring_valid[k] = bits;
     }
-  // The rigid part of q in world coordinates, relative to its centroid.
+  // The rigid part of q in world coordinates, relative to its centroid: rows [0, q_rows).
   const Eigen::Matrix3d frame_q = Frame(ellipsoid_q);
-  m.xq.clear();
-  m.q_pixel.clear();
-  for (int j = 0; j < rigid_rows; ++j)
-    for (int i = 0; i < w; ++i) {
-      const size_t k = static_cast<size_t>(j) * w + i;
-      if (!q.mask[k] || !std::isfinite(q.distance_mm[k]) || !(q.distance_mm[k] > 0)) continue;
-      m.xq.push_back(ellipsoid_q.centre + frame_q * (m.rays_q.local[k] * q.distance_mm[k]));
-      m.q_pixel.push_back(static_cast<int>(k));
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  double scale = 1;
+  auto build_q = [&](int q_rows) {
+    m.xq.clear();
+    m.q_pixel.clear();
+    for (int j = 0; j < q_rows; ++j)
+      for (int i = 0; i < w; ++i) {
+        const size_t k = static_cast<size_t>(j) * w + i;
+        if (!q.mask[k] || !std::isfinite(q.distance_mm[k]) || !(q.distance_mm[k] > 0)) continue;
+        m.xq.push_back(ellipsoid_q.centre + frame_q * (m.rays_q.local[k] * q.distance_mm[k]));
+        m.q_pixel.push_back(static_cast<int>(k));
+      }
+    if (m.xq.empty()) return;
+    centroid = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& x : m.xq) centroid += x;
+    centroid /= static_cast<double>(m.xq.size());
+    scale = 0;
+    for (Eigen::Vector3d& x : m.xq) {
+      x -= centroid;
+      scale += x.squaredNorm();
     }
+    scale = std::max(1.0, std::sqrt(scale / m.xq.size()));
+  };
+  build_q(rigid_rows);
   if (m.xq.size() < static_cast<size_t>(o.min_correspondences))
     return InvalidData("too few measurements in the rigid part of q (" +
                        std::to_string(m.xq.size()) + ")");
@@ -375,155 +391,190 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   if (valid_p_rigid < static_cast<size_t>(o.min_correspondences))
     return InvalidData("too few measurements in the rigid part of p (" +
                        std::to_string(valid_p_rigid) + ")");
-  m.cache.assign(m.xq.size(), Impl::Cached{});
-  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector3d& x : m.xq) centroid += x;
-  centroid /= static_cast<double>(m.xq.size());
-  double scale = 0;
-  for (Eigen::Vector3d& x : m.xq) {
-    x -= centroid;
-    scale += x.squaredNorm();
-  }
-  scale = std::max(1.0, std::sqrt(scale / m.xq.size()));
 
-  // S = p-local <- q world, held about the q centroid: z = R (x - centroid) + t.
   const Eigen::Matrix3d frame_p = Frame(ellipsoid_p);
-  State state;
-  state.rotation = frame_p.transpose() * initial.linear();
-  state.translation =
-      frame_p.transpose() * (initial * centroid - ellipsoid_p.centre);
+  auto solve = [&](const Eigen::Isometry3d& start) -> Result<Registration> {
+    m.cache.assign(m.xq.size(), Impl::Cached{});
+    // S = p-local <- q world, held about the q centroid: z = R (x - centroid) + t.
+    State state;
+    state.rotation = frame_p.transpose() * start.linear();
+    state.translation =
+        frame_p.transpose() * (start * centroid - ellipsoid_p.centre);
 
-  Registration out;
-  PairSums final_sums;  // the last full-resolution iteration
-  for (int level = o.coarse_levels; level >= 0; --level) {
-    const int stride = 1 << level;
+    Registration out;
+    PairSums final_sums;  // the last full-resolution iteration
+    for (int level = o.coarse_levels; level >= 0; --level) {
+      const int stride = 1 << level;
+      m.level_points.clear();
+      for (size_t k = 0; k < m.xq.size(); ++k) {
+        const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
+        if (i % stride == 0 && j % stride == 0) m.level_points.push_back(static_cast<int>(k));
+      }
+      if (level > 0 && m.level_points.size() < static_cast<size_t>(o.min_correspondences) * 2)
+        continue;  // too sparse to be worth a coarse level
+      m.previous_keys.clear();
+      // theta: parameters relative to the state this level starts from.
+      const State reference = state;
+      Anderson anderson(o.acceleration_depth);
+      Vector6 theta = Vector6::Zero(), plain = Vector6::Zero();
+      double accepted_energy = std::numeric_limits<double>::infinity();
+      bool accelerated = false, level_converged = false, level_stalled = false;
+      double best_energy = std::numeric_limits<double>::infinity();
+      int best_iteration = 0;
+      for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
+        state = FromParameters(theta, reference, scale);
+        PairSums sums;
+        const bool plane = level > 0 && o.coarse_point_to_plane;
+        Eigen::Matrix<double, 6, 6> normal_matrix = Eigen::Matrix<double, 6, 6>::Zero();
+        Vector6 rhs = Vector6::Zero();
+        m.Correspond(state, m.level_points, &sums, plane ? &normal_matrix : nullptr, scale,
+                     plane ? &rhs : nullptr);
+        ++out.iterations;
+        if (sums.n < o.min_correspondences)
+          return InvalidData("registration lost the overlap: " +
+                             std::to_string(static_cast<int>(sums.n)) + " correspondences");
+        const double energy = sums.residual / sums.n;
+        if (level == 0) final_sums = sums;
+        if (accelerated && energy > accepted_energy) {
+          // The extrapolated estimate did worse than plain ICP would have: fall back to it.
+          anderson.Reset();
+          accelerated = false;
+          theta = plain;
+          continue;
+        }
+        accepted_energy = energy;
+        // Stall: at the noise floor the discrete triangle choices make the estimate cycle with
+        // a tiny amplitude instead of settling; stop when the best energy has not dropped by
+        // stall_fraction over stall_iterations iterations.
+        if (energy < best_energy * (1 - o.stall_fraction)) {
+          best_energy = energy;
+          best_iteration = iteration;
+        } else if (iteration - best_iteration >= o.stall_iterations) {
+          level_stalled = true;
+          break;
+        }
+        double mse = 0;
+        State fitted;
+        if (plane) {
+          // Linearised point-to-plane step (Chen & Medioni) on the same pairs.
+          const Vector6 u = normal_matrix.ldlt().solve(-rhs);
+          if (!u.allFinite()) return InvalidData("the rigid part of the surface does not determine a pose");
+          const Eigen::Vector3d omega = u.head<3>() / scale;
+          const double angle = omega.norm();
+          const Eigen::Matrix3d turn = angle > 0
+                                           ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                                           : Eigen::Matrix3d::Identity();
+          fitted.rotation = turn * state.rotation;
+          fitted.translation = turn * state.translation + u.tail<3>();
+        } else {
+          fitted = Procrustes(sums, &mse);
+        }
+        const Vector6 g = Parameters(fitted, reference, scale);
+        const Vector6 step = g - theta;
+        size_t changed = 0;
+        if (m.previous_keys.size() == m.keys.size()) {
+          for (size_t k = 0; k < m.keys.size(); ++k) changed += m.keys[k] != m.previous_keys[k];
+        } else {
+          changed = m.keys.size();
+        }
+        std::swap(m.previous_keys, m.keys);
+        const bool same_set = changed <= o.max_changed_fraction * m.previous_keys.size();
+        const double loosen = level > 0 ? o.coarse_tolerance_factor : 1.0;
+        const bool small_step = step.head<3>().norm() / scale < o.min_rotation_step_rad * loosen &&
+                                step.tail<3>().norm() < o.min_translation_step_mm * loosen;
+        if (same_set && small_step) {
+          state = FromParameters(g, reference, scale);
+          level_converged = true;
+          break;
+        }
+        plain = g;
+        theta = o.accelerate && !plane ? anderson.Step(theta, g) : g;
+        accelerated = theta != g;
+      }
+      if (level == 0) {
+        out.set_unchanged = level_converged;
+        out.converged = level_converged || level_stalled;
+      }
+    }
+
+    // Final pass at the estimate: RMS over every pair, observability from every other pixel
+    // (a quarter of the work; the constraint matrix is an average).
+    PairSums sums;
+    Eigen::Matrix<double, 6, 6> constraints = Eigen::Matrix<double, 6, 6>::Zero();
     m.level_points.clear();
     for (size_t k = 0; k < m.xq.size(); ++k) {
       const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
-      if (i % stride == 0 && j % stride == 0) m.level_points.push_back(static_cast<int>(k));
+      if (i % 2 == 0 && j % 2 == 0) m.level_points.push_back(static_cast<int>(k));
     }
-    if (level > 0 && m.level_points.size() < static_cast<size_t>(o.min_correspondences) * 2)
-      continue;  // too sparse to be worth a coarse level
-    m.previous_keys.clear();
-    // theta: parameters relative to the state this level starts from.
-    const State reference = state;
-    Anderson anderson(o.acceleration_depth);
-    Vector6 theta = Vector6::Zero(), plain = Vector6::Zero();
-    double accepted_energy = std::numeric_limits<double>::infinity();
-    bool accelerated = false, level_converged = false, level_stalled = false;
-    double best_energy = std::numeric_limits<double>::infinity();
-    int best_iteration = 0;
-    for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
-      state = FromParameters(theta, reference, scale);
-      PairSums sums;
-      const bool plane = level > 0 && o.coarse_point_to_plane;
-      Eigen::Matrix<double, 6, 6> normal_matrix = Eigen::Matrix<double, 6, 6>::Zero();
-      Vector6 rhs = Vector6::Zero();
-      m.Correspond(state, m.level_points, &sums, plane ? &normal_matrix : nullptr, scale,
-                   plane ? &rhs : nullptr);
-      ++out.iterations;
-      if (sums.n < o.min_correspondences)
-        return InvalidData("registration lost the overlap: " +
-                           std::to_string(static_cast<int>(sums.n)) + " correspondences");
-      const double energy = sums.residual / sums.n;
-      if (level == 0) final_sums = sums;
-      if (accelerated && energy > accepted_energy) {
-        // The extrapolated estimate did worse than plain ICP would have: fall back to it.
-        anderson.Reset();
-        accelerated = false;
-        theta = plain;
-        continue;
-      }
-      accepted_energy = energy;
-      // Stall: at the noise floor the discrete triangle choices make the estimate cycle with
-      // a tiny amplitude instead of settling; stop when the best energy has not dropped by
-      // stall_fraction over stall_iterations iterations.
-      if (energy < best_energy * (1 - o.stall_fraction)) {
-        best_energy = energy;
-        best_iteration = iteration;
-      } else if (iteration - best_iteration >= o.stall_iterations) {
-        level_stalled = true;
-        break;
-      }
-      double mse = 0;
-      State fitted;
-      if (plane) {
-        // Linearised point-to-plane step (Chen & Medioni) on the same pairs.
-        const Vector6 u = normal_matrix.ldlt().solve(-rhs);
-        if (!u.allFinite()) return InvalidData("the rigid part of the surface does not determine a pose");
-        const Eigen::Vector3d omega = u.head<3>() / scale;
-        const double angle = omega.norm();
-        const Eigen::Matrix3d turn = angle > 0
-                                         ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
-                                         : Eigen::Matrix3d::Identity();
-        fitted.rotation = turn * state.rotation;
-        fitted.translation = turn * state.translation + u.tail<3>();
-      } else {
-        fitted = Procrustes(sums, &mse);
-      }
-      const Vector6 g = Parameters(fitted, reference, scale);
-      const Vector6 step = g - theta;
-      size_t changed = 0;
-      if (m.previous_keys.size() == m.keys.size()) {
-        for (size_t k = 0; k < m.keys.size(); ++k) changed += m.keys[k] != m.previous_keys[k];
-      } else {
-        changed = m.keys.size();
-      }
-      std::swap(m.previous_keys, m.keys);
-      const bool same_set = changed <= o.max_changed_fraction * m.previous_keys.size();
-      const double loosen = level > 0 ? o.coarse_tolerance_factor : 1.0;
-      const bool small_step = step.head<3>().norm() / scale < o.min_rotation_step_rad * loosen &&
-                              step.tail<3>().norm() < o.min_translation_step_mm * loosen;
-      if (same_set && small_step) {
-        state = FromParameters(g, reference, scale);
-        level_converged = true;
-        break;
-      }
-      plain = g;
-      theta = o.accelerate && !plane ? anderson.Step(theta, g) : g;
-      accelerated = theta != g;
+    if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
+      m.level_points.resize(m.xq.size());
+      for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
     }
-    if (level == 0) {
-      out.set_unchanged = level_converged;
-      out.converged = level_converged || level_stalled;
-    }
-  }
+    m.Correspond(state, m.level_points, &sums, &constraints, scale);
+    if (sums.n < o.min_correspondences / 4.0 || final_sums.n < o.min_correspondences)
+      return InvalidData("registration ended with " + std::to_string(static_cast<int>(final_sums.n)) +
+                         " correspondences");
+    out.correspondences = static_cast<size_t>(final_sums.n);
+    out.rms_mm = std::sqrt(final_sums.residual / final_sums.n);
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / sums.n);
+    const double largest = eigen.eigenvalues()(5);
+    out.observability = largest > 0 ? std::max(0.0, eigen.eigenvalues()(0)) / largest : 0;
+    if (!(out.observability >= o.min_observability))
+      return InvalidData("the rigid part of the surface does not determine a pose (planar or "
+                         "spherical; observability " + std::to_string(out.observability) + ")");
+    // T = [frame_p | c_p] * S * translate(-centroid).
+    Eigen::Isometry3d s = Eigen::Isometry3d::Identity();
+    s.linear() = state.rotation;
+    s.translation() = state.translation - state.rotation * centroid;
+    Eigen::Isometry3d to_world = Eigen::Isometry3d::Identity();
+    to_world.linear() = frame_p;
+    to_world.translation() = ellipsoid_p.centre;
+    out.transform = to_world * s;
+    if (!out.transform.matrix().allFinite()) return Internal("registration produced a non-finite pose");
+    return out;
+  };
 
-  // Final pass at the estimate: RMS over every pair, observability from every other pixel
-  // (a quarter of the work; the constraint matrix is an average).
-  PairSums sums;
-  Eigen::Matrix<double, 6, 6> constraints = Eigen::Matrix<double, 6, 6>::Zero();
-  m.level_points.clear();
-  for (size_t k = 0; k < m.xq.size(); ++k) {
-    const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
-    if (i % 2 == 0 && j % 2 == 0) m.level_points.push_back(static_cast<int>(k));
+  Result<Registration> first = solve(initial);
+  if (o.restart_rms_mm <= 0 || (first.ok() && first->rms_mm <= o.restart_rms_mm)) return first;
+  // Further starts (beyond the thesis), for large translations: a translation moves part of
+  // p's rigid region into other rows of q (the maps see a front-only face from a displaced
+  // centre), and ICP from the given start can settle on a shifted pose (an RMS of mm instead
+  // of the noise floor) or lose the overlap. Tried: the same rotation translated so that the
+  // centroids of the two rigid parts coincide; then every row of q (still paired only with
+  // p's rigid part, so q's mouth and jaw find no partner at the right pose) from the given
+  // start and from the centroid start. The result with the lowest RMS is kept.
+  Eigen::Vector3d centroid_p = Eigen::Vector3d::Zero();
+  double count_p = 0;
+  for (size_t k = 0; k < static_cast<size_t>(rigid_rows) * w; ++k)
+    if (m.valid_p[k]) {
+      centroid_p += m.zp[k];
+      count_p += 1;
+    }
+  centroid_p = ellipsoid_p.centre + frame_p * (centroid_p / count_p);
+  Eigen::Isometry3d centred = initial;
+  centred.translation() += centroid_p - initial * centroid;
+  int iterations = first.ok() ? first->iterations : 0, starts = 1;
+  Result<Registration> best = std::move(first);
+  auto consider = [&](const Eigen::Isometry3d& start) {
+    Result<Registration> r = solve(start);
+    ++starts;
+    if (!r.ok()) return;
+    iterations += r->iterations;
+    if (!best.ok() || r->rms_mm < best->rms_mm) best = std::move(r);
+  };
+  consider(centred);
+  if (!(best.ok() && best->rms_mm <= o.restart_rms_mm)) {
+    build_q(h);
+    if (m.xq.size() >= static_cast<size_t>(o.min_correspondences)) {
+      consider(initial);
+      if (!(best.ok() && best->rms_mm <= o.restart_rms_mm)) consider(centred);
+    }
   }
-  if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
-    m.level_points.resize(m.xq.size());
-    for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
+  if (best.ok()) {
+    best->iterations = iterations;
+    best->starts = starts;
   }
-  m.Correspond(state, m.level_points, &sums, &constraints, scale);
-  if (sums.n < o.min_correspondences / 4.0 || final_sums.n < o.min_correspondences)
-    return InvalidData("registration ended with " + std::to_string(static_cast<int>(final_sums.n)) +
-                       " correspondences");
-  out.correspondences = static_cast<size_t>(final_sums.n);
-  out.rms_mm = std::sqrt(final_sums.residual / final_sums.n);
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / sums.n);
-  const double largest = eigen.eigenvalues()(5);
-  out.observability = largest > 0 ? std::max(0.0, eigen.eigenvalues()(0)) / largest : 0;
-  if (!(out.observability >= o.min_observability))
-    return InvalidData("the rigid part of the surface does not determine a pose (planar or "
-                       "spherical; observability " + std::to_string(out.observability) + ")");
-  // T = [frame_p | c_p] * S * translate(-centroid).
-  Eigen::Isometry3d s = Eigen::Isometry3d::Identity();
-  s.linear() = state.rotation;
-  s.translation() = state.translation - state.rotation * centroid;
-  Eigen::Isometry3d to_world = Eigen::Isometry3d::Identity();
-  to_world.linear() = frame_p;
-  to_world.translation() = ellipsoid_p.centre;
-  out.transform = to_world * s;
-  if (!out.transform.matrix().allFinite()) return Internal("registration produced a non-finite pose");
-  return out;
+  return best;
 }
 
 Result<Registration> RegisterMaps(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,

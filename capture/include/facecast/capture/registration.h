@@ -65,6 +65,11 @@ struct RegistrationOptions {
   /// (point-to-triangle distances are 1-Lipschitz), so only that triangle is evaluated. Same
   /// pairs, same result as off; off = every fan searched in every pass.
   bool fan_shortcut = true;
+  /// Second start (beyond the thesis, for large translations): when the registration from
+  /// the given initial estimate fails or ends with an RMS closest-point distance above this,
+  /// it is run again from the same rotation translated so that the centroids of the two rigid
+  /// parts coincide, and the result with the lower RMS is kept. 0 = one start only (mm).
+  double restart_rms_mm = 0.5;
   /// Fewer correspondences than this in the rigid part is a failure, not a pose.
   int min_correspondences = 200;
   /// The pose must be observable: the smallest eigenvalue of the normalised point-to-plane
@@ -77,12 +82,13 @@ struct RegistrationOptions {
 /// Outcome of one registration.
 struct Registration {
   Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  ///< T_{p,q}, mm
-  int iterations = 0;            ///< all levels together
+  int iterations = 0;            ///< all levels (and starts that returned a pose) together
   size_t correspondences = 0;    ///< pairs in the final iteration
   double rms_mm = 0;             ///< RMS closest-point distance of those pairs, mm
   double observability = 0;      ///< see RegistrationOptions::min_observability
   bool converged = false;        ///< C stopped changing, or the energy stalled, in time
   bool set_unchanged = false;    ///< the thesis criterion itself ended the last level
+  int starts = 1;                ///< initial estimates tried (RegistrationOptions::restart_rms_mm)
 };
 
 /// Displacement-map ICP with reusable ray tables and buffers (one per thread).
