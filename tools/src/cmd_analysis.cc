@@ -422,7 +422,7 @@ int EvalAlignment(int argc, char** argv) {
              {"texture", "N", "texture width and height (px; the thesis's 512)", "512"},
              {"seed", "N", "procedural head seed", "1"},
              {"smoothness", "A", "variational smoothness alpha of the refined rows", "15"},
-             {"shape-weight", "B", "variational shape weight of the refined rows", "1"},
+             {"shape-weight", "B", "variational shape weight of the refined rows", "0"},
              {"thesis-only", "", "only the thesis configuration and the baselines (faster)", ""},
              {"quick", "", "only the thesis, the refined default and the baselines", ""}});
   bool done = false;
@@ -572,6 +572,11 @@ int EvalAlignment(int argc, char** argv) {
     texture_only.flow.use_shape = false;
     s = run_proposed("block matching + variational, texture only", texture_only);
     if (!s.ok()) return Fail("eval alignment", s);
+    SequenceAlignmentOptions with_shape;
+    with_shape.flow.variational = variational;
+    with_shape.flow.variational.shape_weight = 1;
+    s = run_proposed("block matching + variational, shape weight 1", with_shape);
+    if (!s.ok()) return Fail("eval alignment", s);
   }
 
   // OpenCV baselines on the grey textures, directly t -> 0 and chained.
@@ -659,7 +664,8 @@ int BenchFilterAlign(int argc, char** argv) {
             "Throughput in frames per CPU-second of this process (one thread).\n"
             "filter: the adaptive 4x4x10 filter over a registered procedural-head sequence.\n"
             "alignment: flow estimation between consecutive procedural-head frames (512^2\n"
-            "textures, +-20 px exhaustive search, the default options) and the thesis settings.",
+            "textures, +-20 px exhaustive search): the default options (block matching refined\n"
+            "variationally), block matching alone and the thesis settings.",
             {{"json", "", "print JSON", ""},
              {"frames", "N", "frames", "20"},
              {"size", "N", "map size (filter) / texture size (alignment)", "0"}});
@@ -707,11 +713,16 @@ int BenchFilterAlign(int argc, char** argv) {
   AlignmentOptions thesis;
   thesis.subpixel = false;
   thesis.median_size = 0;
+  thesis.refinement = FlowRefinement::kNone;
+  AlignmentOptions plain;
+  plain.refinement = FlowRefinement::kNone;
   struct Case {
     const char* name;
     AlignmentOptions options;
   };
-  const Case cases[] = {{"default (sub-pixel, median 5)", AlignmentOptions()}, {"thesis (integer)", thesis}};
+  const Case cases[] = {{"default (block matching + variational)", AlignmentOptions()},
+                        {"block matching + sub-pixel + median 5", plain},
+                        {"thesis (integer block matching)", thesis}};
   std::vector<std::string> rows;
   for (const Case& c : cases) {
     const double start = ThreadCpuSeconds();
@@ -1038,11 +1049,12 @@ int RunFilter(int argc, char** argv) {
 int RunAlign(int argc, char** argv) {
   Args args("align", "IN.mkv -o OUT.mkv [--flows DIR] [options]",
             "Non-rigid alignment of a registered archive to its first frame (thesis §5.3): flow\n"
-            "fields F(t,0) by combined texture/shape block matching, recursive with a final direct\n"
-            "pass; the aligned maps and textures are written to OUT.mkv and, with --flows, every\n"
-            "F(t,0) as a Middlebury .flo file (float32 u, v per texture pixel).",
+            "fields F(t,0) by combined texture/shape block matching refined by a coarse-to-fine\n"
+            "variational flow, recursive with a final direct pass; the aligned maps and textures\n"
+            "are written to OUT.mkv and, with --flows, every F(t,0) as a Middlebury .flo file\n"
+            "(float32 u, v per texture pixel).",
             ArchiveFlags({{"flows", "DIR", "folder for the flow fields (flow_NNNNN.flo)", ""},
-                          {"thesis", "", "integer vectors, no median (the thesis's settings)", ""}}));
+                          {"thesis", "", "thesis block matching alone (integer, no median or refinement)", ""}}));
   bool done = false;
   const int code = ParseArchiveCommand(&args, argc, argv, "align", &done);
   if (done) return code;
@@ -1054,6 +1066,7 @@ int RunAlign(int argc, char** argv) {
   if (args.Has("thesis")) {
     options.flow.subpixel = false;
     options.flow.median_size = 0;
+    options.flow.refinement = FlowRefinement::kNone;
   }
   Progress progress("align", static_cast<int>(textures.size()));
   const double start = ThreadCpuSeconds();

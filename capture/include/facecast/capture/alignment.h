@@ -34,7 +34,11 @@ enum class FlowRefinement {
 /// aperture problem of §5.3.1: the lip line), from the corners and texture around it.
 struct VariationalOptions {
   double smoothness = 15;     ///< alpha: grey levels per unit of flow gradient; (0, 1000]
-  double shape_weight = 1;    ///< weight of the shape term relative to texture; [0, 100]
+  /// Weight of the shape term relative to texture; [0, 100]. Default 0 (texture only),
+  /// chosen by measurement: a point's displacement is not conserved when the jaw moves it
+  /// (its radius changes with its direction), and with weight 1 the lip-feature error of
+  /// `facecast eval alignment` was 1.94 px against 0.11 px without (docs/analysis.md).
+  double shape_weight = 0;
   int levels = 4;             ///< pyramid levels (1 = full resolution only); 1..8
   int warps = 5;              ///< warping iterations per level; 1..50
   int irls = 3;               ///< lagged-diffusivity iterations per warp; 1..20
