@@ -128,8 +128,10 @@ Status EncoderOptions::Validate() const {
       return InvalidArgument("bit rate " + std::to_string(bitrate_bps) +
                              " bit/s is below the 20 kbit/s floor of a textured 3D stream");
     if (bitrate_bps > 2000000000) return InvalidArgument("bit rate above 2 Gbit/s");
-    if (!(displacement_share > 0 && displacement_share < 1))
-      return InvalidArgument("displacement share must be in (0, 1)");
+    if (!(displacement_share == 0 || (displacement_share > 0 && displacement_share < 1)))
+      return InvalidArgument("displacement share must be 0 (automatic) or in (0, 1)");
+    if (!(texture_psnr_db >= 20 && texture_psnr_db <= 60))
+      return InvalidArgument("texture PSNR target must be in 20..60 dB");
     if (max_error_mm < 0 || !std::isfinite(max_error_mm))
       return InvalidArgument("the error bound must be a non-negative number of mm");
     if (max_error_mm > 0 && max_error_mm < 0.005)
@@ -185,10 +187,13 @@ proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOp
     q->set_window_max_mm(window_max_mm);
     FillTrack(VideoCodec::kH264, TrackKind::kMask, params.map.width, params.map.height, true, 8,
               header.mutable_mask());
+    // Informative: the split of the total (automatic: the total on both tracks, since the
+    // loop moves the split as it goes).
+    const double share = options.displacement_share;
     header.mutable_displacement()->set_bit_rate(
-        static_cast<uint32_t>(options.bitrate_bps * options.displacement_share));
+        static_cast<uint32_t>(options.bitrate_bps * (share > 0 ? share : 1)));
     header.mutable_texture()->set_bit_rate(
-        static_cast<uint32_t>(options.bitrate_bps * (1 - options.displacement_share)));
+        static_cast<uint32_t>(options.bitrate_bps * (share > 0 ? 1 - share : 1)));
   }
   header.mutable_frame_rate()->set_num(params.frame_rate_num);
   header.mutable_frame_rate()->set_den(params.frame_rate_den);

@@ -5,3 +5,4 @@ facecast_add_test(codec_bad_input_test SOURCES bad_input_test.cc LIBS facecast::
 facecast_add_test(codec_framing_test SOURCES framing_test.cc LIBS facecast::codec)
 facecast_add_test(codec_triangulate_test SOURCES triangulate_test.cc LIBS facecast::codec)
 facecast_add_test(codec_audio_test SOURCES audio_test.cc LIBS facecast::codec)
+facecast_add_test(codec_rate_control_test SOURCES rate_control_test.cc LIBS facecast::codec)

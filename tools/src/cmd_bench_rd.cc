@@ -659,6 +659,14 @@ int RunBenchRd(int argc, char** argv) {
     settings.emplace_back("x264 " + std::to_string(rate / 1000) + "k", lossy(rate, VideoCodec::kH264, 0));
     face_settings.push_back(settings.back());
   }
+  // The split: automatic (above) against fixed shares under the same closed loop.
+  std::vector<std::pair<std::string, EncoderOptions>> share_settings;
+  for (double share : {0.25, 0.5}) {
+    EncoderOptions o = lossy(300000, VideoCodec::kH264, 0);
+    o.displacement_share = share;
+    share_settings.emplace_back("x264 300k share " + std::to_string(share).substr(0, 4), o);
+    settings.push_back(share_settings.back());
+  }
   settings.emplace_back("x265 300k", lossy(300000, VideoCodec::kHevc, 0));
   settings.emplace_back("x264 300k max-error 0.1", lossy(300000, VideoCodec::kH264, 0.1));
   settings.emplace_back("x264 300k max-error 0.05", lossy(300000, VideoCodec::kH264, 0.05));
@@ -740,7 +748,9 @@ int RunBenchRd(int argc, char** argv) {
     info.texture = texture_note;
     faces.push_back(info);
     sources.push_back(source.name);
-    for (const auto& [name, options] : face_settings) {
+    std::vector<std::pair<std::string, EncoderOptions>> these = face_settings;
+    if (faces.size() == 1) these.insert(these.end(), share_settings.begin(), share_settings.end());
+    for (const auto& [name, options] : these) {
       std::fprintf(stderr, "bench rd: %s, %s ...\n", source.name.c_str(), name.c_str());
       Result<RdRow> row = RunSetting(*face, name, options);
       if (!row.ok()) return Fail("bench", row.status().WithContext(source.name + ", " + name));

@@ -25,8 +25,12 @@ void AppendEncoderFlags(std::vector<FlagSpec>* flags) {
                     "below this bound (mm)", ""});
   flags->push_back({"displacement-bits", "N", "lossy: bits per displacement sample (8..12)",
                     std::to_string(defaults.displacement_bits)});
-  flags->push_back({"displacement-share", "F", "lossy: share of the bit rate for displacement",
-                    "0.25"});
+  flags->push_back({"displacement-share", "F", "lossy --bitrate: share of the video bit rate for "
+                    "displacement, 0.01..0.99, or auto: the texture gets what holds "
+                    "--texture-psnr, the displacement the rest",
+                    "auto"});
+  flags->push_back({"texture-psnr", "DB", "lossy --bitrate, automatic split: texture PSNR to hold",
+                    "38.5"});
   flags->push_back({"displacement-crf", "Q", "lossy without --bitrate: displacement quality",
                     "18"});
   flags->push_back({"texture-crf", "Q", "lossy without --bitrate: texture quality", "24"});
@@ -85,9 +89,14 @@ Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args) {
     Result<int> bits = args.GetInt("displacement-bits", 8, 12);
     if (!bits.ok()) return bits.status();
     options.displacement_bits = *bits;
-    Result<double> share = args.GetDouble("displacement-share", 0.01, 0.99);
-    if (!share.ok()) return share.status();
-    options.displacement_share = *share;
+    if (args.Get("displacement-share") != "auto") {
+      Result<double> share = args.GetDouble("displacement-share", 0.01, 0.99);
+      if (!share.ok()) return share.status();
+      options.displacement_share = *share;
+    }
+    Result<double> psnr = args.GetDouble("texture-psnr", 20, 60);
+    if (!psnr.ok()) return psnr.status();
+    options.texture_psnr_db = *psnr;
     Result<double> dcrf = args.GetDouble("displacement-crf", 0, 51);
     if (!dcrf.ok()) return dcrf.status();
     Result<double> tcrf = args.GetDouble("texture-crf", 0, 51);

@@ -61,12 +61,29 @@ struct EncoderOptions {
   double mesh_max_edge_mm = 10.0;
 
   // ---- lossy mode only ----
-  /// Total target bit rate (displacement + texture + mask + metadata) in bit/s; 0 selects
-  /// constant-quality coding with the CRFs below. Default 0.
+  /// Total target bit rate (displacement + texture + mask + frame headers) in bit/s; 0
+  /// selects constant-quality coding with the CRFs below. Default 0. With x264 on both
+  /// tracks a closed loop holds the total: after every frame it compares the bits spent by
+  /// all tracks and headers with the target so far and sets the next frame's CRFs from a
+  /// per-track rate model (bits halve per +6 CRF) refitted on every coded frame; the first
+  /// frame's CRFs come from a trial intra coding of that frame. With x265 the two tracks
+  /// run x265's own average-bit-rate control on the total less a fixed header allowance.
   int64_t bitrate_bps = 0;
-  /// Share of the video bit rate given to the displacement track, (0, 1). Default 0.25
-  /// (chosen by the rate-distortion benchmark, docs/results.md).
-  double displacement_share = 0.25;
+  /// Share of the video bit rate (the total less the measured mask and frame-header bits)
+  /// given to the displacement track: 0 = automatic (default), or an explicit value in
+  /// (0, 1). Automatic: with x264 on both tracks the texture track gets the rate that holds
+  /// `texture_psnr_db` (its quality is steered by the PSNR of its own decoded pictures) and
+  /// the displacement track gets the rest of the total, which gives the least geometric
+  /// error the target allows (both errors fall as their rates grow); the texture never takes
+  /// more than `1 - kMinDisplacementShare` of the video rate. With x265 (no closed loop)
+  /// automatic means 0.25.
+  double displacement_share = 0;
+  /// Automatic split: texture PSNR to hold (dB, RGB, over the texture pixels whose
+  /// displacement sample is valid). Default 38.5: the 38 dB target plus a margin for the
+  /// frame-to-frame spread of the loop (docs/results.md).
+  double texture_psnr_db = 38.5;
+  /// Automatic split: the displacement track's least share of the video rate.
+  static constexpr double kMinDisplacementShare = 0.15;
   /// When > 0, the displacement track's quality is steered frame by frame so that the RMS
   /// displacement error over valid pixels stays at or below this bound (mm). Default 0.
   double max_error_mm = 0;
