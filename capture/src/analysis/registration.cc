@@ -542,7 +542,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   // of the noise floor) or lose the overlap. Tried: the same rotation translated so that the
   // centroids of the two rigid parts coincide; then every row of q (still paired only with
   // p's rigid part, so q's mouth and jaw find no partner at the right pose) from the given
-  // start and from the centroid start. The result with the lowest RMS is kept.
+  // start and from the centroid start; then half and 1.5 times the centroid translation.
+  // Each start is tried only while no result is below restart_rms_mm; the lowest RMS is kept.
   Eigen::Vector3d centroid_p = Eigen::Vector3d::Zero();
   double count_p = 0;
   for (size_t k = 0; k < static_cast<size_t>(rigid_rows) * w; ++k)
@@ -569,6 +570,12 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       consider(initial);
       if (!(best.ok() && best->rms_mm <= o.restart_rms_mm)) consider(centred);
     }
+  }
+  for (double f : {0.5, 1.5}) {
+    if (best.ok() && best->rms_mm <= o.restart_rms_mm) break;
+    Eigen::Isometry3d partial = initial;
+    partial.translation() += f * (centred.translation() - initial.translation());
+    consider(partial);
   }
   if (best.ok()) {
     best->iterations = iterations;

@@ -67,8 +67,12 @@ struct RegistrationOptions {
   bool fan_shortcut = true;
   /// Second start (beyond the thesis, for large translations): when the registration from
   /// the given initial estimate fails or ends with an RMS closest-point distance above this,
-  /// it is run again from the same rotation translated so that the centroids of the two rigid
-  /// parts coincide, and the result with the lower RMS is kept. 0 = one start only (mm).
+  /// it is run again, while no result is below this bound, from the same rotation translated
+  /// so that the centroids of the two rigid parts coincide, with every row of q (paired with
+  /// p's rigid part only) from the given and the centroid start, and from half and 1.5 times
+  /// the centroid translation (at most 6 starts); the lowest RMS is kept. Correct poses of
+  /// the evaluation's maps end at 0.02-0.15 mm, the wrong ones at 1-4 mm. Noisy captures
+  /// whose noise floor is above the bound pay for every start. 0 = one start only (mm).
   double restart_rms_mm = 0.5;
   /// Fewer correspondences than this in the rigid part is a failure, not a pose.
   int min_correspondences = 200;
