@@ -705,8 +705,13 @@ Result<FlowField> EstimateFlow(const TextureMap& texture_p, const DisplacementMa
   Result<MatchInputs> in = Prepare(texture_p, displacement_p, texture_q, displacement_q, options);
   if (!in.ok()) return in.status();
   const int radius = ScaledRadius(options.search_radius, in->w);
-  Result<FlowField> matched = Search(*in, options, radius);
-  if (!matched.ok() || options.refinement == FlowRefinement::kNone) return matched;
+  if (options.refinement == FlowRefinement::kNone) return Search(*in, options, radius);
+  // The refinement makes the vectors sub-pixel itself: the parabola fit (a fifth of the
+  // block matching's time) is skipped, measured without loss (docs/analysis.md).
+  AlignmentOptions start = options;
+  start.subpixel = false;
+  Result<FlowField> matched = Search(*in, start, radius);
+  if (!matched.ok()) return matched;
   return RefineVariational(*in, options, *matched, radius + 8);
 }
 

@@ -61,7 +61,8 @@ struct AlignmentOptions {
   /// Outside it the flow is zero.
   double region_left = 0.2, region_right = 0.8, region_top = 0.5, region_bottom = 0.95;
   /// Beyond the thesis: parabolic sub-pixel refinement of the minimum of E along each axis
-  /// (the thesis's search is integer). Off = integer vectors.
+  /// (the thesis's search is integer). Off = integer vectors. Ignored with the variational
+  /// refinement, which makes the vectors sub-pixel itself.
   bool subpixel = true;
   /// Beyond the thesis: side of a median filter applied to each flow component (removes
   /// isolated mismatches); 0 = off (thesis), odd 3..15 otherwise. Default 5.
