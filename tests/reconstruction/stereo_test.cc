@@ -155,3 +155,129 @@ TEST(Stereo, FastSweepIsBitIdenticalToTheReference) {
 
 }  // namespace
 }  // namespace facecast
+
+namespace facecast {
+namespace {
+
+// A rectified pair of a slanted plane with known sub-pixel disparity d(x) = d0 + g x: the
+// left image samples a band-limited texture T at (x, y), the right one at the left position
+// it sees, x = (x' + d0) / (1 - g). The views are foreshortened differently (by 1 - g).
+struct SlantedPair {
+  GrayImage left, right;
+  double d0, g;
+};
+
+SlantedPair MakeSlantedPair(int width, int height, double d0, double g) {
+  std::vector<double> fx, fy, phase, amp;
+  uint32_t seed = 12345;
+  auto next = [&] {
+    seed = seed * 1664525u + 1013904223u;
+    return (seed >> 8) / 16777216.0;
+  };
+  for (int k = 0; k < 40; ++k) {
+    const double angle = 2 * 3.14159265358979 * next(), f = 0.05 + 0.25 * next();
+    fx.push_back(f * std::cos(angle));
+    fy.push_back(f * std::sin(angle));
+    phase.push_back(2 * 3.14159265358979 * next());
+    amp.push_back(0.5 + next());
+  }
+  auto texture = [&](double x, double y) {
+    double s = 0;
+    for (size_t k = 0; k < fx.size(); ++k) s += amp[k] * std::sin(2 * 3.14159265358979 * (fx[k] * x + fy[k] * y) + phase[k]);
+    return std::clamp(128 + 14 * s, 0.0, 255.0);
+  };
+  SlantedPair pair{GrayImage(width, height), GrayImage(width, height), d0, g};
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      pair.left.At(x, y) = static_cast<uint8_t>(std::lround(texture(x, y)));
+      pair.right.At(x, y) = static_cast<uint8_t>(std::lround(texture((x + d0) / (1 - g), y)));
+    }
+  return pair;
+}
+
+double DisparityRms(const FloatImage& d, const SlantedPair& pair, int64_t* count) {
+  double s = 0;
+  *count = 0;
+  for (int y = 0; y < d.height; ++y)
+    for (int x = 0; x < d.width; ++x) {
+      const float v = d.At(x, y);
+      if (v <= 0) continue;
+      const double e = v - (pair.d0 + pair.g * x);
+      s += e * e;
+      ++*count;
+    }
+  return *count ? std::sqrt(s / *count) : 1e9;
+}
+
+TEST(StereoRefinement, SlantedWindowBeatsTheParabolaOnAForeshortenedPair) {
+  const SlantedPair pair = MakeSlantedPair(200, 64, 20.0, 0.25);
+  StereoOptions options;
+  options.min_disparity = 10;
+  options.max_disparity = 90;
+  options.outlier_max_residual = 0;
+  options.refinement = StereoOptions::Refinement::kNone;
+  auto parabola = MatchStereo(pair.left, pair.right, options);
+  ASSERT_TRUE(parabola.ok()) << parabola.status().message();
+  options.refinement = StereoOptions::Refinement::kDisparity;
+  auto refined = MatchStereo(pair.left, pair.right, options);
+  ASSERT_TRUE(refined.ok()) << refined.status().message();
+  int64_t n_parabola = 0, n_refined = 0;
+  const double rms_parabola = DisparityRms(parabola->disparity, pair, &n_parabola);
+  const double rms_refined = DisparityRms(refined->disparity, pair, &n_refined);
+  std::printf("slanted pair g = 0.25: parabola %.4f px (%lld px), refined %.4f px (%lld px, %lld refined)\n",
+              rms_parabola, static_cast<long long>(n_parabola), rms_refined, static_cast<long long>(n_refined),
+              static_cast<long long>(refined->stats.refined));
+  EXPECT_GT(n_parabola, 5000);
+  EXPECT_GT(n_refined, n_parabola * 9 / 10);
+  EXPECT_GT(refined->stats.refined, n_refined / 2);
+  EXPECT_LT(rms_refined, 0.1);
+  EXPECT_GT(rms_parabola, 0.2);
+}
+
+TEST(StereoRefinement, OutlierFilterDropsTheRimAndKeepsTheInside) {
+  const SlantedPair pair = MakeSlantedPair(200, 64, 20.0, 0.25);
+  StereoOptions options;
+  options.min_disparity = 10;
+  options.max_disparity = 90;
+  options.outlier_max_residual = 0;
+  auto plain = MatchStereo(pair.left, pair.right, options);
+  ASSERT_TRUE(plain.ok());
+  options.outlier_max_residual = 0.5;
+  options.outlier_min_support = 0.7;
+  auto filtered = MatchStereo(pair.left, pair.right, options);
+  ASSERT_TRUE(filtered.ok());
+  EXPECT_GT(filtered->stats.outliers, 0);
+  // Pixels with under 70 % of their 7x7 neighbourhood matched (the rims) all go; most of the
+  // well-supported inside stays.
+  int64_t kept_inside = 0, inside = 0, weak_kept = 0, weak = 0;
+  for (int y = 0; y < 64; ++y)
+    for (int x = 0; x < 200; ++x) {
+      if (plain->disparity.At(x, y) <= 0) continue;
+      int support = 0;
+      for (int dy = -3; dy <= 3; ++dy)
+        for (int dx = -3; dx <= 3; ++dx) {
+          const int nx = x + dx, ny = y + dy;
+          support += nx >= 0 && ny >= 0 && nx < 200 && ny < 64 && plain->disparity.At(nx, ny) > 0;
+        }
+      const bool kept = filtered->disparity.At(x, y) > 0;
+      if (support < 35) {
+        ++weak;
+        weak_kept += kept;
+      } else {
+        ++inside;
+        kept_inside += kept;
+      }
+    }
+  EXPECT_GT(weak, 100);
+  EXPECT_EQ(weak_kept, 0);
+  EXPECT_GT(kept_inside, inside * 8 / 10);
+  StereoOptions bad = options;
+  bad.outlier_min_support = 1.5;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = options;
+  bad.refine_window = 0;
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
+}  // namespace
+}  // namespace facecast

@@ -138,8 +138,62 @@ FitError FitSphere(const std::vector<Eigen::Vector3f>& pts) {
   return e;
 }
 
+// --refine, --refine-window, --outlier and --plane-radius into `o` (the sub-pixel refinement and
+// outlier filter beyond the thesis).
+Status RefinementFromArgs(const Args& args, StereoOptions* o) {
+  if (args.Has("refine")) {
+    const std::string r = args.Get("refine");
+    if (r == "none") o->refinement = StereoOptions::Refinement::kNone;
+    else if (r == "disparity") o->refinement = StereoOptions::Refinement::kDisparity;
+    else if (r == "slanted") o->refinement = StereoOptions::Refinement::kSlanted;
+    else return InvalidArgument("--refine must be none, disparity or slanted");
+  }
+  if (args.Has("refine-window")) {
+    Result<int> v = args.GetInt("refine-window", 1, 15);
+    if (!v.ok()) return v.status();
+    o->refine_window = *v;
+  }
+  if (args.Has("refine-gradient")) {
+    Result<double> v = args.GetDouble("refine-gradient", 0, 10);
+    if (!v.ok()) return v.status();
+    o->refine_min_gradient = *v;
+  }
+  if (args.Has("refine-iterations")) {
+    Result<int> v = args.GetInt("refine-iterations", 1, 50);
+    if (!v.ok()) return v.status();
+    o->refine_iterations = *v;
+  }
+  if (args.Has("plane-radius")) {
+    Result<int> v = args.GetInt("plane-radius", 1, 15);
+    if (!v.ok()) return v.status();
+    o->plane_radius = *v;
+  }
+  if (args.Has("outlier")) {
+    Result<double> v = args.GetDouble("outlier", 0, 100);
+    if (!v.ok()) return v.status();
+    o->outlier_max_residual = *v;
+  }
+  if (args.Has("outlier-support")) {
+    Result<double> v = args.GetDouble("outlier-support", 0, 1);
+    if (!v.ok()) return v.status();
+    o->outlier_min_support = *v;
+  }
+  return o->Validate();
+}
+
+void AppendRefinementFlags(std::vector<FlagSpec>* flags) {
+  flags->push_back({"refine", "MODE", "sub-pixel refinement after the parabola: none (thesis), disparity, slanted", "none"});
+  flags->push_back({"refine-window", "W", "refinement window half-size, px", "4"});
+  flags->push_back({"refine-gradient", "G", "refine only where the local disparity gradient is >= G px/px", "0.15"});
+  flags->push_back({"refine-iterations", "N", "Gauss-Newton steps of the refinement at most", "4"});
+  flags->push_back({"plane-radius", "R", "neighbourhood half-size of the local disparity plane fit, px", "3"});
+  flags->push_back({"outlier", "PX", "drop disparities farther than PX from their neighbours' plane (0 = off)", "0.5"});
+  flags->push_back({"outlier-support", "F", "drop pixels with less than this fraction of matched neighbours", "0.7"});
+}
+
 StereoOptions StereoFromArgs(const Args& args, Status* status) {
   StereoOptions o;
+  if (Status s = RefinementFromArgs(args, &o); !s.ok()) *status = s;
   auto get_int = [&](const char* name, int lo, int hi, int* out) {
     if (!args.Has(name)) return;
     Result<int> v = args.GetInt(name, lo, hi);
@@ -165,6 +219,7 @@ void AppendStereoFlags(std::vector<FlagSpec>* flags) {
   flags->push_back({"window", "W", "fixed window half-size instead of the adaptive window (Table 3.1)", ""});
   flags->push_back({"no-consistency", "", "plain best match above t2 (no neighbourhood consistency)", ""});
   flags->push_back({"threads", "N", "worker threads", "2"});
+  AppendRefinementFlags(flags);
 }
 
 struct Scene {
@@ -629,8 +684,8 @@ int BenchStereo(int argc, char** argv) {
 
 // Per-stage CPU ms of one frame (summed over units and threads).
 struct StageCpu {
-  double rectify = 0, stereo = 0, coarse = 0, dense = 0, consistency = 0, post = 0, triangulate = 0, map = 0,
-         fuse = 0, holes = 0, texture = 0;
+  double rectify = 0, stereo = 0, coarse = 0, dense = 0, consistency = 0, post = 0, refine = 0, triangulate = 0,
+         map = 0, fuse = 0, holes = 0, texture = 0;
   void Add(const ReconstructionStats& s) {
     rectify += s.rectify_cpu_ms;
     stereo += s.stereo_cpu_ms;
@@ -639,6 +694,7 @@ struct StageCpu {
       dense += st.dense_cpu_ms;
       consistency += st.consistency_cpu_ms;
       post += st.post_cpu_ms;
+      refine += st.refine_cpu_ms;
     }
     triangulate += s.triangulate_cpu_ms;
     map += s.map_cpu_ms;
@@ -659,6 +715,7 @@ int BenchRig(int argc, char** argv) {
       {"skip-eval", "", "accepted for compatibility; the evaluations are in `facecast eval capture`", ""},
       {"json", "", "print JSON", ""},
   };
+  AppendRefinementFlags(&flags);
   Args args("bench rig", "[options]",
             "Rig simulator speed (images/s) and reconstruction speed for frames of three units of the\n"
             "procedural head: CPU ms per frame per stage (rendering excluded), frames per CPU-second and\n"
@@ -694,6 +751,7 @@ int BenchRig(int argc, char** argv) {
   rig_options.scale = *scale;
   ReconstructionOptions rec_options;
   rec_options.stereo.guided_radius = *guided;
+  if (Status s = RefinementFromArgs(args, &rec_options.stereo); !s.ok()) return Fail("bench", s);
   Result<Scene> scene = MakeScene(rig_options, rec_options);
   if (!scene.ok()) return Fail("bench", scene.status());
   ProceduralHeadOptions head_options;
@@ -754,10 +812,10 @@ int BenchRig(int argc, char** argv) {
                 "  %.2f frames/s wall clock [target >= 5 frames/s]; %.2f frames per CPU-second (%.1f CPU ms per frame)\n",
                 threads, *guided, *repeat, *frames, n / best_wall, n / best_cpu, 1000 * best_cpu / n);
     std::printf("  CPU ms per frame, summed over units: rectify %.1f | stereo %.1f (coarse %.1f, dense %.1f, "
-                "consistency %.1f, post %.1f)\n  triangulate+mesh %.1f | ellipsoidal mapping %.1f | fusion %.1f | "
+                "consistency %.1f, post %.1f, refine %.1f)\n  triangulate+mesh %.1f | ellipsoidal mapping %.1f | fusion %.1f | "
                 "hole filling %.1f | texture %.1f\n",
                 b.rectify / n, b.stereo / n, b.coarse / n, b.dense / n, b.consistency / n, b.post / n,
-                b.triangulate / n, b.map / n, b.fuse / n, b.holes / n, b.texture / n);
+                b.refine / n, b.triangulate / n, b.map / n, b.fuse / n, b.holes / n, b.texture / n);
     rows.push_back(JsonObject()
                        .Add("threads", static_cast<int64_t>(threads))
                        .Add("frames_per_second", n / best_wall)
@@ -769,6 +827,7 @@ int BenchRig(int argc, char** argv) {
                        .Add("dense_cpu_ms", b.dense / n)
                        .Add("consistency_cpu_ms", b.consistency / n)
                        .Add("post_cpu_ms", b.post / n)
+                       .Add("refine_cpu_ms", b.refine / n)
                        .Add("triangulate_cpu_ms", b.triangulate / n)
                        .Add("map_cpu_ms", b.map / n)
                        .Add("fuse_cpu_ms", b.fuse / n)
@@ -781,9 +840,126 @@ int BenchRig(int argc, char** argv) {
   return 0;
 }
 
-// Points of the middle unit's stereo pair of `mesh` under `rig_options` (one pair, as Table 3.4).
+// Where the disparity error of one pair lies (--diagnose of eval capture): against the
+// simulator's ground truth (depth of the rectified left camera at pixel centres), the
+// sub-pixel histogram (pixel locking), the bias against the true sub-pixel position, and the
+// error by distance to the border of the matched region and by surface slant; `truth_mm`
+// gives each triangulated point's distance to the true surface (mm).
+template <typename TruthMm>
+void PrintDisparityDiagnosis(const char* label, const FloatImage& disparity, const RangeImage& range,
+                             const FloatImage& gt_depth, const Rectification& rect, const TruthMm& truth_mm) {
+  const int W = disparity.width, H = disparity.height;
+  const size_t n = static_cast<size_t>(W) * H;
+  std::vector<float> truth(n, 0.0f);
+  for (size_t k = 0; k < n; ++k)
+    if (gt_depth.values[k] > 0) truth[k] = static_cast<float>(rect.DisparityAtDepth(gt_depth.values[k]));
+  // Chessboard distance (px) of each matched pixel to the nearest unmatched one.
+  std::vector<int> border(n, 0);
+  std::vector<size_t> queue;
+  for (size_t k = 0; k < n; ++k)
+    if (disparity.values[k] > 0) border[k] = -1;
+    else queue.push_back(k);
+  for (size_t head = 0; head < queue.size(); ++head) {
+    const size_t p = queue[head];
+    const int x = static_cast<int>(p % W), y = static_cast<int>(p / W);
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int nx = x + dx, ny = y + dy;
+        if (nx < 0 || ny < 0 || nx >= W || ny >= H) continue;
+        const size_t q = static_cast<size_t>(ny) * W + nx;
+        if (border[q] >= 0) continue;
+        border[q] = border[p] + 1;
+        queue.push_back(q);
+      }
+  }
+  struct Bin {
+    int64_t count = 0;
+    double e2 = 0, mm2 = 0, e = 0;
+  };
+  Bin all, bad_bin;
+  int64_t bad = 0, background = 0;
+  double background_mm2 = 0;
+  int frac_count[10] = {};
+  Bin by_true_frac[10];
+  const int border_edges[] = {1, 2, 3, 4, 6, 10, 20, 1 << 30};
+  Bin by_border[8];
+  const double slant_edges[] = {0.05, 0.1, 0.15, 0.2, 0.3, 1e30};
+  Bin by_slant[6];
+  for (int y = 1; y + 1 < H; ++y)
+    for (int x = 1; x + 1 < W; ++x) {
+      const size_t k = static_cast<size_t>(y) * W + x;
+      const float d = disparity.values[k];
+      if (d <= 0) continue;
+      if (truth[k] <= 0) {
+        ++background;
+        if (range.valid[k]) {
+          const double mm = truth_mm(range.points[k].cast<double>());
+          background_mm2 += mm * mm;
+        }
+        continue;
+      }
+      const double e = d - truth[k];
+      const double mm = range.valid[k] ? truth_mm(range.points[k].cast<double>()) : 0.0;
+      auto add = [&](Bin& b) {
+        ++b.count;
+        b.e += e;
+        b.e2 += e * e;
+        b.mm2 += mm * mm;
+      };
+      add(all);
+      if (std::abs(e) > 1) {
+        ++bad;
+        add(bad_bin);
+      }
+      frac_count[std::min(9, static_cast<int>(10 * (d - std::floor(d))))]++;
+      add(by_true_frac[std::min(9, static_cast<int>(10 * (truth[k] - std::floor(truth[k]))))]);
+      int b = 0;
+      while (border[k] > border_edges[b]) ++b;
+      add(by_border[b]);
+      double slant = 1e30;
+      if (truth[k - 1] > 0 && truth[k + 1] > 0 && truth[k - W] > 0 && truth[k + W] > 0)
+        slant = std::hypot(0.5 * (truth[k + 1] - truth[k - 1]), 0.5 * (truth[k + W] - truth[k - W]));
+      int sb = 0;
+      while (slant > slant_edges[sb]) ++sb;
+      add(by_slant[sb]);
+    }
+  const double total_mm2 = std::max(1e-30, all.mm2);
+  auto rms = [](double s, int64_t c) { return c ? std::sqrt(s / c) : 0.0; };
+  std::printf("  %s: %lld matched on the surface (+%lld on background), disparity error mean %+.3f px, RMS %.3f px, "
+              "|e| > 1 px %.2f %%; point-to-true-surface RMS %.3f mm\n",
+              label, static_cast<long long>(all.count), static_cast<long long>(background),
+              all.count ? all.e / all.count : 0.0, rms(all.e2, all.count), all.count ? 100.0 * bad / all.count : 0.0,
+              rms(all.mm2, all.count));
+  std::printf("    matches on the background: distance to the true surface (extended) RMS %.3f mm\n",
+              background ? std::sqrt(background_mm2 / background) : 0.0);
+  std::printf("    matches off by > 1 px: mm RMS %.3f, share of mm^2 %.1f %%; the others: disparity RMS %.3f px, mm RMS %.3f\n",
+              rms(bad_bin.mm2, bad_bin.count), 100.0 * bad_bin.mm2 / total_mm2,
+              rms(all.e2 - bad_bin.e2, all.count - bad_bin.count), rms(all.mm2 - bad_bin.mm2, all.count - bad_bin.count));
+  std::printf("    sub-pixel part of our disparity, %% per tenth (uniform = 10):");
+  for (int c : frac_count) std::printf(" %.1f", all.count ? 100.0 * c / all.count : 0.0);
+  std::printf("\n    mean error (px) by true sub-pixel part, tenths:");
+  for (const Bin& b : by_true_frac) std::printf(" %+.3f", b.count ? b.e / b.count : 0.0);
+  std::printf("\n    by distance to the region border (px): count %% / disparity RMS px / mm RMS / share of mm^2\n");
+  const char* border_names[] = {"1", "2", "3", "4", "5-6", "7-10", "11-20", ">20"};
+  for (int b = 0; b < 8; ++b)
+    std::printf("      %-6s %5.1f %% %7.3f %7.3f %5.1f %%\n", border_names[b], 100.0 * by_border[b].count / std::max<int64_t>(1, all.count),
+                rms(by_border[b].e2, by_border[b].count), rms(by_border[b].mm2, by_border[b].count),
+                100.0 * by_border[b].mm2 / total_mm2);
+  std::printf("    by true disparity gradient |grad d| (px/px): count %% / disparity RMS px / mean px / mm RMS / share\n");
+  const char* slant_names[] = {"<0.05", "<0.1", "<0.15", "<0.2", "<0.3", ">=0.3"};
+  for (int b = 0; b < 6; ++b)
+    std::printf("      %-6s %5.1f %% %7.3f %+7.3f %7.3f %5.1f %%\n", slant_names[b],
+                100.0 * by_slant[b].count / std::max<int64_t>(1, all.count), rms(by_slant[b].e2, by_slant[b].count),
+                by_slant[b].count ? by_slant[b].e / by_slant[b].count : 0.0, rms(by_slant[b].mm2, by_slant[b].count),
+                100.0 * by_slant[b].mm2 / total_mm2);
+}
+
+// Points of the middle unit's stereo pair of `mesh` under `rig_options` (one pair, as Table 3.4);
+// with `diagnose`, also prints where the disparity error lies (`truth_mm`: distance of a
+// point to the true surface).
 Result<std::vector<Eigen::Vector3f>> SinglePairPoints(const RigOptions& rig_options, const ReconstructionOptions& rec,
-                                                      const TriangleMesh& mesh) {
+                                                      const TriangleMesh& mesh, const char* diagnose = nullptr,
+                                                      double (*truth_mm)(const Eigen::Vector3d&) = nullptr) {
   Result<Scene> s = MakeScene(rig_options, rec);
   if (!s.ok()) return s.status();
   const int u = static_cast<int>(s->rig->units().size()) / 2;
@@ -798,6 +974,11 @@ Result<std::vector<Eigen::Vector3f>> SinglePairPoints(const RigOptions& rig_opti
   if (!match.ok()) return match.status();
   Result<RangeImage> range = TriangulateDisparity(match->disparity, match->score, rect);
   if (!range.ok()) return range.status();
+  if (diagnose != nullptr && truth_mm != nullptr) {
+    Result<FloatImage> gt = s->rig->RenderDepth(mesh, rect.rectified_left);
+    if (!gt.ok()) return gt.status();
+    PrintDisparityDiagnosis(diagnose, match->disparity, *range, *gt, rect, truth_mm);
+  }
   std::vector<Eigen::Vector3f> pts;
   for (size_t k = 0; k < range->points.size(); ++k)
     if (range->valid[k]) pts.push_back(range->points[k]);
@@ -821,9 +1002,11 @@ int RunEvalCapture(int argc, char** argv) {
       {"supersample", "N", "IR rays per pixel side in the simulator (pixel integration)", "2"},
       {"subpixel", "N", "sub-pixel parabola over 3 or 5 samples", "3"},
       {"skip-map", "", "skip the fig. 4.15 part", ""},
+      {"diagnose", "", "Table 3.4: also print where the disparity error lies (against the simulator's ground truth)", ""},
       {"skip-calibration", "", "skip the calibration part", ""},
       {"json", "", "print JSON", ""},
   };
+  AppendRefinementFlags(&flags);
   Args args("eval capture", "[--json] [options]",
             "The thesis's capture evaluations on the simulated rig, each beside the thesis's figure:\n"
             "  calibration reprojection RMS on simulated charts (§3.3.2; thesis < 0.5 px),\n"
@@ -851,6 +1034,7 @@ int RunEvalCapture(int argc, char** argv) {
   rec_options.stereo.guided_radius = *guided;
   rec_options.stereo.subpixel_samples = *subpixel;
   rec_options.stereo.threads = 2;
+  if (Status s = RefinementFromArgs(args, &rec_options.stereo); !s.ok()) return Fail("eval capture", s);
   JsonObject json;
   json.Add("scale", *scale).Add("guided_radius", static_cast<int64_t>(*guided));
 
@@ -910,7 +1094,11 @@ int RunEvalCapture(int argc, char** argv) {
     o.slide.grey_levels = p.levels;
     FitError fits[2];
     for (int shape = 0; shape < 2; ++shape) {
-      Result<std::vector<Eigen::Vector3f>> pts = SinglePairPoints(o, rec_options, shape == 0 ? plane : sphere);
+      const bool diagnose = args.Has("diagnose");
+      Result<std::vector<Eigen::Vector3f>> pts = SinglePairPoints(
+          o, rec_options, shape == 0 ? plane : sphere, diagnose ? (shape == 0 ? "plane" : "sphere") : nullptr,
+          shape == 0 ? +[](const Eigen::Vector3d& q) { return q.z(); }
+                     : +[](const Eigen::Vector3d& q) { return q.norm() - 100.0; });
       if (!pts.ok()) return Fail("eval capture", pts.status());
       fits[shape] = shape == 0 ? FitPlane(*pts) : FitSphere(*pts);
     }

@@ -667,7 +667,7 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
     // The sweep helpers' CPU is reported by the matcher, not seen by this thread's clock.
     const StereoStats& st = out.disparities[u].stats;
     out.stats.stereo_cpu_ms += std::max(stereo_cpu[u], st.coarse_cpu_ms + st.dense_cpu_ms + st.consistency_cpu_ms +
-                                                           st.post_cpu_ms);
+                                                           st.post_cpu_ms + st.refine_cpu_ms);
     out.stats.triangulate_cpu_ms += triangulate_cpu[u];
     out.stats.stereo.push_back(out.disparities[u].stats);
   }

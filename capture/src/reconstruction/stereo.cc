@@ -14,6 +14,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include <Eigen/Dense>
+
 namespace facecast {
 namespace {
 
@@ -570,6 +572,208 @@ void ErodeInPlace(std::vector<uint8_t>* mask, int width, int height, int size, s
   for (size_t k = 0; k < mask->size(); ++k) (*mask)[k] = !(*scratch)[k];
 }
 
+
+// ---- Sub-pixel refinement and outlier filter (beyond the thesis). ----
+
+// Least-squares plane d = c0 + c1 u + c2 v through the matched disparities of the
+// (2r+1)^2 neighbourhood of (x, y) (the centre included); false with fewer than 3 samples or
+// a degenerate layout. *support = matched samples.
+bool FitLocalPlane(const float* disparity, int W, int H, int x, int y, int r, double plane[3], int* support) {
+  double s1 = 0, su = 0, sv = 0, suu = 0, suv = 0, svv = 0, sd = 0, sdu = 0, sdv = 0;
+  int count = 0;
+  for (int v = -r; v <= r; ++v) {
+    const int yy = y + v;
+    if (yy < 0 || yy >= H) continue;
+    const float* row = disparity + static_cast<size_t>(yy) * W;
+    for (int u = -r; u <= r; ++u) {
+      const int xx = x + u;
+      if (xx < 0 || xx >= W || row[xx] <= 0) continue;
+      const double d = row[xx];
+      ++count;
+      s1 += 1;
+      su += u;
+      sv += v;
+      suu += u * u;
+      suv += u * v;
+      svv += v * v;
+      sd += d;
+      sdu += d * u;
+      sdv += d * v;
+    }
+  }
+  *support = count;
+  if (count < 3) return false;
+  Eigen::Matrix3d a;
+  a << s1, su, sv, su, suu, suv, sv, suv, svv;
+  const Eigen::Vector3d b(sd, sdu, sdv);
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(a);
+  if (ldlt.info() != Eigen::Success || std::abs(a.determinant()) < 1e-9 * s1 * s1 * s1) return false;
+  const Eigen::Vector3d c = ldlt.solve(b);
+  for (int k = 0; k < 3; ++k) plane[k] = c(k);
+  return std::isfinite(c(0)) && std::isfinite(c(1)) && std::isfinite(c(2));
+}
+
+// Gauss-Newton (Lucas-Kanade) refinement of the disparity d (and with estimate_gx the
+// horizontal disparity gradient gx) of left pixel (x0, y0): the left window
+// L(x0 + u, y0 + v), |u|, |v| <= w, is matched against the right image sampled along row
+// y0 + v at x0 + u - (d + gx u + gy v) (linear interpolation of the image and of its central-
+// difference derivative), with the gain and offset fitted in closed form (as NCC is
+// invariant to them). Returns false when the window leaves the image, the system is
+// degenerate or d moves more than max_shift from its start.
+bool RefineDisparity(const float* left, const float* right, const float* gradient, int W, int H, int x0, int y0,
+                     int w, int iterations, bool estimate_gx, double max_shift, double gy, double* d, double* gx) {
+  if (x0 - w < 0 || x0 + w >= W || y0 - w < 0 || y0 + w >= H) return false;
+  const int side = 2 * w + 1, n = side * side;
+  float rs[31 * 31], gs[31 * 31];
+  double sl = 0, sll = 0;
+  for (int v = -w; v <= w; ++v)
+    for (int u = -w; u <= w; ++u) {
+      const double l = left[static_cast<size_t>(y0 + v) * W + x0 + u];
+      sl += l;
+      sll += l * l;
+    }
+  const double ml = sl / n, vl = sll - sl * ml;
+  if (!(vl > 1e-6)) return false;
+  const double d0 = *d;
+  double dd = *d, g = *gx;
+  for (int it = 0; it < iterations; ++it) {
+    double sr = 0, srr = 0, slr = 0;
+    int k = 0;
+    for (int v = -w; v <= w; ++v) {
+      const size_t row = static_cast<size_t>(y0 + v) * W;
+      const double shift = dd + gy * v;
+      for (int u = -w; u <= w; ++u, ++k) {
+        const double xr = x0 + u - shift - g * u;
+        const int i = static_cast<int>(std::floor(xr));
+        if (i < 1 || i + 2 >= W) return false;
+        const float f = static_cast<float>(xr - i);
+        const float* rr = right + row + i;
+        const float* gg = gradient + row + i;
+        const float r = rr[0] + f * (rr[1] - rr[0]);
+        rs[k] = r;
+        gs[k] = gg[0] + f * (gg[1] - gg[0]);
+        sr += r;
+        srr += static_cast<double>(r) * r;
+        slr += static_cast<double>(r) * left[row + x0 + u];
+      }
+    }
+    const double mr = sr / n, vr = srr - sr * mr;
+    if (!(vr > 1e-6)) return false;
+    const double a = (slr - sl * mr) / vr, b = ml - a * mr;
+    // Normal equations of sum (e + a G (dd' + u dg'))^2, e = L - a R - b.
+    double h00 = 0, h01 = 0, h11 = 0, j0 = 0, j1 = 0;
+    k = 0;
+    for (int v = -w; v <= w; ++v) {
+      const size_t row = static_cast<size_t>(y0 + v) * W;
+      for (int u = -w; u <= w; ++u, ++k) {
+        const double e = left[row + x0 + u] - a * rs[k] - b;
+        const double jg = a * gs[k];
+        h00 += jg * jg;
+        j0 += jg * e;
+        if (estimate_gx) {
+          h01 += jg * jg * u;
+          h11 += jg * jg * u * u;
+          j1 += jg * e * u;
+        }
+      }
+    }
+    double step_d, step_g = 0;
+    if (estimate_gx) {
+      const double det = h00 * h11 - h01 * h01;
+      if (!(det > 1e-12 * h00 * h11)) return false;
+      step_d = -(h11 * j0 - h01 * j1) / det;
+      step_g = -(h00 * j1 - h01 * j0) / det;
+    } else {
+      if (!(h00 > 1e-12)) return false;
+      step_d = -j0 / h00;
+    }
+    step_d = std::clamp(step_d, -0.5, 0.5);
+    step_g = std::clamp(step_g, -0.2, 0.2);
+    dd += step_d;
+    g += step_g;
+    if (std::abs(dd - d0) > max_shift || std::abs(g) > 0.9) return false;
+    if (std::abs(step_d) < 0.005 && std::abs(step_g) < 0.001) break;
+  }
+  *d = dd;
+  *gx = g;
+  return std::isfinite(dd);
+}
+
+// Refinement and outlier filter in place on `disparity` / `score` (0 = unknown).
+void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image, const StereoOptions& options,
+                     FloatImage* disparity, FloatImage* score, StereoStats* stats, double* helper_cpu_ms) {
+  const int W = disparity->width, H = disparity->height;
+  const size_t n = static_cast<size_t>(W) * H;
+  const int r = options.plane_radius;
+  std::atomic<int64_t> refined{0}, rejected{0}, outliers{0};
+  if (options.refinement != StereoOptions::Refinement::kNone) {
+    std::vector<float> left(n), right(n), gradient(n, 0.0f);
+    for (size_t k = 0; k < n; ++k) {
+      left[k] = left_image.pixels[k];
+      right[k] = right_image.pixels[k];
+    }
+    for (int y = 0; y < H; ++y)
+      for (int x = 1; x + 1 < W; ++x) {
+        const size_t k = static_cast<size_t>(y) * W + x;
+        gradient[k] = 0.5f * (right[k + 1] - right[k - 1]);
+      }
+    const std::vector<float> initial = disparity->values;
+    std::atomic<int> next_row{0};
+    const bool estimate_gx = options.refinement == StereoOptions::Refinement::kSlanted;
+    auto worker = [&] {
+      int64_t local_refined = 0, local_rejected = 0;
+      for (int y = next_row++; y < H; y = next_row++)
+        for (int x = 0; x < W; ++x) {
+          const size_t p = static_cast<size_t>(y) * W + x;
+          if (initial[p] <= 0) continue;
+          double plane[3] = {initial[p], 0, 0};
+          int support = 0;
+          if (!FitLocalPlane(initial.data(), W, H, x, y, r, plane, &support)) plane[1] = plane[2] = 0;
+          // Where the surface faces both cameras the parabola is as good (measured): refine only
+          // where the views are foreshortened differently.
+          if (std::hypot(plane[1], plane[2]) < options.refine_min_gradient) continue;
+          double d = initial[p], gx = plane[1];
+          if (RefineDisparity(left.data(), right.data(), gradient.data(), W, H, x, y, options.refine_window,
+                              options.refine_iterations, estimate_gx, options.refine_max_shift, plane[2], &d, &gx)) {
+            disparity->values[p] = static_cast<float>(d);
+            ++local_refined;
+          } else {
+            disparity->values[p] = score->values[p] = 0;
+            ++local_rejected;
+          }
+        }
+      refined += local_refined;
+      rejected += local_rejected;
+    };
+    RunWorkers(options.threads, worker, helper_cpu_ms);
+  }
+  if (options.outlier_max_residual > 0) {
+    const std::vector<float> current = disparity->values;
+    const int needed = static_cast<int>(std::ceil(options.outlier_min_support * (2 * r + 1) * (2 * r + 1)));
+    std::atomic<int> next_row{0};
+    auto worker = [&] {
+      int64_t local = 0;
+      for (int y = next_row++; y < H; y = next_row++)
+        for (int x = 0; x < W; ++x) {
+          const size_t p = static_cast<size_t>(y) * W + x;
+          if (current[p] <= 0) continue;
+          double plane[3];
+          int support = 0;
+          const bool fitted = FitLocalPlane(current.data(), W, H, x, y, r, plane, &support);
+          if (!fitted || support < needed || std::abs(current[p] - plane[0]) > options.outlier_max_residual) {
+            disparity->values[p] = score->values[p] = 0;
+            ++local;
+          }
+        }
+      outliers += local;
+    };
+    RunWorkers(options.threads, worker, helper_cpu_ms);
+  }
+  stats->refined = refined;
+  stats->refine_rejected = rejected;
+  stats->outliers = outliers;
+}
+
 }  // namespace
 
 std::vector<uint8_t> Dilate(const std::vector<uint8_t>& mask, int width, int height, int size) {
@@ -601,6 +805,17 @@ Status StereoOptions::Validate() const {
   if (subpixel_samples != 0 && subpixel_samples != 3 && subpixel_samples != 5)
     return InvalidArgument("subpixel samples must be 0, 3 or 5");
   if (threads < 1 || threads > 256) return InvalidArgument("threads outside 1..256");
+  if (refinement != Refinement::kNone && refinement != Refinement::kDisparity && refinement != Refinement::kSlanted)
+    return InvalidArgument("unknown sub-pixel refinement");
+  if (refine_window < 1 || refine_window > 15) return InvalidArgument("refine window half-size outside 1..15");
+  if (refine_iterations < 1 || refine_iterations > 50) return InvalidArgument("refine iterations outside 1..50");
+  if (!(refine_max_shift > 0 && refine_max_shift <= 10)) return InvalidArgument("refine max shift outside (0, 10] px");
+  if (!(refine_min_gradient >= 0 && refine_min_gradient <= 10)) return InvalidArgument("refine min gradient outside 0..10");
+  if (plane_radius < 1 || plane_radius > 15) return InvalidArgument("plane radius outside 1..15");
+  if (!(outlier_max_residual >= 0 && outlier_max_residual <= 100))
+    return InvalidArgument("outlier max residual outside 0..100 px");
+  if (!(outlier_min_support >= 0 && outlier_min_support <= 1))
+    return InvalidArgument("outlier min support outside 0..1");
   if (closing_size < 0 || closing_size > 31 || erosion_size < 0 || erosion_size > 31)
     return InvalidArgument("closing and erosion sizes outside 0..31");
   if (!(gradient_max >= 0)) return InvalidArgument("gradient_max must be >= 0");
@@ -903,9 +1118,17 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
     for (size_t p = 0; p < n; ++p)
       if (label[p] != best_label) result.disparity.values[p] = result.score.values[p] = 0;
   }
-  for (size_t p = 0; p < n; ++p) stats.valid += result.disparity.values[p] > 0;
   stats.post_ms = Ms(post_start);
   stats.post_cpu_ms = ThreadCpuMs() - cpu_mark;
+  cpu_mark = ThreadCpuMs();
+  if (options.refinement != StereoOptions::Refinement::kNone || options.outlier_max_residual > 0) {
+    const auto refine_start = std::chrono::steady_clock::now();
+    helper_cpu = 0;
+    RefineAndFilter(left, right, options, &result.disparity, &result.score, &stats, &helper_cpu);
+    stats.refine_ms = Ms(refine_start);
+    stats.refine_cpu_ms = ThreadCpuMs() - cpu_mark + helper_cpu;
+  }
+  for (size_t p = 0; p < n; ++p) stats.valid += result.disparity.values[p] > 0;
   stats.total_ms = Ms(start);
   return result;
 }

@@ -49,6 +49,31 @@ struct StereoOptions {
   /// Sub-pixel fit of the correlation peak: 3 = parabola through the peak and its two
   /// neighbours, 5 = least-squares parabola over the 5-sample neighbourhood (§3.3.7), 0 = off.
   int subpixel_samples = 3;
+  /// Sub-pixel refinement after the parabola (beyond the thesis, which stops at the parabola):
+  /// kNone = the thesis's parabola only; kDisparity = Gauss-Newton (Lucas-Kanade) on the
+  /// disparity alone, matching the left window against the right image resampled along the
+  /// row with a gain and offset, the window sheared by the local disparity gradient from a
+  /// plane fit of the neighbours' disparities (fixed); kSlanted = the same, also estimating
+  /// the horizontal disparity gradient (the window's foreshortening between the two views).
+  enum class Refinement { kNone, kDisparity, kSlanted };
+  Refinement refinement = Refinement::kNone;
+  int refine_window = 4;       ///< half-size w of the refinement window ((2w+1)^2 px), 1..15
+  int refine_iterations = 4;   ///< Gauss-Newton steps at most (stops earlier below 0.005 px)
+  /// A refinement that moves the disparity by more than this (px) from the parabola's, or
+  /// leaves the image, is rejected and the pixel dropped.
+  double refine_max_shift = 1.0;
+  /// Only pixels whose local disparity gradient |grad d| (px per px, from the plane fit
+  /// below) is at least this are refined; the others keep the parabola. 0 refines all.
+  double refine_min_gradient = 0.15;
+  /// Neighbourhood (half-size, px) of the local plane fit d = c0 + c1 u + c2 v of the
+  /// disparities, used for the window slant and by the outlier filter.
+  int plane_radius = 3;
+  /// Outlier filter (beyond the thesis; after refinement): a pixel is dropped when fewer than
+  /// outlier_min_support of its plane_radius neighbourhood is matched (the silhouette and
+  /// hole rims) or its disparity is more than outlier_max_residual px from the plane fitted
+  /// to its neighbours. outlier_max_residual = 0 disables the filter.
+  double outlier_max_residual = 0.5;
+  double outlier_min_support = 0.7;
   /// Silhouette filter (eq. 3.10): square closing then erosion of the valid mask, sizes px
   /// (0 skips a step).
   int closing_size = 5;
@@ -69,6 +94,10 @@ struct StereoStats {
   double coarse_ms = 0, dense_ms = 0, consistency_ms = 0, post_ms = 0, total_ms = 0;  ///< wall clock
   /// CPU ms of each stage: the calling thread's plus the sweep worker threads' (all cores).
   double coarse_cpu_ms = 0, dense_cpu_ms = 0, consistency_cpu_ms = 0, post_cpu_ms = 0;
+  double refine_ms = 0, refine_cpu_ms = 0;  ///< sub-pixel refinement and outlier filter
+  int64_t refined = 0;            ///< pixels whose disparity the refinement replaced
+  int64_t refine_rejected = 0;    ///< pixels dropped because the refinement failed
+  int64_t outliers = 0;           ///< pixels dropped by the outlier filter
   double mean_best = 0, sigma_best = 0, t1 = 0, t2 = 0;  ///< NCC statistics (Table 3.2)
   int64_t candidates = 0;    ///< pixels with a textured window
   int64_t seeds = 0;         ///< single peak above t1 (first iteration)
