@@ -500,7 +500,11 @@ int RunCapture(int argc, char** argv) {
   bool have_first = false;
   double reconstruct_seconds = 0;
   const bool register_frames = args.Has("register");
-  OnlineRegistration online(rec_options.map);
+  // Consecutive frames start close to the answer: the further starts for large motions
+  // (RegistrationOptions::restart_rms_mm) would only add cost on noisy reconstructed maps.
+  SequenceRegistrationOptions loop_options;
+  loop_options.icp.restart_rms_mm = 0;
+  OnlineRegistration online(rec_options.map, loop_options);
   double pose_rotation_error_deg = 0, pose_translation_error_mm = 0;  // procedural head only
   EncodeStats stats;
   Progress progress("capture", *frames);
