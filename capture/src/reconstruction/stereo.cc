@@ -575,12 +575,33 @@ void ErodeInPlace(std::vector<uint8_t>* mask, int width, int height, int size, s
 
 // ---- Sub-pixel refinement and outlier filter (beyond the thesis). ----
 
+// Moments of the matched disparities of a window about its centre (u, v relative to it).
+struct PlaneSums {
+  double s1 = 0, su = 0, sv = 0, suu = 0, suv = 0, svv = 0, sd = 0, sdu = 0, sdv = 0;
+};
+
+// Least-squares plane d = c0 + c1 u + c2 v from a window's moments; false with fewer than 3
+// samples or a degenerate layout.
+bool PlaneFromSums(const PlaneSums& m, double plane[3]) {
+  if (m.s1 < 3) return false;
+  // The symmetric 3x3 normal equations solved by the adjugate (Cramer): this runs once per
+  // matched pixel, where a factorisation cost as much as the rest of the filter.
+  const double a00 = m.s1, a01 = m.su, a02 = m.sv, a11 = m.suu, a12 = m.suv, a22 = m.svv;
+  const double c00 = a11 * a22 - a12 * a12, c01 = a02 * a12 - a01 * a22, c02 = a01 * a12 - a02 * a11;
+  const double det = a00 * c00 + a01 * c01 + a02 * c02;
+  if (!(std::abs(det) >= 1e-9 * m.s1 * m.s1 * m.s1)) return false;
+  const double c11 = a00 * a22 - a02 * a02, c12 = a01 * a02 - a00 * a12, c22 = a00 * a11 - a01 * a01;
+  plane[0] = (c00 * m.sd + c01 * m.sdu + c02 * m.sdv) / det;
+  plane[1] = (c01 * m.sd + c11 * m.sdu + c12 * m.sdv) / det;
+  plane[2] = (c02 * m.sd + c12 * m.sdu + c22 * m.sdv) / det;
+  return std::isfinite(plane[0]) && std::isfinite(plane[1]) && std::isfinite(plane[2]);
+}
+
 // Least-squares plane d = c0 + c1 u + c2 v through the matched disparities of the
 // (2r+1)^2 neighbourhood of (x, y) (the centre included); false with fewer than 3 samples or
 // a degenerate layout. *support = matched samples.
 bool FitLocalPlane(const float* disparity, int W, int H, int x, int y, int r, double plane[3], int* support) {
-  double s1 = 0, su = 0, sv = 0, suu = 0, suv = 0, svv = 0, sd = 0, sdu = 0, sdv = 0;
-  int count = 0;
+  PlaneSums m;
   for (int v = -r; v <= r; ++v) {
     const int yy = y + v;
     if (yy < 0 || yy >= H) continue;
@@ -589,28 +610,83 @@ bool FitLocalPlane(const float* disparity, int W, int H, int x, int y, int r, do
       const int xx = x + u;
       if (xx < 0 || xx >= W || row[xx] <= 0) continue;
       const double d = row[xx];
-      ++count;
-      s1 += 1;
-      su += u;
-      sv += v;
-      suu += u * u;
-      suv += u * v;
-      svv += v * v;
-      sd += d;
-      sdu += d * u;
-      sdv += d * v;
+      m.s1 += 1;
+      m.su += u;
+      m.sv += v;
+      m.suu += u * u;
+      m.suv += u * v;
+      m.svv += v * v;
+      m.sd += d;
+      m.sdu += d * u;
+      m.sdv += d * v;
     }
   }
-  *support = count;
-  if (count < 3) return false;
-  Eigen::Matrix3d a;
-  a << s1, su, sv, su, suu, suv, sv, suv, svv;
-  const Eigen::Vector3d b(sd, sdu, sdv);
-  const Eigen::LDLT<Eigen::Matrix3d> ldlt(a);
-  if (ldlt.info() != Eigen::Success || std::abs(a.determinant()) < 1e-9 * s1 * s1 * s1) return false;
-  const Eigen::Vector3d c = ldlt.solve(b);
-  for (int k = 0; k < 3; ++k) plane[k] = c(k);
-  return std::isfinite(c(0)) && std::isfinite(c(1)) && std::isfinite(c(2));
+  *support = static_cast<int>(m.s1);
+  return PlaneFromSums(m, plane);
+}
+
+// The outlier filter's plane fits for rows [y_begin, y_end) in O(1) per pixel: sliding
+// (2r+1)^2 window sums of the moments in absolute coordinates, shifted to each centre. Every
+// term is an integer or a float times an integer below 2^11, so for disparities of at least
+// 1 px in images up to 2048 px every partial sum is exact in double and the moments, the
+// planes and the decisions equal FitLocalPlane's bit for bit (checked: identical disparities
+// and eval capture figures); smaller disparities may differ in the last bits only.
+// Calls keep(x, y, fitted, support, plane) for every matched pixel.
+template <typename Keep>
+void SlidingPlaneFits(const float* disparity, int W, int H, int r, int y_begin, int y_end, const Keep& keep) {
+  constexpr int kMoments = 9;  // 1, X, Y, XX, XY, YY, d, dX, dY
+  std::vector<double> column(static_cast<size_t>(kMoments) * W, 0.0);
+  auto add_row = [&](int yy, double sign) {
+    if (yy < 0 || yy >= H) return;
+    const float* row = disparity + static_cast<size_t>(yy) * W;
+    const double Y = yy;
+    for (int X = 0; X < W; ++X) {
+      if (row[X] <= 0) continue;
+      const double d = row[X], x = X;
+      double* c = &column[static_cast<size_t>(X) * kMoments];
+      c[0] += sign;
+      c[1] += sign * x;
+      c[2] += sign * Y;
+      c[3] += sign * (x * x);
+      c[4] += sign * (x * Y);
+      c[5] += sign * (Y * Y);
+      c[6] += sign * d;
+      c[7] += sign * (d * x);
+      c[8] += sign * (d * Y);
+    }
+  };
+  for (int yy = y_begin - r; yy <= y_begin + r; ++yy) add_row(yy, 1);
+  for (int y = y_begin; y < y_end; ++y) {
+    if (y > y_begin) {
+      add_row(y - r - 1, -1);
+      add_row(y + r, 1);
+    }
+    double window[kMoments] = {};
+    for (int X = 0; X < std::min(r, W); ++X)
+      for (int k = 0; k < kMoments; ++k) window[k] += column[static_cast<size_t>(X) * kMoments + k];
+    const float* row = disparity + static_cast<size_t>(y) * W;
+    for (int x = 0; x < W; ++x) {
+      if (x + r < W)
+        for (int k = 0; k < kMoments; ++k) window[k] += column[static_cast<size_t>(x + r) * kMoments + k];
+      if (x - r - 1 >= 0)
+        for (int k = 0; k < kMoments; ++k) window[k] -= column[static_cast<size_t>(x - r - 1) * kMoments + k];
+      if (row[x] <= 0) continue;
+      const double cx = x, cy = y, n = window[0];
+      PlaneSums m;
+      m.s1 = n;
+      m.su = window[1] - cx * n;
+      m.sv = window[2] - cy * n;
+      m.suu = window[3] - 2 * cx * window[1] + cx * cx * n;
+      m.suv = window[4] - cx * window[2] - cy * window[1] + cx * cy * n;
+      m.svv = window[5] - 2 * cy * window[2] + cy * cy * n;
+      m.sd = window[6];
+      m.sdu = window[7] - cx * window[6];
+      m.sdv = window[8] - cy * window[6];
+      double plane[3] = {0, 0, 0};
+      const bool fitted = PlaneFromSums(m, plane);
+      keep(x, y, fitted, static_cast<int>(n), plane);
+    }
+  }
 }
 
 // Gauss-Newton (Lucas-Kanade) refinement of the disparity d (and with estimate_gx the
@@ -750,21 +826,23 @@ void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image, 
   if (options.outlier_max_residual > 0) {
     const std::vector<float> current = disparity->values;
     const int needed = static_cast<int>(std::ceil(options.outlier_min_support * (2 * r + 1) * (2 * r + 1)));
-    std::atomic<int> next_row{0};
+    // Bands of rows, so that each worker slides its window sums down its own band.
+    constexpr int kBandRows = 32;
+    std::atomic<int> next_band{0};
     auto worker = [&] {
       int64_t local = 0;
-      for (int y = next_row++; y < H; y = next_row++)
-        for (int x = 0; x < W; ++x) {
-          const size_t p = static_cast<size_t>(y) * W + x;
-          if (current[p] <= 0) continue;
-          double plane[3];
-          int support = 0;
-          const bool fitted = FitLocalPlane(current.data(), W, H, x, y, r, plane, &support);
-          if (!fitted || support < needed || std::abs(current[p] - plane[0]) > options.outlier_max_residual) {
-            disparity->values[p] = score->values[p] = 0;
-            ++local;
-          }
-        }
+      for (int band = next_band++; band * kBandRows < H; band = next_band++) {
+        const int y_begin = band * kBandRows, y_end = std::min(H, y_begin + kBandRows);
+        SlidingPlaneFits(current.data(), W, H, r, y_begin, y_end,
+                         [&](int x, int y, bool fitted, int support, const double plane[3]) {
+                           const size_t p = static_cast<size_t>(y) * W + x;
+                           if (!fitted || support < needed ||
+                               std::abs(current[p] - plane[0]) > options.outlier_max_residual) {
+                             disparity->values[p] = score->values[p] = 0;
+                             ++local;
+                           }
+                         });
+      }
       outliers += local;
     };
     RunWorkers(options.threads, worker, helper_cpu_ms);
