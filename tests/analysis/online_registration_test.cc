@@ -39,6 +39,23 @@ Eigen::Isometry3d TrueMotion(int t) {
   return m;
 }
 
+// RMS of the displacement difference (mm) over the upper half of the map (the rigid part
+// registration uses), over pixels measured in both; *compared receives their count.
+double RigidRowsRms(const DisplacementMap& a, const DisplacementMap& b, int* compared) {
+  double sum = 0;
+  int n = 0;
+  for (int j = 0; j < kSize / 2; ++j)
+    for (int i = 0; i < kSize; ++i) {
+      const size_t k = a.Index(i, j);
+      if (!a.mask[k] || !b.mask[k]) continue;
+      const double d = a.distance_mm[k] - b.distance_mm[k];
+      sum += d * d;
+      ++n;
+    }
+  *compared = n;
+  return n ? std::sqrt(sum / n) : 0;
+}
+
 class OnlineRegistrationTest : public ::testing::Test {
  protected:
   OnlineRegistrationTest()
@@ -61,7 +78,6 @@ TEST_F(OnlineRegistrationTest, PoseFollowsTheHeadAndMapsLineUpWithFrameZero) {
   OnlineRegistration loop(geometry_);
   const DisplacementMap first = Capture(0, world_);
   ASSERT_TRUE(loop.SetReference(first, world_).ok());
-  const int rigid_rows = kSize / 2;
   for (int t = 1; t <= 6; ++t) {
     const Ellipsoid predicted = loop.predicted();
     Result<Ellipsoid> registered = loop.Register(Capture(t, predicted), predicted);
@@ -75,32 +91,12 @@ TEST_F(OnlineRegistrationTest, PoseFollowsTheHeadAndMapsLineUpWithFrameZero) {
     EXPECT_LT(RotationError(pose, TrueMotion(t)) / kDeg, 0.4) << "frame " << t;
     EXPECT_LT(TranslationError(pose, TrueMotion(t), Eigen::Vector3d::Zero()), 0.15) << "frame " << t;
     // Stabilised: on the rigid rows frame t's map equals frame 0's pixel by pixel.
-    double sum = 0;
-    int n = 0;
-    for (int j = 0; j < rigid_rows; ++j)
-      for (int i = 0; i < kSize; ++i) {
-        const size_t k = first.Index(i, j);
-        if (!first.mask[k] || !stabilised.mask[k]) continue;
-        const double d = stabilised.distance_mm[k] - first.distance_mm[k];
-        sum += d * d;
-        ++n;
-      }
-    ASSERT_GT(n, 1000);
-    EXPECT_LT(std::sqrt(sum / n), 0.2) << "frame " << t;
+    int compared = 0;
+    EXPECT_LT(RigidRowsRms(stabilised, first, &compared), 0.2) << "frame " << t;
+    ASSERT_GT(compared, 1000);
     // Without registration the same frame on frame 0's ellipsoid is far off.
     if (t == 6) {
-      const DisplacementMap unregistered = Capture(t, world_);
-      double u = 0;
-      int m = 0;
-      for (int j = 0; j < rigid_rows; ++j)
-        for (int i = 0; i < kSize; ++i) {
-          const size_t k = first.Index(i, j);
-          if (!first.mask[k] || !unregistered.mask[k]) continue;
-          const double d = unregistered.distance_mm[k] - first.distance_mm[k];
-          u += d * d;
-          ++m;
-        }
-      EXPECT_GT(std::sqrt(u / m), 1.0);
+      EXPECT_GT(RigidRowsRms(Capture(t, world_), first, &compared), 1.0);
     }
   }
 }
