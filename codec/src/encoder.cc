@@ -25,7 +25,9 @@ constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDebtFrames = 8;
 // The loop aims this much below the target so that a stream cut short (its last debt not
 // yet repaid) still stays within it.
-constexpr double kTargetFraction = 0.98;
+constexpr double kTargetFraction = 0.96;
+// The automatic split measures the texture PSNR on every kPsnrInterval-th inter frame.
+constexpr int kPsnrInterval = 2;
 constexpr double kMaxCrfStep = 3;
 constexpr double kMinCrf = 4;
 constexpr double kProbeCrf = 26;
@@ -387,16 +389,19 @@ class FrameEncoderImpl final : public FrameEncoder {
     if (texture_sources_.empty()) return Internal("texture check without a source frame");
     const TextureSource source = std::move(texture_sources_.front());
     texture_sources_.pop_front();
+    // Every picture is decoded (the check decoder needs its references), but only every
+    // kPsnrInterval-th inter frame is converted and measured: the conversion and the PSNR
+    // cost as much as a third of the encoder's time, and the steering moves the CRF by at most
+    // a fraction of a step per measurement anyway. Keyframes are not steered on.
+    if (packet.keyframe || inter_frames_checked_++ % kPsnrInterval != 0) return Status::Ok();
     FACECAST_RETURN_IF_ERROR(check_colour_.FrameToRgb(picture, &decoded_texture_));
     const double psnr = TexturePsnr(decoded_texture_, source.texture, source.displacement);
     stats_.last_texture_psnr_db = psnr;
     if (std::isnan(psnr)) return Status::Ok();
     // Keyframes are coded finer than inter frames at the same CRF: steer on inter frames.
-    if (!packet.keyframe) {
-      const double step = std::clamp(0.6 * (psnr - options_.texture_psnr_db) / kDbPerCrf,
-                                     -kMaxCrfStep, kMaxCrfStep);
-      texture_crf_psnr_ = texture_crf_ + step;
-    }
+    const double step = std::clamp(0.6 * (psnr - options_.texture_psnr_db) / kDbPerCrf,
+                                   -kMaxCrfStep, kMaxCrfStep);
+    texture_crf_psnr_ = texture_crf_ + step;
     return Status::Ok();
   }
 
@@ -522,6 +527,7 @@ class FrameEncoderImpl final : public FrameEncoder {
   ImageRgb8 decoded_texture_;
   std::vector<uint8_t> texture_probe_;
   double probe_psnr_ = kNan;
+  int64_t inter_frames_checked_ = 0;  ///< inter frames seen by MeasureTexture
   bool rate_loop_ = false, psnr_loop_ = false;
   double budget_bits_ = 0;             // per frame
   double header_bits_ = 0;             // frame headers not yet paired with a mask packet
