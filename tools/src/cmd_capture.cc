@@ -148,36 +148,27 @@ Status RefinementFromArgs(const Args& args, StereoOptions* o) {
     else if (r == "slanted") o->refinement = StereoOptions::Refinement::kSlanted;
     else return InvalidArgument("--refine must be none, disparity or slanted");
   }
-  if (args.Has("refine-window")) {
-    Result<int> v = args.GetInt("refine-window", 1, 15);
+  // Each numeric flag, when given, replaces the option's default.
+  auto set_int = [&](const char* flag, int lo, int hi, int* field) -> Status {
+    if (!args.Has(flag)) return Status::Ok();
+    Result<int> v = args.GetInt(flag, lo, hi);
     if (!v.ok()) return v.status();
-    o->refine_window = *v;
-  }
-  if (args.Has("refine-gradient")) {
-    Result<double> v = args.GetDouble("refine-gradient", 0, 10);
+    *field = *v;
+    return Status::Ok();
+  };
+  auto set_double = [&](const char* flag, double lo, double hi, double* field) -> Status {
+    if (!args.Has(flag)) return Status::Ok();
+    Result<double> v = args.GetDouble(flag, lo, hi);
     if (!v.ok()) return v.status();
-    o->refine_min_gradient = *v;
-  }
-  if (args.Has("refine-iterations")) {
-    Result<int> v = args.GetInt("refine-iterations", 1, 50);
-    if (!v.ok()) return v.status();
-    o->refine_iterations = *v;
-  }
-  if (args.Has("plane-radius")) {
-    Result<int> v = args.GetInt("plane-radius", 1, 15);
-    if (!v.ok()) return v.status();
-    o->plane_radius = *v;
-  }
-  if (args.Has("outlier")) {
-    Result<double> v = args.GetDouble("outlier", 0, 100);
-    if (!v.ok()) return v.status();
-    o->outlier_max_residual = *v;
-  }
-  if (args.Has("outlier-support")) {
-    Result<double> v = args.GetDouble("outlier-support", 0, 1);
-    if (!v.ok()) return v.status();
-    o->outlier_min_support = *v;
-  }
+    *field = *v;
+    return Status::Ok();
+  };
+  FACECAST_RETURN_IF_ERROR(set_int("refine-window", 1, 15, &o->refine_window));
+  FACECAST_RETURN_IF_ERROR(set_double("refine-gradient", 0, 10, &o->refine_min_gradient));
+  FACECAST_RETURN_IF_ERROR(set_int("refine-iterations", 1, 50, &o->refine_iterations));
+  FACECAST_RETURN_IF_ERROR(set_int("plane-radius", 1, 15, &o->plane_radius));
+  FACECAST_RETURN_IF_ERROR(set_double("outlier", 0, 100, &o->outlier_max_residual));
+  FACECAST_RETURN_IF_ERROR(set_double("outlier-support", 0, 1, &o->outlier_min_support));
   return o->Validate();
 }
 
@@ -522,9 +513,9 @@ int RunCapture(int argc, char** argv) {
         Ellipsoid e = register_frames && online.has_reference() ? online.predicted()
                       : source == "head" ? head.FrameEllipsoid(static_cast<uint32_t>(k))
                                          : first;
+        const int64_t timestamp_us = std::llround(k * 1e6 / 25.0);
         Result<Reconstruction> rec = scene->reconstructor->Reconstruct(
-            *images, source == "head" || have_first ? &e : nullptr, static_cast<uint32_t>(k),
-            static_cast<int64_t>(std::llround(k * 1e6 / 25.0)));
+            *images, source == "head" || have_first ? &e : nullptr, static_cast<uint32_t>(k), timestamp_us);
         if (!rec.ok()) return rec.status();
         if (register_frames && !online.has_reference()) {
           FACECAST_RETURN_IF_ERROR(online.SetReference(rec->fused, rec->frame.ellipsoid));
@@ -535,8 +526,7 @@ int RunCapture(int argc, char** argv) {
           if (!registered.ok())
             return registered.status().WithContext("registering frame " + std::to_string(k));
           e = *registered;
-          rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k),
-                                                 static_cast<int64_t>(std::llround(k * 1e6 / 25.0)));
+          rec = scene->reconstructor->Reconstruct(*images, &e, static_cast<uint32_t>(k), timestamp_us);
           if (!rec.ok()) return rec.status();
           FACECAST_RETURN_IF_ERROR(online.Accept(rec->fused));
         }
