@@ -181,6 +181,105 @@ TEST(CodecTriangulate, MovingEllipsoidGivesTheMeshOfAFreshCache) {
   EXPECT_EQ(sequential.faces, fresh->faces);
 }
 
+// The triangulation as first written (scalar, one pass per stage): the optimised code
+// (ray tables in SIMD, edge lengths per block row) must give exactly this mesh.
+Mesh ReferenceMesh(const EllipsoidFrame& frame, const MapGeometry& g, const DisplacementQuantiser& q,
+                   double max_edge_mm) {
+  Mesh mesh;
+  const Ellipsoid& e = frame.ellipsoid;
+  const double lengths[3] = {e.axis1.norm(), e.axis2.norm(), e.axis3.norm()};
+  const Eigen::Vector3d u1 = e.axis1 / lengths[0], u2 = e.axis2 / lengths[1], u3 = e.axis3 / lengths[2];
+  const int w = g.width, h = g.height;
+  constexpr uint32_t kNone = UINT32_MAX;
+  std::vector<uint32_t> vertex_of(static_cast<size_t>(w) * h, kNone);
+  for (int j = 0; j < h; ++j) {
+    for (int i = 0; i < w; ++i) {
+      const size_t k = static_cast<size_t>(j) * w + i;
+      const uint32_t code = PackedCode(frame.displacement.pixels.data() + 3 * k);
+      if (code == 0) continue;
+      const double phi = g.Phi(j), theta = g.Theta(i);
+      const double f[3] = {std::cos(phi) * std::sin(theta), std::sin(phi), std::cos(phi) * std::cos(theta)};
+      const double x[3] = {f[0] * lengths[0], f[1] * lengths[1], f[2] * lengths[2]};
+      const double norm = std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+      const double l[3] = {x[0] / norm, x[1] / norm, x[2] / norm};
+      const double d = code * q.step_mm();
+      vertex_of[k] = static_cast<uint32_t>(mesh.positions.size());
+      mesh.positions.push_back({
+          static_cast<float>(e.centre.x() + d * (l[0] * u1.x() + l[1] * u2.x() + l[2] * u3.x())),
+          static_cast<float>(e.centre.y() + d * (l[0] * u1.y() + l[1] * u2.y() + l[2] * u3.y())),
+          static_cast<float>(e.centre.z() + d * (l[0] * u1.z() + l[1] * u2.z() + l[2] * u3.z()))});
+      mesh.uvs.push_back({(i + 0.5f) * (1.0f / w), (j + 0.5f) * (1.0f / h)});
+    }
+  }
+  auto squared = [&](uint32_t a, uint32_t b) {
+    const auto &p = mesh.positions[a], &r = mesh.positions[b];
+    const float x = p[0] - r[0], y = p[1] - r[1], z = p[2] - r[2];
+    return x * x + y * y + z * z;
+  };
+  const float max2 = static_cast<float>(max_edge_mm * max_edge_mm);
+  auto close = [&](uint32_t a, uint32_t b) { return a != kNone && b != kNone && squared(a, b) < max2; };
+  for (int j = 0; j + 1 < h; ++j) {
+    for (int i = 0; i + 1 < w; ++i) {
+      const size_t k = static_cast<size_t>(j) * w + i;
+      const uint32_t a = vertex_of[k], b = vertex_of[k + w], c = vertex_of[k + 1], d = vertex_of[k + w + 1];
+      const bool ab = close(a, b), ac = close(a, c), bd = close(b, d), cd = close(c, d);
+      if (!((ab && ac) || (bd && cd) || (ab && bd) || (cd && ac))) continue;
+      const bool split_bc = a == kNone || d == kNone || (b != kNone && c != kNone && squared(b, c) <= squared(a, d));
+      if (split_bc) {
+        if (!close(b, c)) continue;
+        if (ab && ac) mesh.faces.push_back({a, b, c});
+        if (bd && cd) mesh.faces.push_back({c, b, d});
+      } else {
+        if (!close(a, d)) continue;
+        if (ab && bd) mesh.faces.push_back({a, b, d});
+        if (cd && ac) mesh.faces.push_back({a, d, c});
+      }
+    }
+  }
+  return mesh;
+}
+
+TEST(CodecTriangulate, EqualsTheScalarReferenceBitForBit) {
+  // Odd sizes exercise the vector loops' tails; holes, whole invalid rows and steps exercise
+  // every branch of the block split; a rotated ellipsoid changes the axis lengths' last bits.
+  const DisplacementQuantiser q;
+  uint32_t state = 12345;
+  auto next = [&] { return state = state * 1664525u + 1013904223u; };
+  struct Case {
+    int w, h;
+    double max_edge_mm;  // above the grid spacing, below the 20 mm steps
+  };
+  for (const Case& c : {Case{37, 29, 8.0}, Case{64, 64, 6.0}, Case{5, 3, 19.0}}) {
+    const int w = c.w, h = c.h;
+    const MapGeometry g = Geometry(w, h, w < 10 ? 0.1 : 0.9);
+    size_t faces = 0;
+    for (int trial = 0; trial < 3; ++trial) {
+      EllipsoidFrame frame = ConstantFrame(g, q, 100.0);
+      frame.ellipsoid = Ellipsoid::AxisAligned(Eigen::Vector3d(3, -7, 11), 90.0 + trial, 1.5);
+      const Eigen::Matrix3d r = Eigen::AngleAxisd(0.1 + 0.3 * trial, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+      frame.ellipsoid.axis1 = r * frame.ellipsoid.axis1;
+      frame.ellipsoid.axis2 = r * frame.ellipsoid.axis2;
+      frame.ellipsoid.axis3 = r * frame.ellipsoid.axis3;
+      for (int j = 0; j < h; ++j) {
+        for (int i = 0; i < w; ++i) {
+          const uint32_t u = next() >> 8;
+          const bool hole = u % 7 == 0 || (trial == 1 && j == 1);
+          const double d = 100.0 + (u % 13 == 0 ? 20.0 : 0.0) + (u % 1000) * 0.004;
+          SetCode(&frame, i, j, hole ? 0 : q.Code(d));
+        }
+      }
+      const Mesh expected = ReferenceMesh(frame, g, q, c.max_edge_mm);
+      const Result<Mesh> mesh = TriangulateFrame(frame, g, q, Edge(c.max_edge_mm));
+      ASSERT_TRUE(mesh.ok()) << mesh.status().message();
+      EXPECT_EQ(mesh->positions, expected.positions) << w << "x" << h << " trial " << trial;
+      EXPECT_EQ(mesh->uvs, expected.uvs);
+      EXPECT_EQ(mesh->faces, expected.faces) << w << "x" << h << " trial " << trial;
+      faces += expected.faces.size();
+    }
+    EXPECT_GT(faces, 0u) << w << "x" << h;  // the comparison covered triangles too
+  }
+}
+
 TEST(CodecTriangulate, RejectsInconsistentInput) {
   const MapGeometry g = Geometry(16, 16);
   const DisplacementQuantiser q;
