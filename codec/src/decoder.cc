@@ -30,9 +30,11 @@ class FrameDecoderImpl final : public FrameDecoder {
  public:
   Status Init(const proto::StreamHeader& header) {
     windowed_ = header.quantisation().packing() == proto::DISPLACEMENT_PACKING_WINDOWED;
-    quantiser_ = DisplacementQuantiser(header.quantisation().range_mm());
-    window_ = {header.quantisation().window_min_mm(), header.quantisation().window_max_mm(),
-               static_cast<int>(header.quantisation().bits())};
+    const DisplacementQuantiser quantiser(header.quantisation().range_mm());
+    const av::DisplacementWindow window = {header.quantisation().window_min_mm(),
+                                           header.quantisation().window_max_mm(),
+                                           static_cast<int>(header.quantisation().bits())};
+    if (windowed_) codes_ = av::WindowedCodeTable(quantiser, window);
     auto open = [](const proto::VideoTrack& track, const char* name,
                    std::optional<av::TrackDecoder>* out) -> Status {
       Result<av::TrackDecoder> decoder = av::TrackDecoder::Open(track);
@@ -42,6 +44,9 @@ class FrameDecoderImpl final : public FrameDecoder {
     };
     FACECAST_RETURN_IF_ERROR(open(header.displacement(), "displacement", &displacement_));
     FACECAST_RETURN_IF_ERROR(open(header.texture(), "texture", &texture_));
+    if (header.texture().pixel_format() == "yuv420p")
+      FACECAST_RETURN_IF_ERROR(colour_.PrepareFrameToRgb(static_cast<int>(header.texture().width()),
+                                                         static_cast<int>(header.texture().height())));
     if (windowed_) FACECAST_RETURN_IF_ERROR(open(header.mask(), "mask", &mask_));
     return Status::Ok();
   }
@@ -199,7 +204,7 @@ class FrameDecoderImpl final : public FrameDecoder {
     mf.format = m.format;
     mf.data[0] = const_cast<uint8_t*>(m.plane.data());
     mf.linesize[0] = m.width;
-    return av::PackWindowedDisplacement(&df, &mf, quantiser_, window_, packed);
+    return av::PackWindowedDisplacement(&df, &mf, codes_, packed);
   }
 
   static Status CollectTrack(FrameDecoderImpl* self, av::TrackDecoder* decoder, bool rgb,
@@ -223,8 +228,7 @@ class FrameDecoderImpl final : public FrameDecoder {
   }
 
   bool windowed_ = false;
-  DisplacementQuantiser quantiser_;
-  av::DisplacementWindow window_;
+  av::WindowedCodeTable codes_;  // windowed streams
   std::optional<av::TrackDecoder> displacement_, texture_, mask_;
   av::ColourConverter colour_;
   struct Pending {

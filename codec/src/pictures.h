@@ -6,6 +6,7 @@ extern "C" {
 }
 
 #include <memory>
+#include <vector>
 
 #include "av_util.h"
 #include "facecast/capture/maps.h"
@@ -30,16 +31,37 @@ Status FillWindowedDisplacement(const ImageRgb8& packed, const DisplacementQuant
                                 const DisplacementWindow& window, AVFrame* frame);
 /// Writes the validity mask of a packed map into a gray frame (255 valid, 0 none).
 Status FillMask(const ImageRgb8& packed, AVFrame* frame);
+/// The 24-bit code of every windowed sample of a stream, quantiser.Code(window.min_mm +
+/// sample * step), tabulated once for the 2^bits samples a conforming picture holds.
+class WindowedCodeTable {
+ public:
+  WindowedCodeTable() = default;
+  WindowedCodeTable(const DisplacementQuantiser& quantiser, const DisplacementWindow& window);
+  /// Same value as the direct evaluation for every sample (beyond the table too).
+  uint32_t Code(uint32_t sample) const {
+    return sample < codes_.size() ? codes_[sample] : Direct(sample);
+  }
+  const DisplacementWindow& window() const { return window_; }
+
+ private:
+  uint32_t Direct(uint32_t sample) const;
+  DisplacementQuantiser quantiser_;
+  DisplacementWindow window_;
+  std::vector<uint32_t> codes_;
+};
+
 /// Rebuilds a 24-bit packed map from a decoded windowed picture and mask picture.
 Status PackWindowedDisplacement(const AVFrame* displacement, const AVFrame* mask,
-                                const DisplacementQuantiser& quantiser,
-                                const DisplacementWindow& window, ImageRgb8* packed);
+                                const WindowedCodeTable& codes, ImageRgb8* packed);
 
 /// RGB <-> YUV 4:2:0 through libswscale (BT.601, full-range chroma interpolation).
 class ColourConverter {
  public:
   Status RgbToFrame(const ImageRgb8& image, AVFrame* frame);
   Status FrameToRgb(const AVFrame* frame, ImageRgb8* image);
+  /// Creates the YUV 4:2:0 to RGB converter for `width` x `height` pictures now rather than
+  /// on the first FrameToRgb (a decoder does it when it opens, outside its frame loop).
+  Status PrepareFrameToRgb(int width, int height);
 
  private:
   struct SwsDeleter {

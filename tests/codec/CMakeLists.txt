@@ -6,3 +6,6 @@ facecast_add_test(codec_framing_test SOURCES framing_test.cc LIBS facecast::code
 facecast_add_test(codec_triangulate_test SOURCES triangulate_test.cc LIBS facecast::codec)
 facecast_add_test(codec_audio_test SOURCES audio_test.cc LIBS facecast::codec)
 facecast_add_test(codec_rate_control_test SOURCES rate_control_test.cc LIBS facecast::codec)
+# The private picture conversions (codec/src/pictures.h), tested directly.
+facecast_add_test(codec_pictures_test SOURCES pictures_test.cc LIBS facecast::codec PkgConfig::FFMPEG)
+target_include_directories(codec_pictures_test PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
