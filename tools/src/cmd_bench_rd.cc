@@ -233,8 +233,11 @@ struct RdRow {
   double frames_over_bound = 0;
 };
 
+// Encodes the sequence once (timed: encode fps, latency) and decodes + triangulates it
+// `repeat` times, each pass with a fresh decoder, keeping the fastest (other processes on the
+// shared machine only ever slow a pass down); the first pass's frames give the error figures.
 Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
-                         const EncoderOptions& options) {
+                         const EncoderOptions& options, int repeat) {
   Result<std::unique_ptr<FrameEncoder>> encoder = FrameEncoder::Create(seq.params, options);
   if (!encoder.ok()) return encoder.status();
   std::vector<EncodedFrame> coded;
@@ -269,23 +272,25 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
   row.metadata_kbps = h * 8 / seconds / 1000;
   row.total_kbps = row.displacement_kbps + row.texture_kbps + row.mask_kbps + row.metadata_kbps;
 
-  Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create((*encoder)->header());
-  if (!decoder.ok()) return decoder.status();
   const DisplacementQuantiser quantiser(seq.params.range_mm);
   std::vector<EllipsoidFrame> decoded;
-  Mesh mesh;
-  EllipsoidFrame frame;
-  double decode_seconds = 0;
-  for (const EncodedFrame& f : coded) {
-    const double start = ThreadCpuSeconds();
-    FACECAST_RETURN_IF_ERROR((*decoder)->SendFrame(f));
-    FACECAST_RETURN_IF_ERROR((*decoder)->ReceiveFrame(&frame));
-    FACECAST_RETURN_IF_ERROR(
-        TriangulateFrame(frame, seq.params.map, quantiser, TriangulationOptions{}, &mesh));
-    decode_seconds += ThreadCpuSeconds() - start;
-    decoded.push_back(frame);  // kept for the error figures, outside the timed region
+  for (int pass = 0; pass < repeat; ++pass) {
+    Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create((*encoder)->header());
+    if (!decoder.ok()) return decoder.status();
+    Mesh mesh;
+    EllipsoidFrame frame;
+    double decode_seconds = 0;
+    for (const EncodedFrame& f : coded) {
+      const double start = ThreadCpuSeconds();
+      FACECAST_RETURN_IF_ERROR((*decoder)->SendFrame(f));
+      FACECAST_RETURN_IF_ERROR((*decoder)->ReceiveFrame(&frame));
+      FACECAST_RETURN_IF_ERROR(
+          TriangulateFrame(frame, seq.params.map, quantiser, TriangulationOptions{}, &mesh));
+      decode_seconds += ThreadCpuSeconds() - start;
+      if (pass == 0) decoded.push_back(frame);  // for the error figures, outside the timed region
+    }
+    row.decode_fps = std::max(row.decode_fps, coded.size() / decode_seconds);
   }
-  row.decode_fps = coded.size() / decode_seconds;
   MapError vs_input, vs_truth;
   DistanceError vs_surface;
   double squared = 0, ssim = 0;
@@ -605,7 +610,8 @@ int RunBenchRd(int argc, char** argv) {
                                  {"faces", "DIR", "folder of the shared face meshes (textured_face.obj, *.ply)",
                                   FacesFolderDefault()},
                                  {"max-faces", "N", "how many face sources to use, textured_face first (-1 = all, 0 = none)", "3"},
-                                 {"face-frames", "N", "frames per setting on each face", "25"}};
+                                 {"face-frames", "N", "frames per setting on each face", "25"},
+                                 {"repeat", "N", "decode+triangulate passes per setting, fastest kept", "3"}};
   AppendHeadFlags(&flags);
   Args args("bench", "rd --out FILE.json [--plot FILE.png] [options]",
             "Rate-distortion benchmark of the lossy modes on the procedural head and on the shared\n"
@@ -613,7 +619,8 @@ int RunBenchRd(int argc, char** argv) {
             "and in total, geometric RMS and max error in mm against the uncompressed maps and\n"
             "against the exact geometry (procedural: the exact maps; faces: distance from each\n"
             "decoded vertex to the animated mesh), texture PSNR and SSIM, encode and\n"
-            "decode+triangulate fps (one thread); the naive 24-bit packing through lossy H.264;\n"
+            "decode+triangulate fps (one thread; decoding is timed --repeat times, fastest\n"
+            "pass kept); the naive 24-bit packing through lossy H.264;\n"
             "and Draco on the same meshes frame by frame, compared at matched RMS error.",
             flags);
   bool done = false;
@@ -627,6 +634,8 @@ int RunBenchRd(int argc, char** argv) {
   if (!max_faces.ok()) return Fail("bench", max_faces.status());
   Result<int> face_frames = args.GetInt("face-frames", 2, 10000);
   if (!face_frames.ok()) return Fail("bench", face_frames.status());
+  Result<int> repeat = args.GetInt("repeat", 1, 100);
+  if (!repeat.ok()) return Fail("bench", repeat.status());
   Result<ProceduralHeadOptions> head_options = HeadOptionsFromArgs(args);
   if (!head_options.ok()) return Fail("bench", head_options.status());
   Sequence seq;
@@ -673,7 +682,7 @@ int RunBenchRd(int argc, char** argv) {
   std::vector<RdRow> rows;
   for (const auto& [name, options] : settings) {
     std::fprintf(stderr, "bench rd: procedural, %s ...\n", name.c_str());
-    Result<RdRow> row = RunSetting(seq, name, options);
+    Result<RdRow> row = RunSetting(seq, name, options, *repeat);
     if (!row.ok()) return Fail("bench", row.status().WithContext(name));
     rows.push_back(*row);
   }
@@ -752,7 +761,7 @@ int RunBenchRd(int argc, char** argv) {
     if (faces.size() == 1) these.insert(these.end(), share_settings.begin(), share_settings.end());
     for (const auto& [name, options] : these) {
       std::fprintf(stderr, "bench rd: %s, %s ...\n", source.name.c_str(), name.c_str());
-      Result<RdRow> row = RunSetting(*face, name, options);
+      Result<RdRow> row = RunSetting(*face, name, options, *repeat);
       if (!row.ok()) return Fail("bench", row.status().WithContext(source.name + ", " + name));
       rows.push_back(*row);
     }
@@ -843,6 +852,7 @@ int RunBenchRd(int argc, char** argv) {
         .Add("fps", seq.fps)
         .Add("gop", *gop)
         .Add("preset", args.Get("preset"))
+        .Add("decode_repeat", *repeat)
         .AddRaw("settings", JsonArray(row_json))
         .AddRaw("faces", JsonArray(face_json))
         .AddRaw("naive_packing", JsonArray(naive_json))
