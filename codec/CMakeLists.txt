@@ -5,6 +5,7 @@ add_library(facecast_codec STATIC
   src/av_util.cc
   src/video_track.cc
   src/pictures.cc
+  src/yuv_to_rgb.cc
   src/experiments.cc
   src/encoder.cc
   src/decoder.cc

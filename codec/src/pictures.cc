@@ -177,8 +177,7 @@ Status ColourConverter::RgbToFrame(const ImageRgb8& image, AVFrame* frame) {
   if (!to_yuv_)
     to_yuv_.reset(sws_getContext(image.width, image.height, AV_PIX_FMT_RGB24, frame->width,
                                  frame->height, static_cast<AVPixelFormat>(frame->format),
-                                 SWS_BICUBIC | SWS_ACCURATE_RND | SWS_BITEXACT, nullptr, nullptr,
-                                 nullptr));
+                                 kColourSwsFlags, nullptr, nullptr, nullptr));
   if (!to_yuv_) return Internal("cannot create the RGB to YUV converter");
   const uint8_t* source[1] = {image.pixels.data()};
   const int stride[1] = {image.width * 3};
@@ -191,6 +190,15 @@ Status ColourConverter::FrameToRgb(const AVFrame* frame, ImageRgb8* image) {
   if (image->width != frame->width || image->height != frame->height)
     *image = ImageRgb8(frame->width, frame->height);
   FACECAST_RETURN_IF_ERROR(PrepareFrameToRgb(frame->width, frame->height));
+  if (tables_ && tables_->width() == frame->width && tables_->height() == frame->height) {
+    tables_->Convert(frame, image->pixels.data(), image->width * 3);
+    return Status::Ok();
+  }
+  if (!to_rgb_)
+    to_rgb_.reset(sws_getContext(frame->width, frame->height, AV_PIX_FMT_YUV420P, frame->width,
+                                 frame->height, AV_PIX_FMT_RGB24, kColourSwsFlags, nullptr,
+                                 nullptr, nullptr));
+  if (!to_rgb_) return Internal("cannot create the YUV to RGB converter");
   uint8_t* destination[1] = {image->pixels.data()};
   const int stride[1] = {image->width * 3};
   sws_scale(to_rgb_.get(), frame->data, frame->linesize, 0, frame->height, destination, stride);
@@ -198,11 +206,9 @@ Status ColourConverter::FrameToRgb(const AVFrame* frame, ImageRgb8* image) {
 }
 
 Status ColourConverter::PrepareFrameToRgb(int width, int height) {
-  if (to_rgb_) return Status::Ok();
-  to_rgb_.reset(sws_getContext(width, height, AV_PIX_FMT_YUV420P, width, height, AV_PIX_FMT_RGB24,
-                               SWS_BICUBIC | SWS_ACCURATE_RND | SWS_BITEXACT, nullptr, nullptr,
-                               nullptr));
-  if (!to_rgb_) return Internal("cannot create the YUV to RGB converter");
+  if (prepared_) return Status::Ok();
+  tables_ = Yuv420ToRgb::For(width, height);  // null: sws_scale, created on first use
+  prepared_ = true;
   return Status::Ok();
 }
 

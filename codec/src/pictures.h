@@ -9,6 +9,7 @@ extern "C" {
 #include <vector>
 
 #include "av_util.h"
+#include "yuv_to_rgb.h"
 #include "facecast/capture/maps.h"
 
 namespace facecast::av {
@@ -54,7 +55,9 @@ class WindowedCodeTable {
 Status PackWindowedDisplacement(const AVFrame* displacement, const AVFrame* mask,
                                 const WindowedCodeTable& codes, ImageRgb8* packed);
 
-/// RGB <-> YUV 4:2:0 through libswscale (BT.601, full-range chroma interpolation).
+/// RGB <-> YUV 4:2:0 through libswscale (BT.601, full-range chroma interpolation). YUV to
+/// RGB gives exactly sws_scale's pictures, through Yuv420ToRgb's tables where they match
+/// this libswscale (yuv_to_rgb.h), through sws_scale itself otherwise.
 class ColourConverter {
  public:
   Status RgbToFrame(const ImageRgb8& image, AVFrame* frame);
@@ -62,12 +65,16 @@ class ColourConverter {
   /// Creates the YUV 4:2:0 to RGB converter for `width` x `height` pictures now rather than
   /// on the first FrameToRgb (a decoder does it when it opens, outside its frame loop).
   Status PrepareFrameToRgb(int width, int height);
+  /// Whether YUV to RGB runs through the measured tables (for tests and benchmarks).
+  bool uses_tables() const { return tables_ != nullptr; }
 
  private:
   struct SwsDeleter {
     void operator()(SwsContext* context) const { sws_freeContext(context); }
   };
   std::unique_ptr<SwsContext, SwsDeleter> to_yuv_, to_rgb_;
+  std::shared_ptr<const Yuv420ToRgb> tables_;
+  bool prepared_ = false;
 };
 
 }  // namespace facecast::av

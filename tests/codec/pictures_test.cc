@@ -164,5 +164,51 @@ TEST(CodecPictures, PackWindowedDisplacementFollowsTheMask) {
   EXPECT_EQ(PackWindowedDisplacement(wrong.get(), m.get(), table, &packed).code(), StatusCode::kInvalidData);
 }
 
+// sws_scale itself, as the converter called it before the tables.
+ImageRgb8 SwsRgb(const AVFrame* frame) {
+  SwsContext* context = sws_getContext(frame->width, frame->height, AV_PIX_FMT_YUV420P, frame->width,
+                                       frame->height, AV_PIX_FMT_RGB24, kColourSwsFlags, nullptr,
+                                       nullptr, nullptr);
+  ImageRgb8 image(frame->width, frame->height);
+  uint8_t* destination[1] = {image.pixels.data()};
+  const int stride[1] = {image.width * 3};
+  sws_scale(context, frame->data, frame->linesize, 0, frame->height, destination, stride);
+  sws_freeContext(context);
+  return image;
+}
+
+TEST(CodecPictures, YuvToRgbEqualsSwsScale) {
+  // Random pictures, smooth ones and hard chroma edges (the filter overshoots 0..255 there),
+  // at the texture sizes of the codec and odd multiples of the SIMD width.
+  uint32_t state = 5;
+  auto next = [&] { return static_cast<uint8_t>((state = state * 1664525u + 1013904223u) >> 24); };
+  for (const auto& [w, h] : {std::pair{512, 512}, std::pair{128, 128}, std::pair{198, 90}, std::pair{64, 8}}) {
+    ColourConverter converter;
+    ASSERT_TRUE(converter.PrepareFrameToRgb(w, h).ok());
+    if (w == 512 && !converter.uses_tables())
+      GTEST_SKIP() << "this libswscale does not match the tables; sws_scale is used";
+    // One libswscale: the tables hold at every codec size; a 32x4 chroma plane gets another
+    // filter from libswscale, so 64x8 checks the fallback to sws_scale.
+    EXPECT_EQ(converter.uses_tables(), h >= 64) << w << "x" << h;
+    for (int variant = 0; variant < 4; ++variant) {
+      Frame frame = MakeFrame(AV_PIX_FMT_YUV420P, w, h);
+      for (int plane = 0; plane < 3; ++plane) {
+        const int pw = plane ? w / 2 : w, ph = plane ? h / 2 : h;
+        for (int y = 0; y < ph; ++y)
+          for (int x = 0; x < pw; ++x) {
+            uint8_t value = next();
+            if (variant == 1) value = static_cast<uint8_t>(128 + 100 * std::sin(0.05 * x + 0.03 * y + plane));
+            if (variant == 2 && plane) value = ((x / 3 + y / 2) % 2) ? 255 : 0;
+            if (variant == 3 && plane) value = (y % 2) ? 250 : 3;
+            frame->data[plane][y * frame->linesize[plane] + x] = value;
+          }
+      }
+      ImageRgb8 rgb;
+      ASSERT_TRUE(converter.FrameToRgb(frame.get(), &rgb).ok());
+      EXPECT_EQ(rgb.pixels, SwsRgb(frame.get()).pixels) << w << "x" << h << " variant " << variant;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace facecast::av
