@@ -121,6 +121,57 @@ TEST_F(Head, PlainAlgorithm2ConvergesToTheSamePose) {
   EXPECT_GT(a->iterations, b->iterations);  // acceleration pays
 }
 
+// The noise stop (RegistrationOptions::stop_standard_errors) ends each level once its step is
+// within the pose's standard error: fewer iterations, a pose as close to the truth as running
+// every level until the stall rule ends it.
+TEST_F(Head, StopWithinStandardErrorsSavesIterationsNotAccuracy) {
+  const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
+  const Eigen::Isometry3d motions[] = {Motion(4, {0.2, 1, 0.1}, {2, -3, 5}),
+                                       Motion(1, {1, 0, 0.3}, {0.5, 0.2, -0.4})};
+  RegistrationOptions until_stall;
+  until_stall.stop_standard_errors = 0;
+  int iterations_stop = 0, iterations_stall = 0;
+  for (const Eigen::Isometry3d& m : motions) {
+    const DisplacementMap q = Map(m);
+    Result<Registration> stop = RegisterMaps(p, world_, q, world_, geometry_);
+    Result<Registration> stall = RegisterMaps(p, world_, q, world_, geometry_, until_stall);
+    ASSERT_TRUE(stop.ok() && stall.ok());
+    EXPECT_TRUE(stop->converged);
+    const Eigen::Isometry3d truth = m.inverse();
+    const Eigen::Vector3d centre = m * Eigen::Vector3d::Zero();
+    EXPECT_LT(RotationError(stop->transform, truth) / kDeg, 0.15);
+    EXPECT_LT(TranslationError(stop->transform, truth, centre), 0.1);
+    // As close to the truth as the longer run, within its noise (0.02-0.16 deg, 0.01-0.02 mm
+    // at this map size).
+    EXPECT_LT(RotationError(stop->transform, truth), RotationError(stall->transform, truth) + 0.03 * kDeg);
+    EXPECT_LT(TranslationError(stop->transform, truth, centre),
+              TranslationError(stall->transform, truth, centre) + 0.01);
+    iterations_stop += stop->iterations;
+    iterations_stall += stall->iterations;
+  }
+  EXPECT_LT(iterations_stop, iterations_stall);
+  RegistrationOptions bad;
+  bad.stop_standard_errors = -1;
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
+// A level cut short by max_iterations keeps its last fit (it used to be dropped, so one pass
+// per level returned the start): one pass per level moves the estimate well off the start.
+TEST_F(Head, IterationCapKeepsTheLastStep) {
+  const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
+  const Eigen::Isometry3d m = Motion(3, {0, 1, 0.2}, {3, 2, -4});
+  const DisplacementMap q = Map(m);
+  RegistrationOptions one_pass;
+  one_pass.max_iterations = 1;
+  one_pass.restart_rms_mm = 0;
+  Result<Registration> r = RegisterMaps(p, world_, q, world_, geometry_, one_pass);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_LE(r->iterations, one_pass.coarse_levels + 1);  // one pass per level that ran
+  const Eigen::Vector3d centre = m * Eigen::Vector3d::Zero();
+  EXPECT_LT(RotationError(r->transform, m.inverse()) / kDeg, 2.5);  // started 3 deg off (1.7)
+  EXPECT_LT(TranslationError(r->transform, m.inverse(), centre), 2.0);  // started ~5.4 mm off (0.5)
+}
+
 TEST_F(Head, MouthMotionDoesNotDisturbTheRigidPart) {
   // Only the upper half is used, so an open mouth in q leaves the pose exact.
   const DisplacementMap p = Map(Eigen::Isometry3d::Identity(), 0.0);

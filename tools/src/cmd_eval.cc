@@ -513,21 +513,29 @@ int EvalRegistration(int argc, char** argv) {
 }
 
 int BenchRegistration(int argc, char** argv) {
-  Args args("bench registration", "registration [--json] [options]",
+  Args args("bench registration", "[--json] [options]",
             "Registrations per second of the displacement-map ICP (Algorithm 2) against a k-d\n"
             "tree point-to-point ICP (OpenCV FLANN) on the same rigid-part points, one thread.\n"
             "Pairs are consecutive frames of the moving procedural head mapped on a fixed\n"
             "ellipsoid (the frame-to-frame case) and random 5 deg / 15 mm motions (the thesis's\n"
             "largest inter-frame motion). Accuracy of both against the known motion is printed\n"
-            "beside the speed. Times are CPU time of the registering thread.",
+            "beside the speed. Times are CPU time of the registering thread.\n"
+            "With both methods, a third row per case times the displacement-map ICP at the\n"
+            "k-d tree's accuracy: the smallest iteration cap per level whose mean rotation and\n"
+            "translation errors are both at most the k-d tree's (time to equal accuracy).",
             {{"json", "", "print JSON instead of a table", ""},
              {"size", "N", "map width and height (px)", "200"},
              {"pairs", "N", "map pairs per case", "10"},
              {"repeat", "N", "registrations of every pair", "3"},
-             {"methods", "LIST", "map, kdtree or map,kdtree", "map,kdtree"}});
+             {"methods", "LIST", "map, kdtree or map,kdtree", "map,kdtree"},
+             {"stop-standard-errors", "X",
+              "displacement-map ICP: a level ends when its step is within X standard errors of "
+              "the pose (RegistrationOptions::stop_standard_errors; 0 = off)", "1"}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
+  Result<double> stop_standard_errors = args.GetDouble("stop-standard-errors", 0, 100);
+  if (!stop_standard_errors.ok()) return Fail("bench", stop_standard_errors.status());
   Result<int> size = args.GetInt("size", 32, 1024);
   Result<int> pairs = args.GetInt("pairs", 1, 1000);
   Result<int> repeat = args.GetInt("repeat", 1, 1000);
@@ -576,41 +584,68 @@ int BenchRegistration(int argc, char** argv) {
     std::string method, case_name;
     double per_second = 0, rotation_deg = 0, translation_mm = 0, iterations = 0;
     int failures = 0;
+    int iteration_cap = 0;  // displacement-map ICP's max_iterations; 0 = default / k-d tree
   };
   std::vector<Row> rows;
-  MapRegistrar registrar(geometry, RegistrationOptions{});
-  for (const Case& c : cases) {
-    for (int method = 0; method < 2; ++method) {
-      if ((method == 0 && !run_map) || (method == 1 && !run_kdtree)) continue;
-      Row row;
-      row.method = method == 0 ? "displacement-map ICP" : "k-d tree ICP (FLANN)";
-      row.case_name = c.name;
-      double seconds = 0;
-      int n = 0;
-      for (const Pair& pair : c.pairs)
-        for (int r = 0; r < *repeat; ++r) {
-          const double start = CpuSeconds();
-          Result<Registration> result =
-              method == 0 ? registrar.Register(pair.p, world, pair.q, world)
-                          : RegisterKdTreeIcp(pair.p, world, pair.q, world, geometry);
-          seconds += CpuSeconds() - start;
-          ++n;
-          if (!result.ok()) {
-            ++row.failures;
-            continue;
-          }
-          if (r == 0) {
-            row.rotation_deg += RotationError(result->transform, pair.truth) / kDeg;
-            row.translation_mm += TranslationError(result->transform, pair.truth,
-                                                   pair.truth.inverse() * Eigen::Vector3d::Zero());
-            row.iterations += result->iterations;
-          }
+  // One method on every pair of a case, `repeats` times each; accuracy from the first run.
+  auto measure = [&](const Case& c, const std::string& method, int iteration_cap, int repeats) {
+    RegistrationOptions icp;
+    icp.stop_standard_errors = *stop_standard_errors;
+    if (iteration_cap > 0) icp.max_iterations = iteration_cap;
+    MapRegistrar registrar(geometry, icp);
+    const bool kdtree = method != "displacement-map ICP";
+    Row row;
+    row.method = method;
+    row.case_name = c.name;
+    row.iteration_cap = iteration_cap;
+    double seconds = 0;
+    int n = 0;
+    for (const Pair& pair : c.pairs)
+      for (int r = 0; r < repeats; ++r) {
+        const double start = CpuSeconds();
+        Result<Registration> result =
+            kdtree ? RegisterKdTreeIcp(pair.p, world, pair.q, world, geometry)
+                   : registrar.Register(pair.p, world, pair.q, world);
+        seconds += CpuSeconds() - start;
+        ++n;
+        if (!result.ok()) {
+          ++row.failures;
+          continue;
         }
-      row.per_second = n / seconds;
-      row.rotation_deg /= c.pairs.size();
-      row.translation_mm /= c.pairs.size();
-      row.iterations /= c.pairs.size();
+        if (r == 0) {
+          row.rotation_deg += RotationError(result->transform, pair.truth) / kDeg;
+          row.translation_mm += TranslationError(result->transform, pair.truth,
+                                                 pair.truth.inverse() * Eigen::Vector3d::Zero());
+          row.iterations += result->iterations;
+        }
+      }
+    row.per_second = n / seconds;
+    row.rotation_deg /= c.pairs.size();
+    row.translation_mm /= c.pairs.size();
+    row.iterations /= c.pairs.size();
+    return row;
+  };
+  std::vector<double> equal_accuracy_speedups;
+  for (const Case& c : cases) {
+    const Row* kdtree_row = nullptr;
+    if (run_map) rows.push_back(measure(c, "displacement-map ICP", 0, *repeat));
+    if (run_kdtree) {
+      rows.push_back(measure(c, "k-d tree ICP (FLANN)", 0, *repeat));
+      kdtree_row = &rows.back();
+    }
+    if (!run_map || !kdtree_row) continue;
+    // Time to equal accuracy: the smallest cap whose errors are both within the k-d tree's.
+    const Row kd = *kdtree_row;
+    for (int cap = 1; cap <= RegistrationOptions{}.max_iterations; cap = cap < 8 ? cap + 1 : cap * 2) {
+      const Row probe = measure(c, "displacement-map ICP", cap, 1);
+      if (probe.failures || probe.rotation_deg > kd.rotation_deg ||
+          probe.translation_mm > kd.translation_mm)
+        continue;
+      Row row = measure(c, "displacement-map ICP", cap, *repeat);
+      row.method = "map ICP, " + std::to_string(cap) + " it/level";
+      equal_accuracy_speedups.push_back(row.per_second / kd.per_second);
       rows.push_back(row);
+      break;
     }
   }
   if (args.Has("json")) {
@@ -624,6 +659,7 @@ int BenchRegistration(int argc, char** argv) {
                           .Add("mean_translation_error_mm", r.translation_mm)
                           .Add("mean_iterations", r.iterations)
                           .Add("failures", r.failures)
+                          .Add("max_iterations_per_level", r.iteration_cap)
                           .str());
     std::cout << JsonObject().Add("map_size", *size).AddRaw("rows", JsonArray(items)).str() << "\n";
     return 0;
@@ -636,9 +672,20 @@ int BenchRegistration(int argc, char** argv) {
     std::printf("%-22s %-22s %10.1f %12.4f %12.4f %8.1f %6d\n", r.case_name.c_str(),
                 r.method.c_str(), r.per_second, r.rotation_deg, r.translation_mm, r.iterations,
                 r.failures);
-  for (size_t k = 0; run_map && run_kdtree && k + 1 < rows.size(); k += 2)
-    std::printf("speed-up on %s: %.1fx\n", rows[k].case_name.c_str(),
-                rows[k].per_second / rows[k + 1].per_second);
+  if (run_map && run_kdtree) {
+    for (const Row& r : rows) {
+      if (r.iteration_cap > 0 || r.method != "displacement-map ICP") continue;
+      for (const Row& kd : rows)
+        if (kd.case_name == r.case_name && kd.method == "k-d tree ICP (FLANN)")
+          std::printf("speed-up on %s (defaults; ours more accurate): %.1fx\n", r.case_name.c_str(),
+                      r.per_second / kd.per_second);
+    }
+    size_t k = 0;
+    for (const Row& r : rows)
+      if (r.iteration_cap > 0 && k < equal_accuracy_speedups.size())
+        std::printf("speed-up on %s at the k-d tree's accuracy (%d iterations per level): %.1fx\n",
+                    r.case_name.c_str(), r.iteration_cap, equal_accuracy_speedups[k++]);
+  }
   return 0;
 }
 

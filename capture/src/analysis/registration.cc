@@ -120,6 +120,19 @@ State Procrustes(const PairSums& s, double* mse) {
   return out;
 }
 
+// Size of an ICP step in standard errors of the pose: the Mahalanobis norm of the step under
+// the covariance sigma^2 H^-1 of the point-to-plane model, with H the normal matrix of the
+// pairs and sigma^2 their mean squared distance (mm^2). `step` is in the Parameters() form
+// (rotation vector times `scale` about the point `pivot`, mm; translation, mm); H's rows are
+// about the p-local origin, hence the change of pivot.
+double StepInStandardErrors(const Vector6& step, const Eigen::Vector3d& pivot, double scale,
+                            const Eigen::Matrix<double, 6, 6>& normal_matrix, double mse) {
+  Vector6 u;
+  u.head<3>() = step.head<3>();
+  u.tail<3>() = step.tail<3>() - (step.head<3>() / scale).cross(pivot);
+  return std::sqrt(std::max(0.0, u.dot(normal_matrix * u)) / std::max(mse, 1e-12));
+}
+
 }  // namespace
 
 Status RegistrationOptions::Validate() const {
@@ -142,6 +155,8 @@ Status RegistrationOptions::Validate() const {
   if (!(min_observability >= 0 && min_observability < 1))
     return InvalidArgument("min observability must be in [0, 1)");
   if (!(restart_rms_mm >= 0)) return InvalidArgument("restart RMS must be >= 0 mm");
+  if (!(stop_standard_errors >= 0))
+    return InvalidArgument("stop standard errors must be >= 0");
   return Status::Ok();
 }
 
@@ -403,6 +418,11 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
 
     Registration out;
     PairSums final_sums;  // the last full-resolution iteration
+    // Point-to-plane normal matrix of the last linearised step and its pair count: the
+    // information of the pose estimate (covariance sigma^2 H^-1) for the noise stop, and its
+    // observability.
+    Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
+    double information_pairs = 0;
     for (int level = o.coarse_levels; level >= 0; --level) {
       const int stride = 1 << level;
       m.level_points.clear();
@@ -418,7 +438,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       Anderson anderson(o.acceleration_depth);
       Vector6 theta = Vector6::Zero(), plain = Vector6::Zero();
       double accepted_energy = std::numeric_limits<double>::infinity();
-      bool accelerated = false, level_converged = false, level_stalled = false;
+      bool accelerated = false, level_converged = false, level_stalled = false,
+           level_within_noise = false;
       double best_energy = std::numeric_limits<double>::infinity();
       int best_iteration = 0;
       for (int iteration = 0; iteration < o.max_iterations; ++iteration) {
@@ -469,6 +490,10 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         } else {
           fitted = Procrustes(sums, &mse);
         }
+        if (plane) {
+          information = normal_matrix;
+          information_pairs = sums.n;
+        }
         const Vector6 g = Parameters(fitted, reference, scale);
         const Vector6 step = g - theta;
         size_t changed = 0;
@@ -487,36 +512,56 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
           level_converged = true;
           break;
         }
+        if (o.stop_standard_errors > 0 && information_pairs > 0 &&
+            StepInStandardErrors(step, state.translation, scale, information * (sums.n / information_pairs),
+                                 energy) < o.stop_standard_errors) {
+          state = FromParameters(g, reference, scale);
+          level_within_noise = true;
+          break;
+        }
         plain = g;
-        theta = o.accelerate && !plane ? anderson.Step(theta, g) : g;
+        theta = o.accelerate ? anderson.Step(theta, g) : g;
         accelerated = theta != g;
       }
+      // At the iteration cap the last plain fit is the estimate (it was computed but, with no
+      // pass left to evaluate it, not yet taken).
+      if (!level_converged && !level_stalled && !level_within_noise)
+        state = FromParameters(plain, reference, scale);
       if (level == 0) {
         out.set_unchanged = level_converged;
-        out.converged = level_converged || level_stalled;
+        out.converged = level_converged || level_stalled || level_within_noise;
       }
     }
 
-    // Final pass at the estimate: RMS over every pair, observability from every other pixel
-    // (a quarter of the work; the constraint matrix is an average).
-    PairSums sums;
-    Eigen::Matrix<double, 6, 6> constraints = Eigen::Matrix<double, 6, 6>::Zero();
-    m.level_points.clear();
-    for (size_t k = 0; k < m.xq.size(); ++k) {
-      const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
-      if (i % 2 == 0 && j % 2 == 0) m.level_points.push_back(static_cast<int>(k));
-    }
-    if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
-      m.level_points.resize(m.xq.size());
-      for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
-    }
-    m.Correspond(state, m.level_points, &sums, &constraints, scale);
-    if (sums.n < o.min_correspondences / 4.0 || final_sums.n < o.min_correspondences)
+    if (final_sums.n < o.min_correspondences)
       return InvalidData("registration ended with " + std::to_string(static_cast<int>(final_sums.n)) +
                          " correspondences");
     out.correspondences = static_cast<size_t>(final_sums.n);
     out.rms_mm = std::sqrt(final_sums.residual / final_sums.n);
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / sums.n);
+    // Observability: from the last linearised step's normal matrix where the coarse levels
+    // left one (at most a few standard errors from the final pose), else from a pass at the
+    // estimate over every other pixel (a quarter of the work; the matrix is an average).
+    Eigen::Matrix<double, 6, 6> constraints = information;
+    double constraint_pairs = information_pairs;
+    if (constraint_pairs <= 0) {
+      PairSums sums;
+      constraints.setZero();
+      m.level_points.clear();
+      for (size_t k = 0; k < m.xq.size(); ++k) {
+        const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
+        if (i % 2 == 0 && j % 2 == 0) m.level_points.push_back(static_cast<int>(k));
+      }
+      if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
+        m.level_points.resize(m.xq.size());
+        for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
+      }
+      m.Correspond(state, m.level_points, &sums, &constraints, scale);
+      if (sums.n < o.min_correspondences / 4.0)
+        return InvalidData("registration ended with " + std::to_string(static_cast<int>(sums.n)) +
+                           " correspondences in its final pass");
+      constraint_pairs = sums.n;
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / constraint_pairs);
     const double largest = eigen.eigenvalues()(5);
     out.observability = largest > 0 ? std::max(0.0, eigen.eigenvalues()(0)) / largest : 0;
     if (!(out.observability >= o.min_observability))

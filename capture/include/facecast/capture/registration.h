@@ -35,9 +35,10 @@ struct RegistrationOptions {
   /// Algorithm 2 with Procrustes and decides the result. Off = Procrustes on every level.
   bool coarse_point_to_plane = true;
   /// Anderson acceleration of the ICP fixed-point iteration (AA-ICP, Pavlov et al. 2018) on
-  /// the six pose parameters, with an energy safeguard: an extrapolated pose whose mean
-  /// squared closest-point distance is higher than the last accepted one is replaced by the
-  /// plain Procrustes step. Off = plain Algorithm 2 (the same fixed point, more iterations).
+  /// the six pose parameters, on every level, with an energy safeguard: an extrapolated pose
+  /// whose mean squared closest-point distance is higher than the last accepted one is
+  /// replaced by the plain (Procrustes or point-to-plane) step. Off = plain Algorithm 2 (the
+  /// same fixed point, more iterations).
   bool accelerate = true;
   int acceleration_depth = 5;  ///< Anderson history length, 1..20
   /// Pairs farther apart than this are left out of the Procrustes fit; 0 keeps every pair as
@@ -59,6 +60,15 @@ struct RegistrationOptions {
   /// the estimate cycle with a tiny amplitude instead of settling.
   double stall_fraction = 1e-3;
   int stall_iterations = 3;
+  /// A level also ends when its step is smaller than this many standard errors of the pose
+  /// estimate: the Mahalanobis norm of the step under the covariance sigma^2 H^-1 of the
+  /// point-to-plane model (H the normal matrix of the last linearised step, scaled to the
+  /// level's pair count; sigma^2 the mean squared pair distance, mm^2). Further iterations
+  /// would only move the estimate inside its own uncertainty (at the noise floor the
+  /// correspondence set keeps flickering, so the thesis criterion rarely ends the full level).
+  /// Needs a linearised step before it (coarse levels with coarse_point_to_plane), so it never
+  /// applies to plain Algorithm 2; 0 = off.
+  double stop_standard_errors = 1.0;
   /// Exact shortcut of the fan search in the full-resolution Procrustes passes: a q point that
   /// looks up the same p pixel as in its last full fan test and has moved less than half the
   /// margin between that test's best and second-best triangle distance keeps its triangle
@@ -90,7 +100,9 @@ struct Registration {
   size_t correspondences = 0;    ///< pairs in the final iteration
   double rms_mm = 0;             ///< RMS closest-point distance of those pairs, mm
   double observability = 0;      ///< see RegistrationOptions::min_observability
-  bool converged = false;        ///< C stopped changing, or the energy stalled, in time
+  /// C stopped changing, the energy stalled or the step fell within stop_standard_errors,
+  /// before max_iterations.
+  bool converged = false;
   bool set_unchanged = false;    ///< the thesis criterion itself ended the last level
   int starts = 1;                ///< initial estimates tried (RegistrationOptions::restart_rms_mm)
 };
