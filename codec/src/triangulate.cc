@@ -1,7 +1,7 @@
 #include <algorithm>
 #include <cmath>
 
-#if defined(__x86_64__) && defined(__GNUC__)
+#if defined(__SSE2__) || (defined(__x86_64__) && defined(__GNUC__))
 #include <immintrin.h>
 #endif
 
