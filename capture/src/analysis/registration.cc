@@ -164,13 +164,15 @@ struct MapRegistrar::Impl {
   MapGeometry geometry;
   RegistrationOptions options;
   RayTable rays_p, rays_q;
-  std::vector<Eigen::Vector3d> zp;    // p-local points, every pixel (zero where invalid)
-  std::vector<uint8_t> valid_p;
+  // p-local points of p's rigid rows and the ring row below them (zero where invalid).
+  std::vector<Eigen::Vector3d> zp;
+  std::vector<uint8_t> valid_p, padded_valid;
   // Bit t set: fan triangle t of fig. 5.2 around the pixel has all three vertices measured.
   std::vector<uint8_t> ring_valid;
   int ring_offset[8] = {0, 0, 0, 0, 0, 0, 0, 0};
   std::vector<Eigen::Vector3d> xq;    // q world points of the rigid part, minus their centroid
-  std::vector<int> q_pixel;
+  // Per q point: the coarsest level whose grid holds it (trailing zero bits of i | j, <= 7).
+  std::vector<uint8_t> q_level;
   std::vector<int32_t> keys, previous_keys;
   std::vector<int> level_points;
   // Exact shortcut of the fan search between passes: the fan triangle closest to a point
@@ -196,6 +198,7 @@ struct MapRegistrar::Impl {
     const double max_d2 = options.max_pair_distance_mm > 0
                               ? options.max_pair_distance_mm * options.max_pair_distance_mm
                               : std::numeric_limits<double>::infinity();
+    const double inverse_scale = 1 / scale;
     keys.assign(points.size(), -1);
     for (size_t k = 0; k < points.size(); ++k) {
       const Eigen::Vector3d& x = xq[points[k]];
@@ -303,7 +306,7 @@ struct MapRegistrar::Impl {
           normal = e[best_triangle].cross(e[(best_triangle + 1) & 7]);
         normal.normalize();
         Eigen::Matrix<double, 6, 1> row6;
-        row6.head<3>() = (closest / scale).cross(normal);
+        row6.head<3>() = (closest * inverse_scale).cross(normal);
         row6.tail<3>() = normal;
         constraints->noalias() += row6 * row6.transpose();
         if (plane_rhs) plane_rhs->noalias() += row6 * (z - closest).dot(normal);
@@ -347,30 +350,36 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   const int rigid_rows = std::max(1, static_cast<int>(o.rigid_fraction * h));
   const int p_rows = std::min(h, rigid_rows + 1);
   const size_t p_pixels = static_cast<size_t>(p_rows) * w;
-  m.zp.assign(pixels, Eigen::Vector3d::Zero());
-  m.valid_p.assign(pixels, 0);
+  m.zp.resize(p_pixels);  // every entry is written below
+  m.valid_p.resize(p_pixels);
   for (size_t k = 0; k < p_pixels; ++k) {
     const bool valid = p.mask[k] && std::isfinite(p.distance_mm[k]) && p.distance_mm[k] > 0;
     m.valid_p[k] = valid;
     m.zp[k] = valid ? Eigen::Vector3d(m.rays_p.local[k] * p.distance_mm[k])
                     : Eigen::Vector3d::Zero();
   }
-  m.ring_valid.assign(pixels, 0);
-  for (int r = 0; r < 8; ++r) m.ring_offset[r] = kRing[r][1] * w + kRing[r][0];
+  // Fan triangles with three measured vertices, from p's validity in a frame one pixel wider
+  // on every side (zeros outside the map), so that no neighbour needs a bounds check.
+  const int pw = w + 2;
+  m.padded_valid.assign(static_cast<size_t>(p_rows + 2) * pw, 0);
+  for (int j = 0; j < p_rows; ++j)
+    std::copy_n(m.valid_p.begin() + static_cast<ptrdiff_t>(j) * w, w,
+                m.padded_valid.begin() + static_cast<ptrdiff_t>(j + 1) * pw + 1);
+  int padded_offset[8];
+  for (int r = 0; r < 8; ++r) {
+    m.ring_offset[r] = kRing[r][1] * w + kRing[r][0];
+    padded_offset[r] = kRing[r][1] * pw + kRing[r][0];
+  }
+  m.ring_valid.assign(static_cast<size_t>(rigid_rows) * w, 0);
   for (int j = 0; j < rigid_rows; ++j)
     for (int i = 0; i < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
       if (!m.valid_p[k]) continue;
-      bool ring[8];
-      for (int r = 0; r < 8; ++r) {
-        const int ni = i + kRing[r][0], nj = j + kRing[r][1];
-        ring[r] = ni >= 0 && ni < w && nj >= 0 && nj < h &&
-                  m.valid_p[static_cast<size_t>(nj) * w + ni];
-      }
-      uint8_t bits = 0;
-      for (int t = 0; t < 8; ++t)
-        if (ring[t] && ring[(t + 1) & 7]) bits |= static_cast<uint8_t>(1u << t);
-      m.ring_valid[k] = bits;
+      const uint8_t* centre = &m.padded_valid[static_cast<size_t>(j + 1) * pw + i + 1];
+      unsigned ring = 0;
+      for (int r = 0; r < 8; ++r) ring |= static_cast<unsigned>(centre[padded_offset[r]]) << r;
+      // Triangle t needs ring vertices t and t + 1.
+      m.ring_valid[k] = static_cast<uint8_t>(ring & ((ring >> 1) | (ring << 7)));
     }
   // The rigid part of q in world coordinates, relative to its centroid: rows [0, q_rows).
   const Eigen::Matrix3d frame_q = Frame(ellipsoid_q);
@@ -378,13 +387,13 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   double scale = 1;
   auto build_q = [&](int q_rows) {
     m.xq.clear();
-    m.q_pixel.clear();
+    m.q_level.clear();
     for (int j = 0; j < q_rows; ++j)
       for (int i = 0; i < w; ++i) {
         const size_t k = static_cast<size_t>(j) * w + i;
         if (!q.mask[k] || !std::isfinite(q.distance_mm[k]) || !(q.distance_mm[k] > 0)) continue;
         m.xq.push_back(ellipsoid_q.centre + frame_q * (m.rays_q.local[k] * q.distance_mm[k]));
-        m.q_pixel.push_back(static_cast<int>(k));
+        m.q_level.push_back(static_cast<uint8_t>(__builtin_ctz(static_cast<unsigned>(i | j | 128))));
       }
     if (m.xq.empty()) return;
     centroid = Eigen::Vector3d::Zero();
@@ -424,12 +433,9 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
     double information_pairs = 0;
     for (int level = o.coarse_levels; level >= 0; --level) {
-      const int stride = 1 << level;
       m.level_points.clear();
-      for (size_t k = 0; k < m.xq.size(); ++k) {
-        const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
-        if (i % stride == 0 && j % stride == 0) m.level_points.push_back(static_cast<int>(k));
-      }
+      for (size_t k = 0; k < m.xq.size(); ++k)
+        if (m.q_level[k] >= level) m.level_points.push_back(static_cast<int>(k));
       if (level > 0 && m.level_points.size() < static_cast<size_t>(o.min_correspondences) * 2)
         continue;  // too sparse to be worth a coarse level
       m.previous_keys.clear();
@@ -547,10 +553,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       PairSums sums;
       constraints.setZero();
       m.level_points.clear();
-      for (size_t k = 0; k < m.xq.size(); ++k) {
-        const int i = m.q_pixel[k] % w, j = m.q_pixel[k] / w;
-        if (i % 2 == 0 && j % 2 == 0) m.level_points.push_back(static_cast<int>(k));
-      }
+      for (size_t k = 0; k < m.xq.size(); ++k)
+        if (m.q_level[k] >= 1) m.level_points.push_back(static_cast<int>(k));
       if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
         m.level_points.resize(m.xq.size());
         for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
