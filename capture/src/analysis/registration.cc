@@ -591,7 +591,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   // of the noise floor) or lose the overlap. Tried: the same rotation translated so that the
   // centroids of the two rigid parts coincide; then every row of q (still paired only with
   // p's rigid part, so q's mouth and jaw find no partner at the right pose) from the given
-  // start and from the centroid start; then half and 1.5 times the centroid translation.
+  // start and from the centroid start; then half and 1.5 times the centroid translation; then
+  // the centroid start shifted by 20 mm along each axis.
   // Each start is tried only while no result is below restart_rms_mm; the lowest RMS is kept.
   Eigen::Vector3d centroid_p = Eigen::Vector3d::Zero();
   double count_p = 0;
@@ -625,6 +626,16 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     Eigen::Isometry3d partial = initial;
     partial.translation() += f * (centred.translation() - initial.translation());
     consider(partial);
+  }
+  // Last, the centroid start moved 20 mm either way along each world axis: the centroid
+  // shift is biased by the partial overlap, and on the shared faces some 50 mm trials lie
+  // outside the basin of every start above.
+  constexpr double kStartOffsetMm = 20;
+  for (int axis = 0; axis < 6; ++axis) {
+    if (best.ok() && best->rms_mm <= o.restart_rms_mm) break;
+    Eigen::Isometry3d shifted = centred;
+    shifted.translation()(axis / 2) += axis % 2 ? -kStartOffsetMm : kStartOffsetMm;
+    consider(shifted);
   }
   if (best.ok()) {
     best->iterations = iterations;

@@ -80,7 +80,8 @@ struct RegistrationOptions {
   /// it is run again, while no result is below this bound, from the same rotation translated
   /// so that the centroids of the two rigid parts coincide, with every row of q (paired with
   /// p's rigid part only) from the given and the centroid start, and from half and 1.5 times
-  /// the centroid translation (at most 6 starts); the lowest RMS is kept. Correct poses of
+  /// the centroid translation, and from the centroid start shifted 20 mm either way along each
+  /// world axis (at most 12 starts); the lowest RMS is kept. Correct poses of
   /// the evaluation's maps end at 0.02-0.15 mm, the wrong ones at 1-4 mm. Noisy captures
   /// whose noise floor is above the bound pay for every start. 0 = one start only (mm).
   double restart_rms_mm = 0.5;
