@@ -71,4 +71,31 @@ Status OnlineRegistration::Accept(const DisplacementMap& map_on_registered) {
   return Status::Ok();
 }
 
+// Algorithm 3 over a whole sequence: the same step, frame after frame, as the capture loop.
+Result<SequenceRegistration> RegisterSequence(const std::vector<DisplacementMap>& maps,
+                                              const std::vector<Ellipsoid>& ellipsoids,
+                                              const MapGeometry& geometry,
+                                              const SequenceRegistrationOptions& options) {
+  FACECAST_RETURN_IF_ERROR(options.Validate());
+  if (maps.size() < 2) return InvalidArgument("a sequence to register needs at least two frames");
+  if (ellipsoids.size() != maps.size())
+    return InvalidArgument("one ellipsoid per frame is needed");
+  OnlineRegistration online(geometry, options);
+  FACECAST_RETURN_IF_ERROR(online.SetReference(maps[0], ellipsoids[0]).WithContext("frame 0"));
+  SequenceRegistration out;
+  out.to_first.push_back(Eigen::Isometry3d::Identity());
+  out.steps.emplace_back();
+  out.refinements.emplace_back();
+  out.ellipsoids.push_back(ellipsoids[0]);
+  for (size_t t = 1; t < maps.size(); ++t) {
+    Result<Ellipsoid> registered = online.Register(maps[t], ellipsoids[t]);
+    if (!registered.ok()) return registered.status().WithContext("frame " + std::to_string(t));
+    out.steps.push_back(online.last_step());
+    out.refinements.push_back(online.last_refinement());
+    out.to_first.push_back(online.to_first());
+    out.ellipsoids.push_back(*registered);
+  }
+  return out;
+}
+
 }  // namespace facecast

@@ -652,46 +652,6 @@ Result<Registration> RegisterMaps(const DisplacementMap& p, const Ellipsoid& ell
   return registrar.Register(p, ellipsoid_p, q, ellipsoid_q, initial);
 }
 
-Result<SequenceRegistration> RegisterSequence(const std::vector<DisplacementMap>& maps,
-                                              const std::vector<Ellipsoid>& ellipsoids,
-                                              const MapGeometry& geometry,
-                                              const SequenceRegistrationOptions& options) {
-  FACECAST_RETURN_IF_ERROR(options.Validate());
-  if (maps.size() < 2) return InvalidArgument("a sequence to register needs at least two frames");
-  if (ellipsoids.size() != maps.size())
-    return InvalidArgument("one ellipsoid per frame is needed");
-  MapRegistrar registrar(geometry, options.icp);
-  SequenceRegistration out;
-  out.to_first.push_back(Eigen::Isometry3d::Identity());
-  out.steps.emplace_back();
-  out.refinements.emplace_back();
-  out.ellipsoids.push_back(ellipsoids[0]);
-  for (size_t t = 1; t < maps.size(); ++t) {
-    // T_{t-1,t}, started from the previous step (constant velocity is not assumed).
-    Result<Registration> step =
-        registrar.Register(maps[t - 1], ellipsoids[t - 1], maps[t], ellipsoids[t]);
-    if (!step.ok()) return step.status().WithContext("frame " + std::to_string(t));
-    Eigen::Isometry3d product = out.to_first.back() * step->transform;
-    out.steps.push_back(*step);
-    Registration refined = *step;
-    if (options.direct_refinement) {
-      Result<Registration> direct =
-          registrar.Register(maps[0], ellipsoids[0], maps[t], ellipsoids[t], product);
-      if (!direct.ok())
-        return direct.status().WithContext("direct refinement of frame " + std::to_string(t));
-      refined = *direct;
-      product = direct->transform;
-    }
-    out.refinements.push_back(refined);
-    out.to_first.push_back(product);
-    // E_t carries E_0 with the head: head_t = T_{0,t}^-1 head_0 in world coordinates, and
-    // D_t is measured on ellipsoids[t]; the registered frame-t ellipsoid is E_0 moved by the
-    // head motion.
-    out.ellipsoids.push_back(ellipsoids[0].Transformed(product.inverse()));
-  }
-  return out;
-}
-
 Result<DisplacementMap> RemapDisplacementMap(const DisplacementMap& source, const Ellipsoid& from,
                                              const Ellipsoid& to, const MapGeometry& geometry) {
   FACECAST_RETURN_IF_ERROR(geometry.Validate());
