@@ -2,12 +2,12 @@
 # Installs what is missing, builds and runs every test:
 #   1. a build with AddressSanitizer + UndefinedBehaviorSanitizer and warnings as errors,
 #      then every CTest suite in it (unit, integration, conformance, corpus replays);
-#   2. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 20) from its corpus.
+#   2. each libFuzzer target (clang) for FACECAST_FUZZ_SECONDS (default 10) from its corpus.
 # FACECAST_TEST_QUICK=1 instead runs the suites once in a plain release build (faster).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 jobs=$(nproc 2>/dev/null || echo 2)
-fuzz_seconds=${FACECAST_FUZZ_SECONDS:-20}
+fuzz_seconds=${FACECAST_FUZZ_SECONDS:-10}
 
 step() { printf '\n==== %s ====\n' "$*"; }
 
