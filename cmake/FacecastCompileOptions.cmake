@@ -13,7 +13,12 @@ if(FACECAST_SANITIZE)
     $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>
     # Line tables only: full debug info (-g) makes sanitized compiles about three times
     # slower (measured on session.cc, 85 s vs 27 s); ASan and UBSan reports keep file:line.
-    $<$<CXX_COMPILER_ID:GNU>:-g1> $<$<CXX_COMPILER_ID:Clang>:-gline-tables-only>)
+    $<$<CXX_COMPILER_ID:GNU>:-g1> $<$<CXX_COMPILER_ID:Clang>:-gline-tables-only>
+    # -O1, as AddressSanitizer's documentation advises, after the build type's -O2 (the last
+    # -O wins): with both sanitizers GCC 12 spends a third less time per file at -O1
+    # (server/src/transport.cc, Beast websocket over SSL: 326 s -> 216 s, 3.2 -> 2.8 GB), and
+    # the sanitized build is most of the CI run.
+    -O1)
   target_link_options(facecast_build_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
