@@ -121,6 +121,46 @@ TEST_F(Head, PlainAlgorithm2ConvergesToTheSamePose) {
   EXPECT_GT(a->iterations, b->iterations);  // acceleration pays
 }
 
+// Trimming (RegistrationOptions::trim_standard_deviations): a patch of q that p never saw
+// (here a 4 mm bulge over part of the forehead, like hair or a reconstruction artefact) still
+// finds closest points, and with every pair in the fit they pull the pose; trimmed, the pose
+// is that of the clean maps.
+TEST_F(Head, TrimmingLeavesOutlyingPairsOutOfTheFit) {
+  const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
+  const Eigen::Isometry3d m = Motion(3, {0.2, 1, 0.1}, {2, -3, 4});
+  DisplacementMap q = Map(m);
+  size_t bulged = 0, rigid_valid = 0;
+  for (int j = 0; j < kSize / 2; ++j)
+    for (int i = 0; i < kSize; ++i) {
+      const size_t k = static_cast<size_t>(j) * kSize + i;
+      if (!q.mask[k]) continue;
+      ++rigid_valid;
+      if (j >= kSize / 8 && j < kSize / 4 && i >= kSize * 3 / 8 && i < kSize * 5 / 8) {
+        q.distance_mm[k] += 4;
+        ++bulged;
+      }
+    }
+  ASSERT_GT(bulged, rigid_valid / 40);
+  RegistrationOptions every_pair;
+  every_pair.trim_standard_deviations = 0;
+  Result<Registration> untrimmed = RegisterMaps(p, world_, q, world_, geometry_, every_pair);
+  Result<Registration> trimmed = RegisterMaps(p, world_, q, world_, geometry_);
+  ASSERT_TRUE(untrimmed.ok() && trimmed.ok());
+  const Eigen::Isometry3d truth = m.inverse();
+  const Eigen::Vector3d centre = m * Eigen::Vector3d::Zero();
+  const double untrimmed_mm = TranslationError(untrimmed->transform, truth, centre);
+  const double trimmed_mm = TranslationError(trimmed->transform, truth, centre);
+  EXPECT_LT(trimmed_mm, 0.1) << "untrimmed " << untrimmed_mm << " mm";
+  EXPECT_LT(RotationError(trimmed->transform, truth) / kDeg, 0.15);
+  EXPECT_GT(untrimmed_mm, 3 * trimmed_mm);
+  // The bulge's pairs are left out of the fit but still count in the reported RMS.
+  EXPECT_LT(trimmed->correspondences, untrimmed->correspondences - bulged / 2);
+  EXPECT_GT(trimmed->rms_mm, 0.5);
+  RegistrationOptions bad;
+  bad.trim_standard_deviations = 0.5;
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
 // The noise stop (RegistrationOptions::stop_standard_errors) ends each level once its step is
 // within the pose's standard error: fewer iterations, a pose as close to the truth as running
 // every level until the stall rule ends it.

@@ -37,6 +37,8 @@ struct PairSums {
   Eigen::Vector3d sx = Eigen::Vector3d::Zero(), sy = Eigen::Vector3d::Zero();
   Eigen::Matrix3d sxy = Eigen::Matrix3d::Zero();
   double sxx = 0, syy = 0, residual = 0;
+  // Every pair found, including those left out of the fit by a distance bound.
+  double all_n = 0, all_residual = 0;
 };
 
 // Registration parameters: rotation vector (rad) and translation (mm) of S about the q
@@ -144,6 +146,8 @@ Status RegistrationOptions::Validate() const {
     return InvalidArgument("acceleration depth must be in 1..20");
   if (coarse_levels < 0 || coarse_levels > 4) return InvalidArgument("coarse levels must be 0..4");
   if (!(max_pair_distance_mm >= 0)) return InvalidArgument("max pair distance must be >= 0 mm");
+  if (!(trim_standard_deviations == 0 || trim_standard_deviations >= 1))
+    return InvalidArgument("trim standard deviations must be 0 (off) or >= 1");
   if (!(max_changed_fraction >= 0 && max_changed_fraction < 1))
     return InvalidArgument("max changed fraction must be in [0, 1)");
   if (!(min_rotation_step_rad > 0) || !(min_translation_step_mm > 0) ||
@@ -186,20 +190,34 @@ struct MapRegistrar::Impl {
     int triangle = -1;
   };
   std::vector<Cached> cache;
+  // Squared closest-point distances of the last pass's pairs (for the robust scale).
+  std::vector<double> pair_d2;
 
-  // One lookup-and-closest-point pass (Algorithm 2 line 5) over `points` at state s.
+  // Robust variance of the last pass's pair distances: median(d^2) / 0.4549, the median of
+  // chi-square with one degree of freedom (the distances are along the surface normal).
+  double RobustVariance() {
+    if (pair_d2.empty()) return std::numeric_limits<double>::infinity();
+    auto middle = pair_d2.begin() + static_cast<ptrdiff_t>(pair_d2.size() / 2);
+    std::nth_element(pair_d2.begin(), middle, pair_d2.end());
+    return *middle / 0.45494;
+  }
+
+  // One lookup-and-closest-point pass (Algorithm 2 line 5) over `points` at state s; pairs
+  // farther apart than sqrt(trim_d2) mm (and max_pair_distance_mm) stay out of the sums.
   // keys[k] = p pixel * 8 + fan triangle, or -1 when q point k has no partner.
   void Correspond(const State& s, const std::vector<int>& points, PairSums* sums,
                   Eigen::Matrix<double, 6, 6>* constraints, double scale,
-                  Vector6* plane_rhs = nullptr) {
+                  Vector6* plane_rhs = nullptr,
+                  double trim_d2 = std::numeric_limits<double>::infinity()) {
     const int w = geometry.width;
     const int rigid_rows = std::max(1, static_cast<int>(options.rigid_fraction * geometry.height));
     const PixelLocator locate(geometry, rays_p.lengths);
-    const double max_d2 = options.max_pair_distance_mm > 0
-                              ? options.max_pair_distance_mm * options.max_pair_distance_mm
-                              : std::numeric_limits<double>::infinity();
+    const double max_d2 = std::min(trim_d2, options.max_pair_distance_mm > 0
+                                                ? options.max_pair_distance_mm * options.max_pair_distance_mm
+                                                : std::numeric_limits<double>::infinity());
     const double inverse_scale = 1 / scale;
     keys.assign(points.size(), -1);
+    pair_d2.clear();
     for (size_t k = 0; k < points.size(); ++k) {
       const Eigen::Vector3d& x = xq[points[k]];
       const Eigen::Vector3d z = s.rotation * x + s.translation;
@@ -287,7 +305,10 @@ struct MapRegistrar::Impl {
       }
       const Eigen::Vector3d closest =
           a + best_v * e[best_triangle] + best_w * e[(best_triangle + 1) & 7];
-      if (best_triangle < 0 || best > max_d2) continue;
+      pair_d2.push_back(best);
+      sums->all_n += 1;
+      sums->all_residual += best;
+      if (best > max_d2) continue;
       keys[k] = centre * 8 + best_triangle;
       sums->n += 1;
       sums->sx += x;
@@ -432,6 +453,11 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     // observability.
     Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
     double information_pairs = 0;
+    // Trimming starts with the level after the first one run (whose untrimmed pairs keep
+    // the basin of convergence of large motions; trimming there cost the procedural head 15
+    // degrees of it). Each level's bound comes from the previous level's last pass and stays
+    // fixed, so that the level minimises one objective (the truncated squared distance).
+    bool trim_level = false, first_level = true;
     for (int level = o.coarse_levels; level >= 0; --level) {
       m.level_points.clear();
       for (size_t k = 0; k < m.xq.size(); ++k)
@@ -439,6 +465,11 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       if (level > 0 && m.level_points.size() < static_cast<size_t>(o.min_correspondences) * 2)
         continue;  // too sparse to be worth a coarse level
       m.previous_keys.clear();
+      trim_level = !first_level && o.trim_standard_deviations > 0;
+      first_level = false;
+      const double trim_d2 =
+          trim_level ? o.trim_standard_deviations * o.trim_standard_deviations * m.RobustVariance()
+                     : std::numeric_limits<double>::infinity();
       // theta: parameters relative to the state this level starts from.
       const State reference = state;
       Anderson anderson(o.acceleration_depth);
@@ -454,27 +485,32 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         const bool plane = level > 0 && o.coarse_point_to_plane;
         Eigen::Matrix<double, 6, 6> normal_matrix = Eigen::Matrix<double, 6, 6>::Zero();
         Vector6 rhs = Vector6::Zero();
+        // Pairs beyond trim_standard_deviations robust standard deviations of the previous
+        // pass's distances stay out of the fit.
         m.Correspond(state, m.level_points, &sums, plane ? &normal_matrix : nullptr, scale,
-                     plane ? &rhs : nullptr);
+                     plane ? &rhs : nullptr, trim_d2);
         ++out.iterations;
         if (sums.n < o.min_correspondences)
           return InvalidData("registration lost the overlap: " +
                              std::to_string(static_cast<int>(sums.n)) + " correspondences");
         const double energy = sums.residual / sums.n;
+        // The level's objective: mean squared distance, truncated at the trimming bound.
+        const double objective =
+            trim_level ? (sums.residual + (sums.all_n - sums.n) * trim_d2) / sums.all_n : energy;
         if (level == 0) final_sums = sums;
-        if (accelerated && energy > accepted_energy) {
+        if (accelerated && objective > accepted_energy) {
           // The extrapolated estimate did worse than plain ICP would have: fall back to it.
           anderson.Reset();
           accelerated = false;
           theta = plain;
           continue;
         }
-        accepted_energy = energy;
+        accepted_energy = objective;
         // Stall: at the noise floor the discrete triangle choices make the estimate cycle with
         // a tiny amplitude instead of settling; stop when the best energy has not dropped by
         // stall_fraction over stall_iterations iterations.
-        if (energy < best_energy * (1 - o.stall_fraction)) {
-          best_energy = energy;
+        if (objective < best_energy * (1 - o.stall_fraction)) {
+          best_energy = objective;
           best_iteration = iteration;
         } else if (iteration - best_iteration >= o.stall_iterations) {
           level_stalled = true;
@@ -543,7 +579,7 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       return InvalidData("registration ended with " + std::to_string(static_cast<int>(final_sums.n)) +
                          " correspondences");
     out.correspondences = static_cast<size_t>(final_sums.n);
-    out.rms_mm = std::sqrt(final_sums.residual / final_sums.n);
+    out.rms_mm = std::sqrt(final_sums.all_residual / final_sums.all_n);
     // Observability: from the last linearised step's normal matrix where the coarse levels
     // left one (at most a few standard errors from the final pose), else from a pass at the
     // estimate over every other pixel (a quarter of the work; the matrix is an average).

@@ -44,6 +44,15 @@ struct RegistrationOptions {
   /// Pairs farther apart than this are left out of the Procrustes fit; 0 keeps every pair as
   /// the thesis does (mm).
   double max_pair_distance_mm = 0;
+  /// Trimming (beyond the thesis): on every level after the first one run, pairs farther
+  /// apart than this many robust standard deviations of the previous level's last pass
+  /// (sigma^2 = median(d^2) / 0.455, the distances lying along the surface normal) are left
+  /// out of the fit, and the level's energy is the squared distance truncated there. Under
+  /// partial overlap the q points whose surface p did not see still find a closest point on
+  /// the edge of p's data or behind an occluding ridge; those pairs, far outside the noise,
+  /// bias the fit. The first level is never trimmed (it keeps the basin of convergence of
+  /// large motions), so plain Algorithm 2 (coarse_levels 0) keeps every pair. 0 = off.
+  double trim_standard_deviations = 3;
   /// Convergence (thesis: the correspondence set C stays the same for two consecutive
   /// iterations). C is the set of (q pixel, p pixel, fan triangle) triples. With sub-pixel
   /// closest points a few q points that sit on a pixel or triangle boundary flip between
@@ -98,8 +107,9 @@ struct RegistrationOptions {
 struct Registration {
   Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  ///< T_{p,q}, mm
   int iterations = 0;            ///< all levels (and starts that returned a pose) together
-  size_t correspondences = 0;    ///< pairs in the final iteration
-  double rms_mm = 0;             ///< RMS closest-point distance of those pairs, mm
+  size_t correspondences = 0;    ///< pairs fitted in the final iteration (after trimming)
+  /// RMS closest-point distance of every pair of the final iteration (trimmed ones too), mm
+  double rms_mm = 0;
   double observability = 0;      ///< see RegistrationOptions::min_observability
   /// C stopped changing, the energy stalled or the step fell within stop_standard_errors,
   /// before max_iterations.
