@@ -720,15 +720,18 @@ TEST(AnalysisFaceAnimation, MotionIsSmoothAndWithinThesisLimits) {
 
 // The fan shortcut (RegistrationOptions::fan_shortcut) only skips triangles that cannot be
 // the closest: the pose, iterations and pairs are the same with it off, and a registrar reused
-// for another pair (its per-point cache is reset per call) gives what a fresh one gives.
+// for another pair (its per-point cache is reset per call) gives what a fresh one gives. The
+// shortcut belongs to the scalar search (the vectorised one searches every fan).
 TEST_F(Head, FanShortcutIsExactAndNotCarriedAcrossCalls) {
   const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
   const Eigen::Isometry3d m = Motion(4, {1, -0.5, 0.2}, {-8, 6, 10});
   const DisplacementMap q = Map(m);
-  RegistrationOptions full;
+  RegistrationOptions scalar;
+  scalar.vectorised = false;
+  RegistrationOptions full = scalar;
   full.fan_shortcut = false;
   Result<Registration> a = RegisterMaps(p, world_, q, world_, geometry_, full);
-  MapRegistrar registrar(geometry_, RegistrationOptions{});
+  MapRegistrar registrar(geometry_, scalar);
   const DisplacementMap other = Map(Motion(2, {0, 1, 0}, {5, 0, 0}));
   ASSERT_TRUE(registrar.Register(p, world_, other, world_).ok());
   Result<Registration> b = registrar.Register(p, world_, q, world_);
@@ -738,6 +741,30 @@ TEST_F(Head, FanShortcutIsExactAndNotCarriedAcrossCalls) {
   EXPECT_LT((a->transform.matrix() - b->transform.matrix()).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_NEAR(a->rms_mm, b->rms_mm, 1e-12);
   EXPECT_LT(RotationError(b->transform, m.inverse()) / kDeg, 0.15);
+}
+
+// The vectorised lookup and fan search (RegistrationOptions::vectorised, AVX2 where the CPU
+// has it) pairs every point as the scalar code does: the same iterations and pairs, and poses
+// equal up to the rounding of sums taken in another order. On a CPU without AVX2 both runs
+// take the scalar path.
+TEST_F(Head, VectorisedSearchGivesTheScalarPairs) {
+  const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
+  RegistrationOptions scalar;
+  scalar.vectorised = false;
+  for (const Eigen::Isometry3d& m : {Motion(4, {1, -0.5, 0.2}, {-8, 6, 10}),
+                                     Motion(0.5, {0, 1, 0}, {1, 0, -0.5}),
+                                     Motion(12, {0.3, 1, 0}, {0, 0, 0})}) {
+    const DisplacementMap q = Map(m, 0.4);  // mouth open: part of q without partner
+    Result<Registration> a = RegisterMaps(p, world_, q, world_, geometry_, scalar);
+    Result<Registration> b = RegisterMaps(p, world_, q, world_, geometry_);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_EQ(a->iterations, b->iterations);
+    EXPECT_EQ(a->correspondences, b->correspondences);
+    EXPECT_LT((a->transform.matrix() - b->transform.matrix()).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_NEAR(a->rms_mm, b->rms_mm, 1e-9);
+    EXPECT_NEAR(a->observability, b->observability, 1e-9);
+    EXPECT_LT(RotationError(b->transform, m.inverse()) / kDeg, 0.15);
+  }
 }
 
 }  // namespace

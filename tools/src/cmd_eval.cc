@@ -528,9 +528,11 @@ int BenchRegistration(int argc, char** argv) {
              {"pairs", "N", "map pairs per case", "10"},
              {"repeat", "N", "registrations of every pair", "3"},
              {"methods", "LIST", "map, kdtree or map,kdtree", "map,kdtree"},
+             {"scalar", "", "displacement-map ICP: the scalar lookup and fan search instead of "
+              "the AVX2 one (RegistrationOptions::vectorised off)", ""},
              {"stop-standard-errors", "X",
               "displacement-map ICP: a level ends when its step is within X standard errors of "
-              "the pose (RegistrationOptions::stop_standard_errors; 0 = off)", "1"}});
+              "the pose (RegistrationOptions::stop_standard_errors; 0 = off)", "2"}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -591,6 +593,7 @@ int BenchRegistration(int argc, char** argv) {
   auto measure = [&](const Case& c, const std::string& method, int iteration_cap, int repeats) {
     RegistrationOptions icp;
     icp.stop_standard_errors = *stop_standard_errors;
+    icp.vectorised = !args.Has("scalar");
     if (iteration_cap > 0) icp.max_iterations = iteration_cap;
     MapRegistrar registrar(geometry, icp);
     const bool kdtree = method != "displacement-map ICP";

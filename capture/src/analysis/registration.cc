@@ -17,6 +17,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
+#include "fan_search.h"
 #include "map_rays.h"
 
 namespace facecast {
@@ -190,6 +191,12 @@ struct MapRegistrar::Impl {
     int triangle = -1;
   };
   std::vector<Cached> cache;
+  // The vectorised pass: p's vertices as three arrays, the pass's q points likewise, and
+  // what the kernel found per point.
+  std::vector<double> zp_x, zp_y, zp_z, level_x, level_y, level_z;
+  std::vector<double> found_d2, found_x, found_y, found_z;
+  std::vector<int32_t> found_key;
+  analysis::FanSearchMap fan_map;
   // Squared closest-point distances of the last pass's pairs (for the robust scale).
   std::vector<double> pair_d2;
 
@@ -215,6 +222,8 @@ struct MapRegistrar::Impl {
     const double max_d2 = std::min(trim_d2, options.max_pair_distance_mm > 0
                                                 ? options.max_pair_distance_mm * options.max_pair_distance_mm
                                                 : std::numeric_limits<double>::infinity());
+    if (options.vectorised && analysis::HaveFanSearchAvx2())
+      return CorrespondVectorised(s, points, sums, constraints, scale, plane_rhs, max_d2);
     const double inverse_scale = 1 / scale;
     keys.assign(points.size(), -1);
     pair_d2.clear();
@@ -305,34 +314,105 @@ struct MapRegistrar::Impl {
       }
       const Eigen::Vector3d closest =
           a + best_v * e[best_triangle] + best_w * e[(best_triangle + 1) & 7];
-      pair_d2.push_back(best);
-      sums->all_n += 1;
-      sums->all_residual += best;
-      if (best > max_d2) continue;
-      keys[k] = centre * 8 + best_triangle;
-      sums->n += 1;
-      sums->sx += x;
-      sums->sy += closest;
-      sums->sxy.noalias() += x * closest.transpose();
-      sums->sxx += x.squaredNorm();
-      sums->syy += closest.squaredNorm();
-      sums->residual += best;
-      if (constraints) {
-        // Central-difference normal of the 3x3 neighbourhood where it exists (smoother than
-        // one triangle's under fine skin relief), else the triangle's.
-        Eigen::Vector3d normal;
-        if ((ring_mask & 0x0c) && (ring_mask & 0xc0) && (ring_mask & 0x30) && (ring_mask & 0x03))
-          normal = (e[3] - e[7]).cross(e[5] - e[1]);
-        else
-          normal = e[best_triangle].cross(e[(best_triangle + 1) & 7]);
-        normal.normalize();
-        Eigen::Matrix<double, 6, 1> row6;
-        row6.head<3>() = (closest * inverse_scale).cross(normal);
-        row6.tail<3>() = normal;
-        constraints->noalias() += row6 * row6.transpose();
-        if (plane_rhs) plane_rhs->noalias() += row6 * (z - closest).dot(normal);
-      }
+      if (AddPair(x, z, closest, best, centre * 8 + best_triangle, max_d2, sums, constraints,
+                  inverse_scale, plane_rhs))
+        keys[k] = centre * 8 + best_triangle;
     }
+  }
+
+  // The same pass four points at a time (fan_search.h): lookup and fan search vectorised,
+  // then the sums in point order.
+  void CorrespondVectorised(const State& s, const std::vector<int>& points, PairSums* sums,
+                            Eigen::Matrix<double, 6, 6>* constraints, double scale,
+                            Vector6* plane_rhs, double max_d2) {
+    const size_t n = points.size();
+    for (std::vector<double>* v : {&level_x, &level_y, &level_z, &found_d2, &found_x, &found_y, &found_z})
+      v->resize(n);
+    found_key.resize(n);
+    for (size_t k = 0; k < n; ++k) {
+      const Eigen::Vector3d& x = xq[points[k]];
+      level_x[k] = x.x(), level_y[k] = x.y(), level_z[k] = x.z();
+    }
+    double rotation[9], translation[3];
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) rotation[r * 3 + c] = s.rotation(r, c);
+      translation[r] = s.translation(r);
+    }
+    analysis::FanSearchSums found;
+    analysis::FanSearchAvx2(fan_map, rotation, translation, level_x.data(), level_y.data(),
+                            level_z.data(), n, max_d2,
+                            {found_key.data(), found_d2.data(), found_x.data(), found_y.data(),
+                             found_z.data()},
+                            &found);
+    sums->n += found.n;
+    for (int i = 0; i < 3; ++i) {
+      sums->sx(i) += found.sx[i];
+      sums->sy(i) += found.sy[i];
+      for (int j = 0; j < 3; ++j) sums->sxy(i, j) += found.sxy[3 * i + j];
+    }
+    sums->sxx += found.sxx;
+    sums->syy += found.syy;
+    sums->residual += found.residual;
+    sums->all_n += found.all_n;
+    sums->all_residual += found.all_residual;
+    const double inverse_scale = 1 / scale;
+    keys.assign(n, -1);
+    pair_d2.clear();
+    for (size_t k = 0; k < n; ++k) {
+      if (found_key[k] < 0) continue;
+      pair_d2.push_back(found_d2[k]);
+      if (found_d2[k] > max_d2) continue;
+      keys[k] = found_key[k];
+      if (constraints)
+        AddConstraint(s.rotation * xq[points[k]] + s.translation,
+                      Eigen::Vector3d(found_x[k], found_y[k], found_z[k]), found_key[k],
+                      inverse_scale, constraints, plane_rhs);
+    }
+  }
+
+  // Adds the pair (q point x, at z p-local; its closest point on fan triangle `key` & 7 of
+  // p pixel `key` >> 3, squared distance d2) to the sums unless it is farther than max_d2;
+  // true when it was fitted.
+  bool AddPair(const Eigen::Vector3d& x, const Eigen::Vector3d& z, const Eigen::Vector3d& closest,
+               double d2, int key, double max_d2, PairSums* sums,
+               Eigen::Matrix<double, 6, 6>* constraints, double inverse_scale, Vector6* plane_rhs) {
+    pair_d2.push_back(d2);
+    sums->all_n += 1;
+    sums->all_residual += d2;
+    if (d2 > max_d2) return false;
+    sums->n += 1;
+    sums->sx += x;
+    sums->sy += closest;
+    sums->sxy.noalias() += x * closest.transpose();
+    sums->sxx += x.squaredNorm();
+    sums->syy += closest.squaredNorm();
+    sums->residual += d2;
+    if (constraints) AddConstraint(z, closest, key, inverse_scale, constraints, plane_rhs);
+    return true;
+  }
+
+  // The point-to-plane row of a fitted pair (z p-local, its closest point on fan triangle
+  // `key` & 7 of p pixel `key` >> 3): the normal matrix and, when asked, the right-hand side.
+  void AddConstraint(const Eigen::Vector3d& z, const Eigen::Vector3d& closest, int key,
+                     double inverse_scale, Eigen::Matrix<double, 6, 6>* constraints,
+                     Vector6* plane_rhs) const {
+    // Central-difference normal of the 3x3 neighbourhood where it exists (smoother than one
+    // triangle's under fine skin relief), else the triangle's.
+    const int centre = key >> 3, triangle = key & 7;
+    const uint8_t ring_mask = ring_valid[centre];
+    const Eigen::Vector3d& a = zp[centre];
+    auto edge = [&](int r) -> Eigen::Vector3d { return zp[centre + ring_offset[r]] - a; };
+    Eigen::Vector3d normal;
+    if ((ring_mask & 0x0c) && (ring_mask & 0xc0) && (ring_mask & 0x30) && (ring_mask & 0x03))
+      normal = (edge(3) - edge(7)).cross(edge(5) - edge(1));
+    else
+      normal = edge(triangle).cross(edge((triangle + 1) & 7));
+    normal.normalize();
+    Eigen::Matrix<double, 6, 1> row6;
+    row6.head<3>() = (closest * inverse_scale).cross(normal);
+    row6.tail<3>() = normal;
+    constraints->noalias() += row6 * row6.transpose();
+    if (plane_rhs) plane_rhs->noalias() += row6 * (z - closest).dot(normal);
   }
 };
 
@@ -402,6 +482,22 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       // Triangle t needs ring vertices t and t + 1.
       m.ring_valid[k] = static_cast<uint8_t>(ring & ((ring >> 1) | (ring << 7)));
     }
+  if (o.vectorised && analysis::HaveFanSearchAvx2()) {
+    m.zp_x.resize(p_pixels);
+    m.zp_y.resize(p_pixels);
+    m.zp_z.resize(p_pixels);
+    for (size_t k = 0; k < p_pixels; ++k)
+      m.zp_x[k] = m.zp[k].x(), m.zp_y[k] = m.zp[k].y(), m.zp_z[k] = m.zp[k].z();
+    const PixelLocator locate(m.geometry, m.rays_p.lengths);
+    analysis::FanSearchMap& f = m.fan_map;
+    f.x = m.zp_x.data(), f.y = m.zp_y.data(), f.z = m.zp_z.data();
+    f.valid = m.valid_p.data(), f.ring_valid = m.ring_valid.data();
+    f.width = w, f.rigid_rows = rigid_rows;
+    std::copy_n(m.ring_offset, 8, f.ring_offset);
+    f.inv_l1 = locate.inv_l1, f.inv_l2 = locate.inv_l2, f.inv_l3 = locate.inv_l3;
+    f.col_scale = locate.col_scale, f.col_offset = locate.col_offset;
+    f.row_scale = locate.row_scale, f.row_offset = locate.row_offset;
+  }
   // The rigid part of q in world coordinates, relative to its centroid: rows [0, q_rows).
   const Eigen::Matrix3d frame_q = Frame(ellipsoid_q);
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();

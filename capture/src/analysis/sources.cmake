@@ -6,6 +6,7 @@ target_sources(facecast_capture PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/alignment.cc
   ${CMAKE_CURRENT_LIST_DIR}/filtering.cc
   ${CMAKE_CURRENT_LIST_DIR}/registration.cc
+  ${CMAKE_CURRENT_LIST_DIR}/fan_search.cc
   ${CMAKE_CURRENT_LIST_DIR}/online_registration.cc
   ${CMAKE_CURRENT_LIST_DIR}/kdtree_icp.cc
   ${CMAKE_CURRENT_LIST_DIR}/mesh_mapping.cc

@@ -76,14 +76,22 @@ struct RegistrationOptions {
   /// would only move the estimate inside its own uncertainty (at the noise floor the
   /// correspondence set keeps flickering, so the thesis criterion rarely ends the full level).
   /// Needs a linearised step before it (coarse levels with coarse_point_to_plane), so it never
-  /// applies to plain Algorithm 2; 0 = off.
-  double stop_standard_errors = 1.0;
+  /// applies to plain Algorithm 2; 0 = off. 2 by default: the full level's first step is
+  /// itself about two standard errors (the two sampling grids' fixed points differ by the
+  /// noise), and stopping there instead of at 1 costs no accuracy in `facecast eval
+  /// registration` and a fifth of the iterations.
+  double stop_standard_errors = 2.0;
   /// Exact shortcut of the fan search in the full-resolution Procrustes passes: a q point that
   /// looks up the same p pixel as in its last full fan test and has moved less than half the
   /// margin between that test's best and second-best triangle distance keeps its triangle
   /// (point-to-triangle distances are 1-Lipschitz), so only that triangle is evaluated. Same
   /// pairs, same result as off; off = every fan searched in every pass.
   bool fan_shortcut = true;
+  /// Run each pass's lookup and fan search four q points at a time with AVX2 where the CPU
+  /// has it (chosen at run time): the scalar code's operations without branches, so the same
+  /// pairs and closest points up to the last bit of a dot product; every fan is searched, so
+  /// fan_shortcut does not apply. Off = the scalar code.
+  bool vectorised = true;
   /// Second start (beyond the thesis, for large translations): when the registration from
   /// the given initial estimate fails or ends with an RMS closest-point distance above this,
   /// it is run again, while no result is below this bound, from the same rotation translated
