@@ -72,7 +72,8 @@ bool HaveFanSearchAvx2() {
 FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[9],
                                  const double translation[3], const double* px, const double* py,
                                  const double* pz, size_t n, double max_d2,
-                                 const FanSearchPairs& out, FanSearchSums* sums) {
+                                 const FanSearchPairs& out, FanSearchSums* sums,
+                                 FanSearchPlane* plane) {
   const __m256d zero = _mm256_setzero_pd(), one = Set(1), two = Set(2), half = Set(0.5);
   const __m256d infinity = Set(std::numeric_limits<double>::infinity());
   __m256d rot[9];
@@ -80,8 +81,10 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
   const __m256d tx = Set(translation[0]), ty = Set(translation[1]), tz = Set(translation[2]);
   const __m256d width = Set(map.width), rows = Set(map.rigid_rows), bound = Set(max_d2);
   // Lane-wise sums: n, sx, sy, sxy (row-major), sxx, syy, residual, all_n, all_residual.
-  __m256d acc[21];
+  __m256d acc[21], plane_acc[27];
   for (__m256d& a : acc) a = zero;
+  for (__m256d& a : plane_acc) a = zero;
+  const __m256d inverse_scale = Set(plane ? plane->inverse_scale : 1);
   for (size_t k0 = 0; k0 < n; k0 += 4) {
     const size_t lanes = std::min<size_t>(4, n - k0);
     __m256d x, y, z;
@@ -200,6 +203,52 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
       acc[18] = Add(acc[18], And(fitted, best));
       acc[19] = Add(acc[19], And(found, one));
       acc[20] = Add(acc[20], And(found, best));
+      if (plane && _mm256_movemask_pd(fitted)) {
+        // Central-difference normal (e3 - e7) x (e5 - e1), or the best triangle's where a
+        // cross neighbour's triangles are missing (a boundary pixel: rare, per lane).
+        const __m256d ux = Sub(ex[3], ex[7]), uy = Sub(ey[3], ey[7]), uz = Sub(ez[3], ez[7]);
+        const __m256d vx = Sub(ex[5], ex[1]), vy = Sub(ey[5], ey[1]), vz = Sub(ez[5], ez[1]);
+        __m256d nx_ = Sub(Mul(uy, vz), Mul(uz, vy)), ny_ = Sub(Mul(uz, vx), Mul(ux, vz)),
+                nz_ = Sub(Mul(ux, vy), Mul(uy, vx));
+        alignas(32) double tri[4];
+        _mm256_store_pd(tri, best_triangle);
+        bool patched = false;
+        alignas(32) double lx[4], ly[4], lz[4];
+        for (size_t l = 0; l < lanes; ++l) {
+          const uint8_t m = ring[l];
+          if (!m || tri[l] < 0 || ((m & 0x0c) && (m & 0xc0) && (m & 0x30) && (m & 0x03))) continue;
+          if (!patched) {
+            _mm256_store_pd(lx, nx_), _mm256_store_pd(ly, ny_), _mm256_store_pd(lz, nz_);
+            patched = true;
+          }
+          const int t = static_cast<int>(tri[l]), c = (t + 1) & 7;
+          alignas(32) double e[6][4];
+          _mm256_store_pd(e[0], ex[t]), _mm256_store_pd(e[1], ey[t]), _mm256_store_pd(e[2], ez[t]);
+          _mm256_store_pd(e[3], ex[c]), _mm256_store_pd(e[4], ey[c]), _mm256_store_pd(e[5], ez[c]);
+          lx[l] = e[1][l] * e[5][l] - e[2][l] * e[4][l];
+          ly[l] = e[2][l] * e[3][l] - e[0][l] * e[5][l];
+          lz[l] = e[0][l] * e[4][l] - e[1][l] * e[3][l];
+        }
+        if (patched) nx_ = _mm256_load_pd(lx), ny_ = _mm256_load_pd(ly), nz_ = _mm256_load_pd(lz);
+        // Unit normal; lanes without a fitted pair are zeroed (their norm may be 0).
+        const __m256d norm = _mm256_sqrt_pd(Dot(nx_, ny_, nz_, nx_, ny_, nz_));
+        const __m256d usable = And(fitted, Gt(norm, zero));
+        const __m256d safe = Blend(one, norm, usable);
+        nx_ = And(usable, _mm256_div_pd(nx_, safe));
+        ny_ = And(usable, _mm256_div_pd(ny_, safe));
+        nz_ = And(usable, _mm256_div_pd(nz_, safe));
+        const __m256d sx = Mul(cx, inverse_scale), sy = Mul(cy, inverse_scale),
+                      sz = Mul(cz, inverse_scale);
+        const __m256d plane_row[6] = {Sub(Mul(sy, nz_), Mul(sz, ny_)), Sub(Mul(sz, nx_), Mul(sx, nz_)),
+                                      Sub(Mul(sx, ny_), Mul(sy, nx_)), nx_, ny_, nz_};
+        const __m256d gap = Dot(Sub(qx, cx), Sub(qy, cy), Sub(qz, cz), nx_, ny_, nz_);
+        int entry = 0;
+        for (int i = 0; i < 6; ++i) {
+          for (int j = i; j < 6; ++j, ++entry)
+            plane_acc[entry] = Add(plane_acc[entry], Mul(plane_row[i], plane_row[j]));
+          plane_acc[21 + i] = Add(plane_acc[21 + i], Mul(plane_row[i], gap));
+        }
+      }
     }
     alignas(32) double d2_lanes[4], triangle[4], x_lanes[4], y_lanes[4], z_lanes[4];
     _mm256_store_pd(d2_lanes, best);
@@ -234,6 +283,16 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
   sums->residual += total[18];
   sums->all_n += total[19];
   sums->all_residual += total[20];
+  if (!plane) return;
+  for (int a = 0; a < 27; ++a) {
+    alignas(32) double lane[4];
+    _mm256_store_pd(lane, plane_acc[a]);
+    const double sum = (lane[0] + lane[1]) + (lane[2] + lane[3]);
+    if (a < 21)
+      plane->normal_matrix[a] += sum;
+    else
+      plane->rhs[a - 21] += sum;
+  }
 }
 
 #undef FACECAST_AVX2
@@ -243,7 +302,7 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
 bool HaveFanSearchAvx2() { return false; }
 void FanSearchAvx2(const FanSearchMap&, const double*, const double*, const double*,
                    const double*, const double*, size_t, double, const FanSearchPairs&,
-                   FanSearchSums*) {}
+                   FanSearchSums*, FanSearchPlane*) {}
 
 #endif
 

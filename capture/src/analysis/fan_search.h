@@ -48,6 +48,17 @@ struct FanSearchSums {
   double all_n = 0, all_residual = 0;  ///< every pair found, the bound ignored
 };
 
+/// Point-to-plane rows of the pairs closer than the bound (Chen & Medioni, as
+/// MapRegistrar's coarse levels): per pair the unit normal n of p at the closest point c
+/// (central difference of the 3x3 neighbourhood where all four cross neighbours' triangles
+/// exist, else the fan triangle's), the row r = ((c * inverse_scale) x n, n), and the sums
+/// of r r^T (upper triangle, row-major: 21 entries) and r ((z - c) . n).
+struct FanSearchPlane {
+  double inverse_scale = 1;
+  double normal_matrix[21] = {};
+  double rhs[6] = {};
+};
+
 /// True when this CPU runs the AVX2 kernel.
 bool HaveFanSearchAvx2();
 
@@ -55,9 +66,10 @@ bool HaveFanSearchAvx2();
 /// (row-major 3x3) and translation into p-local coordinates, looks each up in p and finds
 /// the closest point on the valid triangles of the fan around the pixel hit; pairs with a
 /// squared distance up to max_d2 (mm^2) go into `sums` (sxy row-major: sum x_i y_j, x the q
-/// point, y its closest point). Requires HaveFanSearchAvx2().
+/// point, y its closest point), and into `plane` when it is not null. Requires
+/// HaveFanSearchAvx2().
 void FanSearchAvx2(const FanSearchMap& map, const double rotation[9], const double translation[3],
                    const double* x, const double* y, const double* z, size_t n, double max_d2,
-                   const FanSearchPairs& out, FanSearchSums* sums);
+                   const FanSearchPairs& out, FanSearchSums* sums, FanSearchPlane* plane);
 
 }  // namespace facecast::analysis

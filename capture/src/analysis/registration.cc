@@ -339,11 +339,23 @@ struct MapRegistrar::Impl {
       translation[r] = s.translation(r);
     }
     analysis::FanSearchSums found;
+    analysis::FanSearchPlane plane;
+    plane.inverse_scale = 1 / scale;
     analysis::FanSearchAvx2(fan_map, rotation, translation, level_x.data(), level_y.data(),
                             level_z.data(), n, max_d2,
                             {found_key.data(), found_d2.data(), found_x.data(), found_y.data(),
                              found_z.data()},
-                            &found);
+                            &found, constraints ? &plane : nullptr);
+    if (constraints) {
+      int entry = 0;
+      for (int i = 0; i < 6; ++i)
+        for (int j = i; j < 6; ++j, ++entry) {
+          (*constraints)(i, j) += plane.normal_matrix[entry];
+          if (j != i) (*constraints)(j, i) += plane.normal_matrix[entry];
+        }
+      if (plane_rhs)
+        for (int i = 0; i < 6; ++i) (*plane_rhs)(i) += plane.rhs[i];
+    }
     sums->n += found.n;
     for (int i = 0; i < 3; ++i) {
       sums->sx(i) += found.sx[i];
@@ -355,18 +367,12 @@ struct MapRegistrar::Impl {
     sums->residual += found.residual;
     sums->all_n += found.all_n;
     sums->all_residual += found.all_residual;
-    const double inverse_scale = 1 / scale;
     keys.assign(n, -1);
     pair_d2.clear();
     for (size_t k = 0; k < n; ++k) {
       if (found_key[k] < 0) continue;
       pair_d2.push_back(found_d2[k]);
-      if (found_d2[k] > max_d2) continue;
-      keys[k] = found_key[k];
-      if (constraints)
-        AddConstraint(s.rotation * xq[points[k]] + s.translation,
-                      Eigen::Vector3d(found_x[k], found_y[k], found_z[k]), found_key[k],
-                      inverse_scale, constraints, plane_rhs);
+      if (found_d2[k] <= max_d2) keys[k] = found_key[k];
     }
   }
 
