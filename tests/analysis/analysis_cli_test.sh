@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# CLI checks of facecast register|filter|align|transcode and capture --register: a small synthesised archive goes through each
+# CLI checks of facecast register|filter|align|transcode, capture --register and bench registration: a small synthesised archive goes through each
 # command; bad input (missing file, truncated archive, one frame, no output) fails with exit 1/2.
 set -u
 FACECAST="$1"
@@ -26,6 +26,15 @@ grep -q '"total_kbps"' "$WORK/tc.json" && grep -q '"displacement_rms_mm"' "$WORK
   || { cat "$WORK/cap.log"; fail "capture --register"; }
 grep -q "mean head-pose error" "$WORK/cap.log" || fail "capture --register pose report"
 "$FACECAST" inspect "$WORK/cap.mkv" >/dev/null 2>&1 || fail "registered capture unreadable"
+# bench registration: both methods on small maps, both the vectorised and the scalar search;
+# JSON rows with the rates, errors and the speed-up over the k-d tree.
+"$FACECAST" bench registration --size 64 --pairs 2 --repeat 1 --json > "$WORK/bench.json" || fail "bench registration"
+grep -q '"speedup_vs_kdtree"' "$WORK/bench.json" && grep -q '"k-d tree ICP (FLANN)"' "$WORK/bench.json" \
+  || fail "bench registration json"
+"$FACECAST" bench registration --size 64 --pairs 2 --repeat 1 --methods map --scalar > "$WORK/bench.txt" \
+  || fail "bench registration --scalar"
+grep -q "displacement-map ICP" "$WORK/bench.txt" || fail "bench registration table"
+"$FACECAST" bench registration --methods bogus 2>/dev/null; [ $? -ne 0 ] || fail "bench bad methods"
 # Bad input.
 "$FACECAST" register "$WORK/missing.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "missing file"
 head -c 3000 "$WORK/in.mkv" > "$WORK/cut.mkv"

@@ -130,7 +130,7 @@ constexpr TableRow kTable52[] = {
     {4, 12, 0.314, 2.872}};
 
 int EvalFilter(int argc, char** argv) {
-  Args args("eval filter", "filter [--json] [options]",
+  Args args("eval filter", "[--json] [options]",
             "Adaptive spatio-temporal filtering as thesis §5.2.1.\n"
             "Table 5.2: a sphere (radius 70 mm, its centre 30 mm off the ellipsoid centre so the\n"
             "displacements vary) moving through the capture volume; the registered maps (the\n"
@@ -407,7 +407,7 @@ struct MethodResult {
 };
 
 int EvalAlignment(int argc, char** argv) {
-  Args args("eval alignment", "alignment [--json] [options]",
+  Args args("eval alignment", "[--json] [options]",
             "Non-rigid alignment as thesis §5.3.4 on the talking procedural head: every frame is\n"
             "aligned to frame 0 (closed mouth) and four lip-outline features, whose exact position\n"
             "in every frame follows from the head's jaw model, are carried to frame 0 by the flow\n"

@@ -348,7 +348,7 @@ std::string DefaultFacesFolder() {
 }
 
 int EvalRegistration(int argc, char** argv) {
-  Args args("eval registration", "registration [--json] [options]",
+  Args args("eval registration", "[--json] [options]",
             "Monte-Carlo evaluation of the displacement-map ICP as thesis §5.1.2: known random\n"
             "rigid motions of the procedural head and of the shared face meshes, mapped onto a\n"
             "fixed ellipsoid and registered back (rotations 0-70 deg, translations 0-100 mm,\n"
@@ -587,6 +587,7 @@ int BenchRegistration(int argc, char** argv) {
     double per_second = 0, rotation_deg = 0, translation_mm = 0, iterations = 0;
     int failures = 0;
     int iteration_cap = 0;  // displacement-map ICP's max_iterations; 0 = default / k-d tree
+    double speedup_vs_kdtree = 0;  // this row's rate over the k-d tree's in its case; 0 = none
   };
   std::vector<Row> rows;
   // One method on every pair of a case, `repeats` times each; accuracy from the first run.
@@ -628,17 +629,14 @@ int BenchRegistration(int argc, char** argv) {
     row.iterations /= c.pairs.size();
     return row;
   };
-  std::vector<double> equal_accuracy_speedups;
   for (const Case& c : cases) {
-    const Row* kdtree_row = nullptr;
     if (run_map) rows.push_back(measure(c, "displacement-map ICP", 0, *repeat));
-    if (run_kdtree) {
-      rows.push_back(measure(c, "k-d tree ICP (FLANN)", 0, *repeat));
-      kdtree_row = &rows.back();
-    }
-    if (!run_map || !kdtree_row) continue;
+    if (!run_kdtree) continue;
+    const Row kd = measure(c, "k-d tree ICP (FLANN)", 0, *repeat);
+    rows.push_back(kd);
+    if (!run_map) continue;
+    rows[rows.size() - 2].speedup_vs_kdtree = rows[rows.size() - 2].per_second / kd.per_second;
     // Time to equal accuracy: the smallest cap whose errors are both within the k-d tree's.
-    const Row kd = *kdtree_row;
     for (int cap = 1; cap <= RegistrationOptions{}.max_iterations; cap = cap < 8 ? cap + 1 : cap * 2) {
       const Row probe = measure(c, "displacement-map ICP", cap, 1);
       if (probe.failures || probe.rotation_deg > kd.rotation_deg ||
@@ -646,7 +644,7 @@ int BenchRegistration(int argc, char** argv) {
         continue;
       Row row = measure(c, "displacement-map ICP", cap, *repeat);
       row.method = "map ICP, " + std::to_string(cap) + " it/level";
-      equal_accuracy_speedups.push_back(row.per_second / kd.per_second);
+      row.speedup_vs_kdtree = row.per_second / kd.per_second;
       rows.push_back(row);
       break;
     }
@@ -662,6 +660,7 @@ int BenchRegistration(int argc, char** argv) {
                           .Add("mean_translation_error_mm", r.translation_mm)
                           .Add("mean_iterations", r.iterations)
                           .Add("failures", r.failures)
+                          .Add("speedup_vs_kdtree", r.speedup_vs_kdtree)
                           .Add("max_iterations_per_level", r.iteration_cap)
                           .str());
     std::cout << JsonObject().Add("map_size", *size).AddRaw("rows", JsonArray(items)).str() << "\n";
@@ -675,19 +674,14 @@ int BenchRegistration(int argc, char** argv) {
     std::printf("%-22s %-22s %10.1f %12.4f %12.4f %8.1f %6d\n", r.case_name.c_str(),
                 r.method.c_str(), r.per_second, r.rotation_deg, r.translation_mm, r.iterations,
                 r.failures);
-  if (run_map && run_kdtree) {
-    for (const Row& r : rows) {
-      if (r.iteration_cap > 0 || r.method != "displacement-map ICP") continue;
-      for (const Row& kd : rows)
-        if (kd.case_name == r.case_name && kd.method == "k-d tree ICP (FLANN)")
-          std::printf("speed-up on %s (defaults; ours more accurate): %.1fx\n", r.case_name.c_str(),
-                      r.per_second / kd.per_second);
-    }
-    size_t k = 0;
-    for (const Row& r : rows)
-      if (r.iteration_cap > 0 && k < equal_accuracy_speedups.size())
-        std::printf("speed-up on %s at the k-d tree's accuracy (%d iterations per level): %.1fx\n",
-                    r.case_name.c_str(), r.iteration_cap, equal_accuracy_speedups[k++]);
+  for (const Row& r : rows) {
+    if (r.speedup_vs_kdtree <= 0) continue;
+    if (r.iteration_cap == 0)
+      std::printf("speed-up on %s (defaults; ours more accurate): %.1fx\n", r.case_name.c_str(),
+                  r.speedup_vs_kdtree);
+    else
+      std::printf("speed-up on %s at the k-d tree's accuracy (%d iterations per level): %.1fx\n",
+                  r.case_name.c_str(), r.iteration_cap, r.speedup_vs_kdtree);
   }
   return 0;
 }
