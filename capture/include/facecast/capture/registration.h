@@ -81,7 +81,8 @@ struct RegistrationOptions {
   /// noise), and stopping there instead of at 1 costs no accuracy in `facecast eval
   /// registration` and a fifth of the iterations.
   double stop_standard_errors = 2.0;
-  /// Exact shortcut of the fan search in the full-resolution Procrustes passes: a q point that
+  /// Exact shortcut of the scalar fan search (vectorised off or no AVX2) in the
+  /// full-resolution Procrustes passes: a q point that
   /// looks up the same p pixel as in its last full fan test and has moved less than half the
   /// margin between that test's best and second-best triangle distance keeps its triangle
   /// (point-to-triangle distances are 1-Lipschitz), so only that triangle is evaluated. Same
