@@ -102,13 +102,13 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
     const __m256d qx = Add(Add(Add(Mul(rot[0], x), Mul(rot[1], y)), Mul(rot[2], z)), tx);
     const __m256d qy = Add(Add(Add(Mul(rot[3], x), Mul(rot[4], y)), Mul(rot[5], z)), ty);
     const __m256d qz = Add(Add(Add(Mul(rot[6], x), Mul(rot[7], y)), Mul(rot[8], z)), tz);
-    const __m256d x1 = Mul(qx, Set(map.inv_l1)), x2 = Mul(qy, Set(map.inv_l2)),
-                  x3 = Mul(qz, Set(map.inv_l3));
+    const __m256d x1 = Mul(qx, Set(map.locate.inv_l1)), x2 = Mul(qy, Set(map.locate.inv_l2)),
+                  x3 = Mul(qz, Set(map.locate.inv_l3));
     const __m256d r = _mm256_sqrt_pd(Add(Mul(x1, x1), Mul(x3, x3)));
     const __m256d at_centre =
         And(_mm256_cmp_pd(r, zero, _CMP_EQ_OQ), _mm256_cmp_pd(x2, zero, _CMP_EQ_OQ));
-    const __m256d column = Add(Mul(Atan2(x1, x3), Set(map.col_scale)), Set(map.col_offset));
-    const __m256d row = Add(Mul(Atan2(x2, r), Set(map.row_scale)), Set(map.row_offset));
+    const __m256d column = Add(Mul(Atan2(x1, x3), Set(map.locate.col_scale)), Set(map.locate.col_offset));
+    const __m256d row = Add(Mul(Atan2(x2, r), Set(map.locate.row_scale)), Set(map.locate.row_offset));
     const __m256d ci = _mm256_floor_pd(Add(column, half)), cj = _mm256_floor_pd(Add(row, half));
     const __m256d inside = _mm256_andnot_pd(
         at_centre, And(And(Ge(ci, zero), Lt(ci, width)), And(Ge(cj, zero), Lt(cj, rows))));
@@ -250,12 +250,9 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
         }
       }
     }
-    alignas(32) double d2_lanes[4], triangle[4], x_lanes[4], y_lanes[4], z_lanes[4];
+    alignas(32) double d2_lanes[4], triangle[4];
     _mm256_store_pd(d2_lanes, best);
     _mm256_store_pd(triangle, best_triangle);
-    _mm256_store_pd(x_lanes, cx);
-    _mm256_store_pd(y_lanes, cy);
-    _mm256_store_pd(z_lanes, cz);
     for (size_t l = 0; l < lanes; ++l) {
       const size_t k = k0 + l;
       if (!ring[l] || triangle[l] < 0) {
@@ -264,9 +261,6 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
       }
       out.key[k] = centres[l] * 8 + static_cast<int32_t>(triangle[l]);
       out.d2[k] = d2_lanes[l];
-      out.x[k] = x_lanes[l];
-      out.y[k] = y_lanes[l];
-      out.z[k] = z_lanes[l];
     }
   }
   double total[21];

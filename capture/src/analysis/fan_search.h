@@ -9,6 +9,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "map_rays.h"
+
 namespace facecast::analysis {
 
 /// Map p as the kernel reads it (all pointers borrowed for the call).
@@ -25,19 +27,14 @@ struct FanSearchMap {
   const uint8_t* ring_valid = nullptr;
   int width = 0, rigid_rows = 0;
   int ring_offset[8] = {0, 0, 0, 0, 0, 0, 0, 0};  ///< index offsets of the 8 ring pixels
-  /// PixelLocator's constants: 1 / axis lengths and the angle-to-pixel scales and offsets.
-  double inv_l1 = 1, inv_l2 = 1, inv_l3 = 1;
-  double col_scale = 1, col_offset = 0, row_scale = 1, row_offset = 0;
+  PixelLocator locate;  ///< p's ellipsoid: p-local point to continuous pixel coordinates
 };
 
-/// Per q point: key = p pixel * 8 + fan triangle, or -1 when the point has no partner; the
-/// squared distance to the closest point (mm^2) and the closest point, p-local (mm).
+/// Per q point: key = p pixel * 8 + fan triangle, or -1 when the point has no partner, and
+/// the squared distance to the closest point (mm^2).
 struct FanSearchPairs {
   int32_t* key = nullptr;
   double* d2 = nullptr;
-  double* x = nullptr;
-  double* y = nullptr;
-  double* z = nullptr;
 };
 
 /// Procrustes sums of the pairs closer than the bound (see MapRegistrar), accumulated four

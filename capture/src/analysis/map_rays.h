@@ -81,6 +81,7 @@ struct PixelLocator {
   double inv_l1 = 1, inv_l2 = 1, inv_l3 = 1;
   double col_scale = 1, col_offset = 0, row_scale = 1, row_offset = 0;
 
+  PixelLocator() = default;  ///< unit axes and scales: a placeholder until one is assigned
   PixelLocator(const MapGeometry& g, const Eigen::Vector3d& lengths)
       : inv_l1(1 / lengths.x()), inv_l2(1 / lengths.y()), inv_l3(1 / lengths.z()) {
     col_scale = g.width / (g.theta_max - g.theta_min);

@@ -179,7 +179,10 @@ struct MapRegistrar::Impl {
   // Per q point: the coarsest level whose grid holds it (trailing zero bits of i | j, <= 7).
   std::vector<uint8_t> q_level;
   std::vector<int32_t> keys, previous_keys;
+  // The q points of the level being run (indices into xq); with the vectorised search also
+  // as three coordinate arrays.
   std::vector<int> level_points;
+  std::vector<double> level_x, level_y, level_z;
   // Exact shortcut of the fan search between passes: the fan triangle closest to a point
   // stays the closest while the point moves less than half the margin between the best and
   // the second-best triangle distance (point-to-set distances are 1-Lipschitz). Indexed by
@@ -191,10 +194,10 @@ struct MapRegistrar::Impl {
     int triangle = -1;
   };
   std::vector<Cached> cache;
-  // The vectorised pass: p's vertices as three arrays, the pass's q points likewise, and
-  // what the kernel found per point.
-  std::vector<double> zp_x, zp_y, zp_z, level_x, level_y, level_z;
-  std::vector<double> found_d2, found_x, found_y, found_z;
+  // The vectorised search (options.vectorised on a CPU with AVX2): p's vertices as three
+  // arrays, and what the kernel found per point.
+  bool vectorised = false;
+  std::vector<double> zp_x, zp_y, zp_z, found_d2;
   std::vector<int32_t> found_key;
   analysis::FanSearchMap fan_map;
   // Squared closest-point distances of the last pass's pairs (for the robust scale).
@@ -209,21 +212,34 @@ struct MapRegistrar::Impl {
     return *middle / 0.45494;
   }
 
-  // One lookup-and-closest-point pass (Algorithm 2 line 5) over `points` at state s; pairs
-  // farther apart than sqrt(trim_d2) mm (and max_pair_distance_mm) stay out of the sums.
-  // keys[k] = p pixel * 8 + fan triangle, or -1 when q point k has no partner.
-  void Correspond(const State& s, const std::vector<int>& points, PairSums* sums,
-                  Eigen::Matrix<double, 6, 6>* constraints, double scale,
-                  Vector6* plane_rhs = nullptr,
+  // The q points on level `level`'s grid (every 2^level-th pixel in both directions).
+  void SelectLevel(int level) {
+    level_points.clear();
+    for (size_t k = 0; k < xq.size(); ++k)
+      if (q_level[k] >= level) level_points.push_back(static_cast<int>(k));
+    if (!vectorised) return;
+    const size_t n = level_points.size();
+    level_x.resize(n), level_y.resize(n), level_z.resize(n);
+    for (size_t k = 0; k < n; ++k) {
+      const Eigen::Vector3d& x = xq[level_points[k]];
+      level_x[k] = x.x(), level_y[k] = x.y(), level_z[k] = x.z();
+    }
+  }
+
+  // One lookup-and-closest-point pass (Algorithm 2 line 5) over the level's points at state
+  // s; pairs farther apart than sqrt(trim_d2) mm (and max_pair_distance_mm) stay out of the
+  // sums. keys[k] = p pixel * 8 + fan triangle, or -1 when level point k has no partner.
+  void Correspond(const State& s, PairSums* sums, Eigen::Matrix<double, 6, 6>* constraints,
+                  double scale, Vector6* plane_rhs = nullptr,
                   double trim_d2 = std::numeric_limits<double>::infinity()) {
+    const std::vector<int>& points = level_points;
     const int w = geometry.width;
     const int rigid_rows = std::max(1, static_cast<int>(options.rigid_fraction * geometry.height));
     const PixelLocator locate(geometry, rays_p.lengths);
     const double max_d2 = std::min(trim_d2, options.max_pair_distance_mm > 0
                                                 ? options.max_pair_distance_mm * options.max_pair_distance_mm
                                                 : std::numeric_limits<double>::infinity());
-    if (options.vectorised && analysis::HaveFanSearchAvx2())
-      return CorrespondVectorised(s, points, sums, constraints, scale, plane_rhs, max_d2);
+    if (vectorised) return CorrespondVectorised(s, sums, constraints, scale, plane_rhs, max_d2);
     const double inverse_scale = 1 / scale;
     keys.assign(points.size(), -1);
     pair_d2.clear();
@@ -322,17 +338,12 @@ struct MapRegistrar::Impl {
 
   // The same pass four points at a time (fan_search.h): lookup and fan search vectorised,
   // then the sums in point order.
-  void CorrespondVectorised(const State& s, const std::vector<int>& points, PairSums* sums,
+  void CorrespondVectorised(const State& s, PairSums* sums,
                             Eigen::Matrix<double, 6, 6>* constraints, double scale,
                             Vector6* plane_rhs, double max_d2) {
-    const size_t n = points.size();
-    for (std::vector<double>* v : {&level_x, &level_y, &level_z, &found_d2, &found_x, &found_y, &found_z})
-      v->resize(n);
+    const size_t n = level_points.size();
+    found_d2.resize(n);
     found_key.resize(n);
-    for (size_t k = 0; k < n; ++k) {
-      const Eigen::Vector3d& x = xq[points[k]];
-      level_x[k] = x.x(), level_y[k] = x.y(), level_z[k] = x.z();
-    }
     double rotation[9], translation[3];
     for (int r = 0; r < 3; ++r) {
       for (int c = 0; c < 3; ++c) rotation[r * 3 + c] = s.rotation(r, c);
@@ -342,10 +353,8 @@ struct MapRegistrar::Impl {
     analysis::FanSearchPlane plane;
     plane.inverse_scale = 1 / scale;
     analysis::FanSearchAvx2(fan_map, rotation, translation, level_x.data(), level_y.data(),
-                            level_z.data(), n, max_d2,
-                            {found_key.data(), found_d2.data(), found_x.data(), found_y.data(),
-                             found_z.data()},
-                            &found, constraints ? &plane : nullptr);
+                            level_z.data(), n, max_d2, {found_key.data(), found_d2.data()}, &found,
+                            constraints ? &plane : nullptr);
     if (constraints) {
       int entry = 0;
       for (int i = 0; i < 6; ++i)
@@ -488,21 +497,19 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
       // Triangle t needs ring vertices t and t + 1.
       m.ring_valid[k] = static_cast<uint8_t>(ring & ((ring >> 1) | (ring << 7)));
     }
-  if (o.vectorised && analysis::HaveFanSearchAvx2()) {
+  m.vectorised = o.vectorised && analysis::HaveFanSearchAvx2();
+  if (m.vectorised) {
     m.zp_x.resize(p_pixels);
     m.zp_y.resize(p_pixels);
     m.zp_z.resize(p_pixels);
     for (size_t k = 0; k < p_pixels; ++k)
       m.zp_x[k] = m.zp[k].x(), m.zp_y[k] = m.zp[k].y(), m.zp_z[k] = m.zp[k].z();
-    const PixelLocator locate(m.geometry, m.rays_p.lengths);
     analysis::FanSearchMap& f = m.fan_map;
     f.x = m.zp_x.data(), f.y = m.zp_y.data(), f.z = m.zp_z.data();
     f.valid = m.valid_p.data(), f.ring_valid = m.ring_valid.data();
     f.width = w, f.rigid_rows = rigid_rows;
     std::copy_n(m.ring_offset, 8, f.ring_offset);
-    f.inv_l1 = locate.inv_l1, f.inv_l2 = locate.inv_l2, f.inv_l3 = locate.inv_l3;
-    f.col_scale = locate.col_scale, f.col_offset = locate.col_offset;
-    f.row_scale = locate.row_scale, f.row_offset = locate.row_offset;
+    f.locate = PixelLocator(m.geometry, m.rays_p.lengths);
   }
   // The rigid part of q in world coordinates, relative to its centroid: rows [0, q_rows).
   const Eigen::Matrix3d frame_q = Frame(ellipsoid_q);
@@ -559,15 +566,13 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     // the basin of convergence of large motions; trimming there cost the procedural head 15
     // degrees of it). Each level's bound comes from the previous level's last pass and stays
     // fixed, so that the level minimises one objective (the truncated squared distance).
-    bool trim_level = false, first_level = true;
+    bool first_level = true;
     for (int level = o.coarse_levels; level >= 0; --level) {
-      m.level_points.clear();
-      for (size_t k = 0; k < m.xq.size(); ++k)
-        if (m.q_level[k] >= level) m.level_points.push_back(static_cast<int>(k));
+      m.SelectLevel(level);
       if (level > 0 && m.level_points.size() < static_cast<size_t>(o.min_correspondences) * 2)
         continue;  // too sparse to be worth a coarse level
       m.previous_keys.clear();
-      trim_level = !first_level && o.trim_standard_deviations > 0;
+      const bool trim_level = !first_level && o.trim_standard_deviations > 0;
       first_level = false;
       const double trim_d2 =
           trim_level ? o.trim_standard_deviations * o.trim_standard_deviations * m.RobustVariance()
@@ -587,10 +592,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         const bool plane = level > 0 && o.coarse_point_to_plane;
         Eigen::Matrix<double, 6, 6> normal_matrix = Eigen::Matrix<double, 6, 6>::Zero();
         Vector6 rhs = Vector6::Zero();
-        // Pairs beyond trim_standard_deviations robust standard deviations of the previous
-        // pass's distances stay out of the fit.
-        m.Correspond(state, m.level_points, &sums, plane ? &normal_matrix : nullptr, scale,
-                     plane ? &rhs : nullptr, trim_d2);
+        m.Correspond(state, &sums, plane ? &normal_matrix : nullptr, scale, plane ? &rhs : nullptr,
+                     trim_d2);
         ++out.iterations;
         if (sums.n < o.min_correspondences)
           return InvalidData("registration lost the overlap: " +
@@ -690,14 +693,9 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     if (constraint_pairs <= 0) {
       PairSums sums;
       constraints.setZero();
-      m.level_points.clear();
-      for (size_t k = 0; k < m.xq.size(); ++k)
-        if (m.q_level[k] >= 1) m.level_points.push_back(static_cast<int>(k));
-      if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) {
-        m.level_points.resize(m.xq.size());
-        for (size_t k = 0; k < m.xq.size(); ++k) m.level_points[k] = static_cast<int>(k);
-      }
-      m.Correspond(state, m.level_points, &sums, &constraints, scale);
+      m.SelectLevel(1);
+      if (m.level_points.size() < static_cast<size_t>(o.min_correspondences)) m.SelectLevel(0);
+      m.Correspond(state, &sums, &constraints, scale);
       if (sums.n < o.min_correspondences / 4.0)
         return InvalidData("registration ended with " + std::to_string(static_cast<int>(sums.n)) +
                            " correspondences in its final pass");
