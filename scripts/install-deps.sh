@@ -4,7 +4,7 @@
 set -euo pipefail
 
 PACKAGES=(
-  build-essential cmake ninja-build pkg-config git
+  build-essential cmake ninja-build pkg-config git ccache clang-format
   # video coding and containers (libavcodec/libavformat/libswscale) and ffprobe
   libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libswresample-dev ffmpeg
   # audio: Opus for the live audio track, PocketSphinx (en-us model) for phoneme alignment,

@@ -11,6 +11,10 @@ fuzz_seconds=${FACECAST_FUZZ_SECONDS:-10}
 
 step() { printf '\n==== %s ====\n' "$*"; }
 
+bash "$root/scripts/install-deps.sh"
+step "source format (.clang-format)"
+bash "$root/scripts/check-format.sh"
+
 if [ "${FACECAST_TEST_QUICK:-0}" = 1 ]; then
   step "release build (warnings are errors) and tests"
   bash "$root/scripts/build.sh" "$root/build-test" -DBUILD_TESTING=ON -DFACECAST_WERROR=ON

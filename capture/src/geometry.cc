@@ -29,8 +29,9 @@ Status MapGeometry::Validate() const {
   if (!(theta_min < theta_max) || !(phi_min < phi_max) || !std::isfinite(theta_min) ||
       !std::isfinite(theta_max) || theta_min < -3.14159265358979323846 - 1e-12 ||
       theta_max > 3.14159265358979323846 + 1e-12 || phi_min < -half_pi || phi_max > half_pi)
-    return InvalidArgument("map angles must satisfy -pi <= theta_min < theta_max <= pi and "
-                           "-pi/2 <= phi_min < phi_max <= pi/2");
+    return InvalidArgument(
+        "map angles must satisfy -pi <= theta_min < theta_max <= pi and "
+        "-pi/2 <= phi_min < phi_max <= pi/2");
   if (!(alpha >= 0.1 && alpha <= 10.0)) return InvalidArgument("alpha outside [0.1, 10]");
   return Status::Ok();
 }
@@ -58,8 +59,8 @@ Status Ellipsoid::Validate() const {
 
 Eigen::Vector3d Ellipsoid::Ray(double theta, double phi) const {
   const double cp = std::cos(phi);
-  const Eigen::Vector3d e = cp * std::sin(theta) * axis1 + std::sin(phi) * axis2 +
-                            cp * std::cos(theta) * axis3;
+  const Eigen::Vector3d e =
+      cp * std::sin(theta) * axis1 + std::sin(phi) * axis2 + cp * std::cos(theta) * axis3;
   return e.normalized();
 }
 

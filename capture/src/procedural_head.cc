@@ -12,10 +12,10 @@ constexpr double kPi = 3.14159265358979323846;
 // Head shape in mm: semi-axes of the skull-like base ellipsoid (x: half width, y: half
 // height, z: centre to the front of the face).
 constexpr double kSkullX = 76.0, kSkullY = 104.0, kSkullZ = 96.0;
-constexpr double kMouthLatitude = -0.435;   // rad, the seam between the lips
-constexpr double kMaxMouthGap = 0.13;       // rad of latitude the jaw drops when fully open
-constexpr double kNeckLatitude = -1.15;     // below this nothing is measured
-constexpr double kEarLongitude = 1.40;      // beyond this (behind the ears) nothing is measured
+constexpr double kMouthLatitude = -0.435;  // rad, the seam between the lips
+constexpr double kMaxMouthGap = 0.13;      // rad of latitude the jaw drops when fully open
+constexpr double kNeckLatitude = -1.15;    // below this nothing is measured
+constexpr double kEarLongitude = 1.40;     // beyond this (behind the ears) nothing is measured
 
 double Bump(double lon, double lat, double c_lon, double c_lat, double s_lon, double s_lat) {
   const double a = (lon - c_lon) / s_lon, b = (lat - c_lat) / s_lat;
@@ -50,9 +50,9 @@ double ValueNoise(double x, double y, uint32_t seed) {
 
 // Where a head-frame direction lands on the closed-mouth face, given the mouth shape.
 struct FacePoint {
-  double lon = 0, lat = 0;   // closed-mouth coordinates to evaluate features at
-  double lip_lon = 0;        // longitude scaled by the mouth width (lips, opening)
-  double cavity = 0;         // 0 outside the open mouth, up to 1 deep inside it
+  double lon = 0, lat = 0;     // closed-mouth coordinates to evaluate features at
+  double lip_lon = 0;          // longitude scaled by the mouth width (lips, opening)
+  double cavity = 0;           // 0 outside the open mouth, up to 1 deep inside it
   double cavity_position = 0;  // 0 at the upper lip edge .. 1 at the lower lip edge
   bool measurable = true;
 };
@@ -145,9 +145,9 @@ MouthShape CoarticulatedMouthShape(const VisemeTimeline& timeline, double t_s) {
     if (x * x > 60) return;  // negligible
     const double base = std::exp(-x * x);
     const MouthShape target = VisemeMouthShape(viseme);
-    const double values[kParameters] = {target.jaw,     target.rounding, target.spreading,
-                                        target.protrusion, target.closure, target.teeth,
-                                        target.tongue,  target.lip_tuck};
+    const double values[kParameters] = {target.jaw,        target.rounding, target.spreading,
+                                        target.protrusion, target.closure,  target.teeth,
+                                        target.tongue,     target.lip_tuck};
     for (int k = 0; k < kParameters; ++k) {
       // Lip closure (p, b, m) and the lip tuck (f, v) dominate the lip parameters.
       double alpha = 1.0;
@@ -181,8 +181,7 @@ Status ProceduralHeadOptions::Validate() const {
   FACECAST_RETURN_IF_ERROR(DisplacementQuantiser(range_mm).Validate());
   if (texture_width < 2 || texture_height < 2 || texture_width > MapGeometry::kMaxDimension ||
       texture_height > MapGeometry::kMaxDimension)
-    return InvalidArgument("texture size outside 2.." +
-                           std::to_string(MapGeometry::kMaxDimension));
+    return InvalidArgument("texture size outside 2.." + std::to_string(MapGeometry::kMaxDimension));
   if (!(frame_rate >= 1 && frame_rate <= 240)) return InvalidArgument("frame rate outside 1..240");
   if (!(motion_rotation_deg >= 0 && motion_translation_mm >= 0))
     return InvalidArgument("motion amplitudes must be non-negative");
@@ -221,8 +220,8 @@ double ProceduralHead::MouthOpening(uint32_t index) const {
   const double cycles = t * options_.syllable_rate_hz;
   const double syllable = std::floor(cycles);
   // Each syllable opens by its own amount; the mouth is closed at t = 0.
-  const double amplitude = 0.45 + 0.55 * (Hash(static_cast<int32_t>(syllable), 3, options_.seed) %
-                                          1000) / 999.0;
+  const double amplitude =
+      0.45 + 0.55 * (Hash(static_cast<int32_t>(syllable), 3, options_.seed) % 1000) / 999.0;
   const double s = std::sin(kPi * (cycles - syllable));
   return amplitude * s * s;
 }
@@ -245,8 +244,8 @@ Pose ProceduralHead::HeadPose(uint32_t index) const {
   auto wave = [&](double hz, double phase) {
     return std::sin(2 * kPi * hz * t + phase) - std::sin(phase);
   };
-  pose.rotation = Eigen::Vector3d(0.5 * r * wave(0.31, phase_[1]),  // pitch (nod)
-                                  r * wave(0.23, phase_[0]),        // yaw (turn)
+  pose.rotation = Eigen::Vector3d(0.5 * r * wave(0.31, phase_[1]),   // pitch (nod)
+                                  r * wave(0.23, phase_[0]),         // yaw (turn)
                                   0.3 * r * wave(0.17, phase_[2]));  // roll
   pose.translation_mm = Eigen::Vector3d(m * wave(0.13, phase_[3]), 0.5 * m * wave(0.21, phase_[0]),
                                         0.5 * m * wave(0.11, phase_[2]));
@@ -274,26 +273,26 @@ double ProceduralHead::SurfaceRadius(const Eigen::Vector3d& d, const MouthShape&
   const double lip_gain = 6.5 * (1.0 - 0.35 * m.closure);
   const double lower_lip_lat = -0.475 + 0.03 * m.lip_tuck;
   double features = 0;
-  features += 17.0 * Bump(lon, lat, 0.0, -0.10, 0.09, 0.22);          // nasal ridge
-  features += 9.0 * Bump(lon, lat, 0.0, -0.24, 0.085, 0.075);        // nose tip
-  features += 4.0 * MirroredBump(lon, lat, 0.12, -0.29, 0.06, 0.05);  // alae
-  features -= 11.0 * MirroredBump(lon, lat, 0.33, 0.10, 0.16, 0.10);  // eye sockets
-  features += 7.0 * MirroredBump(lon, lat, 0.33, 0.09, 0.085, 0.055); // eyeballs
-  features += 5.0 * MirroredBump(lon, lat, 0.30, 0.27, 0.25, 0.06);   // brow ridges
-  features += 6.0 * MirroredBump(lon, lat, 0.55, -0.22, 0.20, 0.20);  // cheeks
-  features += lip_gain * Bump(lip_lon, lat, 0.0, -0.405, 0.21, 0.035);        // upper lip
+  features += 17.0 * Bump(lon, lat, 0.0, -0.10, 0.09, 0.22);                   // nasal ridge
+  features += 9.0 * Bump(lon, lat, 0.0, -0.24, 0.085, 0.075);                  // nose tip
+  features += 4.0 * MirroredBump(lon, lat, 0.12, -0.29, 0.06, 0.05);           // alae
+  features -= 11.0 * MirroredBump(lon, lat, 0.33, 0.10, 0.16, 0.10);           // eye sockets
+  features += 7.0 * MirroredBump(lon, lat, 0.33, 0.09, 0.085, 0.055);          // eyeballs
+  features += 5.0 * MirroredBump(lon, lat, 0.30, 0.27, 0.25, 0.06);            // brow ridges
+  features += 6.0 * MirroredBump(lon, lat, 0.55, -0.22, 0.20, 0.20);           // cheeks
+  features += lip_gain * Bump(lip_lon, lat, 0.0, -0.405, 0.21, 0.035);         // upper lip
   features += lip_gain * Bump(lip_lon, lat, 0.0, lower_lip_lat, 0.19, 0.045);  // lower lip
-  features += 8.0 * Bump(lon, lat, 0.0, -0.76, 0.20, 0.12);          // chin
-  features += 9.0 * MirroredBump(lon, lat, 1.38, 0.0, 0.05, 0.18);    // ears
+  features += 8.0 * Bump(lon, lat, 0.0, -0.76, 0.20, 0.12);                    // chin
+  features += 9.0 * MirroredBump(lon, lat, 1.38, 0.0, 0.05, 0.18);             // ears
   features -= 22.0 * SmoothStep(-0.95, -1.25, lat) * std::exp(-std::pow(lon / 0.8, 2));  // neck
   // Viseme articulation beyond the jaw (zero for the default head).
-  if (m.protrusion > 0)
-    features += 5.0 * m.protrusion * Bump(lip_lon, lat, 0.0, -0.44, 0.24, 0.07);
+  if (m.protrusion > 0) features += 5.0 * m.protrusion * Bump(lip_lon, lat, 0.0, -0.44, 0.24, 0.07);
   if (m.spreading > 0)  // stretched lips lie flatter against the teeth
     features -= 1.5 * m.spreading * Bump(lip_lon, lat, 0.0, -0.44, 0.22, 0.05);
   if (m.closure > 0)  // pressed lips roll in and bulge the skin around them
-    features += 1.2 * m.closure * (Bump(lip_lon, lat, 0.0, -0.53, 0.22, 0.04) -
-                                   Bump(lip_lon, lat, 0.0, -0.44, 0.18, 0.025));
+    features +=
+        1.2 * m.closure *
+        (Bump(lip_lon, lat, 0.0, -0.53, 0.22, 0.04) - Bump(lip_lon, lat, 0.0, -0.44, 0.18, 0.025));
   if (m.lip_tuck > 0)
     features -= 3.0 * m.lip_tuck * Bump(lip_lon, lat, 0.0, lower_lip_lat, 0.19, 0.04);
   // Fine skin relief (pores, wrinkles), a few tenths of a millimetre.
@@ -330,13 +329,13 @@ void ProceduralHead::SurfaceColour(const Eigen::Vector3d& d, const MouthShape& m
     g += (cg - g) * w;
     b += (cb - b) * w;
   };
-  mix(0.5 * MirroredBump(lon, lat, 0.5, -0.25, 0.15, 0.12), 226, 130, 120);   // rosy cheeks
+  mix(0.5 * MirroredBump(lon, lat, 0.5, -0.25, 0.15, 0.12), 226, 130, 120);  // rosy cheeks
   mix(1.6 * (1.0 - 0.4 * m.closure) *
           (Bump(lip_lon, lat, 0.0, -0.405, 0.19, 0.03) +
            Bump(lip_lon, lat, 0.0, lower_lip_lat, 0.17, 0.04)),
-      176, 76, 78);                                                           // lips
-  mix(1.8 * MirroredBump(lon, lat, 0.30, 0.285, 0.17, 0.028), 70, 48, 36);      // eyebrows
-  mix(SmoothStep(0.62, 0.78, lat + 0.08 * std::abs(lon)), 64, 44, 30);         // hair
+      176, 76, 78);                                                         // lips
+  mix(1.8 * MirroredBump(lon, lat, 0.30, 0.285, 0.17, 0.028), 70, 48, 36);  // eyebrows
+  mix(SmoothStep(0.62, 0.78, lat + 0.08 * std::abs(lon)), 64, 44, 30);      // hair
   const double eye = MirroredBump(lon, lat, 0.33, 0.09, 0.075, 0.032);
   if (eye > 0.45) {
     mix(1.0, 238, 236, 232);
@@ -412,7 +411,8 @@ std::vector<uint8_t> ProceduralHead::MouthRegion(const MapGeometry& geometry, in
   MapGeometry grid = geometry;
   grid.width = width;
   grid.height = height;
-  const Ellipsoid ellipsoid = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, geometry.alpha);
+  const Ellipsoid ellipsoid =
+      Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, geometry.alpha);
   std::vector<uint8_t> region(static_cast<size_t>(width) * height, 0);
   for (int j = 0; j < height; ++j) {
     for (int i = 0; i < width; ++i) {

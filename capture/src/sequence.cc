@@ -117,8 +117,8 @@ Status SequenceWriter::Append(const EllipsoidFrame& frame, const DisplacementMap
     std::vector<float> values(ground_truth->distance_mm.size());
     for (size_t k = 0; k < values.size(); ++k)
       values[k] = ground_truth->mask[k] ? static_cast<float>(ground_truth->distance_mm[k]) : 0.f;
-    FACECAST_RETURN_IF_ERROR(WritePfm(folder_ + "/" + entry.ground_truth_pfm(),
-                                      ground_truth->width, ground_truth->height, values));
+    FACECAST_RETURN_IF_ERROR(WritePfm(folder_ + "/" + entry.ground_truth_pfm(), ground_truth->width,
+                                      ground_truth->height, values));
   }
   std::string text;
   google::protobuf::TextFormat::PrintToString(entry, &text);

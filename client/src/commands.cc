@@ -162,7 +162,8 @@ int RunTokenCommand(int argc, char** argv) {
     return 0;
   }
   for (const char* required : {"--room", "--role", "--ttl"})
-    if (!args.Has(required)) return Usage("token", kTokenUsage, std::string(required) + " is required");
+    if (!args.Has(required))
+      return Usage("token", kTokenUsage, std::string(required) + " is required");
   Result<proto::Role> role = server::ParseRole(args.Get("--role"));
   if (!role.ok()) return Usage("token", kTokenUsage, role.status().message());
   double ttl = 0;
@@ -173,7 +174,8 @@ int RunTokenCommand(int argc, char** argv) {
     const char* env = std::getenv("FACECAST_SECRET");
     if (env) secret = env;
   }
-  if (secret.empty()) return Usage("token", kTokenUsage, "no secret: give --secret or set FACECAST_SECRET");
+  if (secret.empty())
+    return Usage("token", kTokenUsage, "no secret: give --secret or set FACECAST_SECRET");
   server::TokenClaims claims;
   claims.room = args.Get("--room");
   claims.role = *role;
@@ -187,8 +189,8 @@ int RunTokenCommand(int argc, char** argv) {
 int RunPublishCommand(int argc, char** argv) {
   Args args;
   if (Status s = ParseArgs(argc, argv,
-                           {"--server", "--room", "--token", "--source", "--seconds", "--ca", "--audio",
-                            "--library", "--transcript", "--audio-kbps"},
+                           {"--server", "--room", "--token", "--source", "--seconds", "--ca",
+                            "--audio", "--library", "--transcript", "--audio-kbps"},
                            {"--insecure", "--still-head"}, &args);
       !s.ok())
     return Usage("publish", kPublishUsage, s.message());
@@ -216,7 +218,8 @@ int RunPublishCommand(int argc, char** argv) {
   proto::StreamHeader header;
   if (viseme_mode) {
     if (!args.Has("--audio") || !args.Has("--library"))
-      return Usage("publish", kPublishUsage, "--source visemes needs --audio WAV and --library LIB");
+      return Usage("publish", kPublishUsage,
+                   "--source visemes needs --audio WAV and --library LIB");
     VisemeSourceOptions viseme_options;
     if (args.Has("--audio-kbps")) {
       double kbps = 0;
@@ -228,16 +231,17 @@ int RunPublishCommand(int argc, char** argv) {
     Result<VisemePerformance> performance =
         LoadVisemePerformance(args.Get("--audio"), args.Get("--library"), args.Get("--transcript"),
                               !args.Has("--still-head"), &warnings);
-    for (const std::string& w : warnings) std::fprintf(stderr, "facecast publish: warning: %s\n", w.c_str());
+    for (const std::string& w : warnings)
+      std::fprintf(stderr, "facecast publish: warning: %s\n", w.c_str());
     if (!performance.ok()) return Fail("publish", performance.status().message());
     Result<std::unique_ptr<VisemeStreamSource>> v =
         VisemeStreamSource::Create(std::move(*performance), viseme_options);
     if (!v.ok()) return Fail("publish", v.status().message());
     visemes = std::move(*v);
     header = visemes->header();
-    std::fprintf(stderr, "facecast publish: viseme mode: %zu visemes, %d frames, library %zu bytes\n",
-                 visemes->timeline().size(), visemes->frame_count(),
-                 header.visemes().library().size());
+    std::fprintf(
+        stderr, "facecast publish: viseme mode: %zu visemes, %d frames, library %zu bytes\n",
+        visemes->timeline().size(), visemes->frame_count(), header.visemes().library().size());
   } else if (source == "synth") {
     ProceduralHeadOptions head_options;
     if (Status s = head_options.Validate(); !s.ok()) return Fail("publish", s.message());
@@ -270,8 +274,8 @@ int RunPublishCommand(int argc, char** argv) {
   if (Status s = publisher.SendHeader(header); !s.ok()) return Fail("publish", s.message());
 
   const Clock::time_point start = Clock::now();
-  const int64_t max_frames =
-      seconds < 0 ? std::numeric_limits<int64_t>::max() : static_cast<int64_t>(std::llround(seconds * fps));
+  const int64_t max_frames = seconds < 0 ? std::numeric_limits<int64_t>::max()
+                                         : static_cast<int64_t>(std::llround(seconds * fps));
   int64_t sent = 0;
   int64_t last_pts = -1;
   bool warned_file_keyframe = false;
@@ -286,14 +290,15 @@ int RunPublishCommand(int argc, char** argv) {
       failure = s;
       return false;
     }
-    if (!s.ok()) std::fprintf(stderr, "facecast publish: frame %lld not sent: %s\n",
-                              static_cast<long long>(sent - 1), s.message().c_str());
+    if (!s.ok())
+      std::fprintf(stderr, "facecast publish: frame %lld not sent: %s\n",
+                   static_cast<long long>(sent - 1), s.message().c_str());
     return true;
   };
   for (int64_t i = 0; i < max_frames && failure.ok(); ++i) {
     // Native frame rate: frame i leaves at start + i / fps.
-    std::this_thread::sleep_until(start + std::chrono::microseconds(
-                                              static_cast<int64_t>(1e6 * static_cast<double>(i) / fps)));
+    std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
+                                              1e6 * static_cast<double>(i) / fps)));
     const bool keyframe_wanted = publisher.TakeKeyframeRequest();
     if (visemes) {
       Result<proto::FramePacket> packet = visemes->Next(keyframe_wanted);
@@ -308,8 +313,9 @@ int RunPublishCommand(int argc, char** argv) {
         failure = s;
         break;
       }
-      if (!s.ok()) std::fprintf(stderr, "facecast publish: frame %lld not sent: %s\n",
-                                static_cast<long long>(sent - 1), s.message().c_str());
+      if (!s.ok())
+        std::fprintf(stderr, "facecast publish: frame %lld not sent: %s\n",
+                     static_cast<long long>(sent - 1), s.message().c_str());
     } else if (encoder) {
       if (keyframe_wanted) encoder->RequestKeyframe();
       EllipsoidFrame frame = head->Frame(static_cast<uint32_t>(i));
@@ -356,9 +362,9 @@ int RunPublishCommand(int argc, char** argv) {
 
 int RunSubscribeCommand(int argc, char** argv) {
   Args args;
-  if (Status s = ParseArgs(argc, argv,
-                           {"--server", "--room", "--token", "--seconds", "--out", "--archive", "--ca"},
-                           {"--stats", "--until-end", "--insecure"}, &args);
+  if (Status s = ParseArgs(
+          argc, argv, {"--server", "--room", "--token", "--seconds", "--out", "--archive", "--ca"},
+          {"--stats", "--until-end", "--insecure"}, &args);
       !s.ok())
     return Usage("subscribe", kSubscribeUsage, s.message());
   if (args.help) {
@@ -369,7 +375,8 @@ int RunSubscribeCommand(int argc, char** argv) {
   if (int rc = ClientOptionsFromArgs("subscribe", kSubscribeUsage, args, &options); rc != 0)
     return rc;
   const int modes = args.Has("--out") + args.Has("--archive") + args.Has("--stats");
-  if (modes > 1) return Usage("subscribe", kSubscribeUsage, "give one of --out, --archive, --stats");
+  if (modes > 1)
+    return Usage("subscribe", kSubscribeUsage, "give one of --out, --archive, --stats");
   double seconds = -1;
   if (args.Has("--seconds") && !ParseNumber(args.Get("--seconds"), 0, 1e7, &seconds))
     return Usage("subscribe", kSubscribeUsage, "--seconds must be a number >= 0");
@@ -402,8 +409,8 @@ int RunSubscribeCommand(int argc, char** argv) {
   size_t viseme_library_bytes = 0;
   // Writes the mesh of a decoded or synthesised frame; false when writing failed.
   auto write_mesh = [&](const EllipsoidFrame& frame) -> bool {
-    Result<Mesh> mesh = TriangulateFrame(frame, params.map,
-                                         DisplacementQuantiser(params.range_mm), triangulation);
+    Result<Mesh> mesh =
+        TriangulateFrame(frame, params.map, DisplacementQuantiser(params.range_mm), triangulation);
     if (!mesh.ok()) {
       std::fprintf(stderr, "facecast subscribe: %s\n", mesh.status().message().c_str());
       return true;
@@ -478,7 +485,8 @@ int RunSubscribeCommand(int argc, char** argv) {
         viseme_encoder = std::move(*e);
         proto::StreamHeader archive_header = viseme_encoder->header();
         if (header.has_audio()) *archive_header.mutable_audio() = header.audio();
-        Result<std::unique_ptr<ArchiveWriter>> w = ArchiveWriter::Open(archive_path, archive_header);
+        Result<std::unique_ptr<ArchiveWriter>> w =
+            ArchiveWriter::Open(archive_path, archive_header);
         if (!w.ok()) {
           failure = w.status();
           subscriber->Stop();
@@ -560,8 +568,8 @@ int RunSubscribeCommand(int argc, char** argv) {
           }
           if (viseme_encoder) {
             // The archive's frames count from 0: audio keeps its place relative to its frame.
-            const int64_t shift = std::llround(
-                static_cast<double>(info.pts - viseme_encoder_pts) * viseme_samples_per_frame);
+            const int64_t shift = std::llround(static_cast<double>(info.pts - viseme_encoder_pts) *
+                                               viseme_samples_per_frame);
             for (AudioPacket& a : info.audio) a.pts -= shift;
             const int64_t audio_pts = info.audio.empty() ? 0 : info.audio.front().pts;
             viseme_audio[viseme_encoder_pts++] = {audio_pts, std::move(info.audio)};
@@ -576,7 +584,9 @@ int RunSubscribeCommand(int argc, char** argv) {
         }
       }
     } else if (writer) {
-      if (Status s = writer->Write(TakeEncodedFrame(&packet, current_header.audio().frame_samples())); !s.ok()) {
+      if (Status s =
+              writer->Write(TakeEncodedFrame(&packet, current_header.audio().frame_samples()));
+          !s.ok()) {
         failure = s;
         subscriber->Stop();
       }
@@ -595,7 +605,8 @@ int RunSubscribeCommand(int argc, char** argv) {
       }
     }
     const Clock::time_point now = Clock::now();
-    if ((visemes ? stats_only : !writer && !decoder) && now - window_start >= std::chrono::seconds(1)) {
+    if ((visemes ? stats_only : !writer && !decoder) &&
+        now - window_start >= std::chrono::seconds(1)) {
       const double dt = std::chrono::duration<double>(now - window_start).count();
       const uint64_t bytes = subscriber->stats().bytes.load();
       std::printf(
@@ -652,7 +663,8 @@ int RunSubscribeCommand(int argc, char** argv) {
                static_cast<unsigned long long>(meshes));
   if (viseme_library_bytes > 0) {
     // Steady state: the frame messages after the (last) header, over the frames' duration.
-    const double stream_s = static_cast<double>(viseme_frames) / (visemes ? visemes->frame_rate() : 25.0);
+    const double stream_s =
+        static_cast<double>(viseme_frames) / (visemes ? visemes->frame_rate() : 25.0);
     const uint64_t bytes = viseme_frame_bytes;
     std::fprintf(stderr,
                  "facecast subscribe: viseme mode: library_bytes=%zu frames=%llu frame_bytes=%llu "

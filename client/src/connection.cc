@@ -1,5 +1,7 @@
 #include "connection.h"
 
+#include <openssl/ssl.h>
+#include <openssl/x509_vfy.h>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/ssl.hpp>
@@ -7,8 +9,6 @@
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/websocket.hpp>
 #include <boost/beast/websocket/ssl.hpp>
-#include <openssl/ssl.h>
-#include <openssl/x509_vfy.h>
 
 #include <cctype>
 #include <cerrno>
@@ -88,14 +88,15 @@ Result<ServerUrl> ParseServerUrl(std::string_view text) {
   for (const char c : host) {
     const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' ||
                     c == '_' || (bracketed && (c == ':' || c == '%'));
-    if (!ok) return bad("the host holds a character that is not allowed there ('" +
-                        std::string(1, c) + "')");
+    if (!ok)
+      return bad("the host holds a character that is not allowed there ('" + std::string(1, c) +
+                 "')");
   }
   if (port.empty()) return bad("no port (HOST:PORT)");
   uint32_t value = 0;
   for (const char c : port) {
-    if (c < '0' || c > '9' || value > 65535) return bad("port '" + std::string(port) +
-                                                        "' is not a number in 1..65535");
+    if (c < '0' || c > '9' || value > 65535)
+      return bad("port '" + std::string(port) + "' is not a number in 1..65535");
     value = value * 10 + static_cast<uint32_t>(c - '0');
   }
   if (value < 1 || value > 65535)
@@ -294,15 +295,15 @@ class WsStream final : public Connection::Stream {
     url_ = url;
     if constexpr (kTls) {
       PrepareTls(ws_.next_layer(), url, insecure_, &reason_);
-      ws_.next_layer().async_handshake(
-          asio::ssl::stream_base::client, [this, handler = std::move(handler)](error_code ec) {
-            if (ec) {
-              handler(ec);
-              return;
-            }
-            tls_done_ = true;
-            Upgrade(std::move(handler));
-          });
+      ws_.next_layer().async_handshake(asio::ssl::stream_base::client,
+                                       [this, handler = std::move(handler)](error_code ec) {
+                                         if (ec) {
+                                           handler(ec);
+                                           return;
+                                         }
+                                         tls_done_ = true;
+                                         Upgrade(std::move(handler));
+                                       });
     } else {
       Upgrade(std::move(handler));
     }
@@ -310,14 +311,13 @@ class WsStream final : public Connection::Stream {
 
   void AsyncWrite(const std::vector<uint8_t>& framed, Handler handler) override {
     if (framed.size() < kFrameLengthBytes) {
-      asio::post(ws_.get_executor(), [handler = std::move(handler)] {
-        handler(asio::error::invalid_argument);
-      });
+      asio::post(ws_.get_executor(),
+                 [handler = std::move(handler)] { handler(asio::error::invalid_argument); });
       return;
     }
-    ws_.async_write(asio::buffer(framed.data() + kFrameLengthBytes,
-                                 framed.size() - kFrameLengthBytes),
-                    [handler = std::move(handler)](error_code ec, size_t) { handler(ec); });
+    ws_.async_write(
+        asio::buffer(framed.data() + kFrameLengthBytes, framed.size() - kFrameLengthBytes),
+        [handler = std::move(handler)](error_code ec, size_t) { handler(ec); });
   }
 
   void AsyncRead(ReadHandler handler) override {
@@ -338,8 +338,7 @@ class WsStream final : public Connection::Stream {
 
   std::string HandshakeError(error_code ec) const override {
     if (kTls && !tls_done_) return TlsHandshakeError(url_, ec, reason_);
-    return "WebSocket handshake with " + url_.Authority() + url_.path + " failed: " +
-           ec.message();
+    return "WebSocket handshake with " + url_.Authority() + url_.path + " failed: " + ec.message();
   }
 
  private:
@@ -405,9 +404,7 @@ Connection::Connection(uint32_t max_message_bytes)
 
 Connection::~Connection() { Close(); }
 
-bool Connection::is_open() const {
-  return stream_ && !failed_ && stream_->IsOpen();
-}
+bool Connection::is_open() const { return stream_ && !failed_ && stream_->IsOpen(); }
 
 bool Connection::RunUntil(const bool& done, Clock::time_point deadline) {
   while (!done) {
@@ -448,8 +445,8 @@ Status Connection::Connect(const ClientOptions& options, int timeout_ms) {
       stream_ = std::make_unique<ByteStream<tcp::socket>>(ioc_, nullptr, false);
       break;
     case ServerUrl::Scheme::kTls:
-      stream_ = std::make_unique<ByteStream<asio::ssl::stream<tcp::socket>>>(
-          ioc_, tls_.get(), options.tls_insecure);
+      stream_ = std::make_unique<ByteStream<asio::ssl::stream<tcp::socket>>>(ioc_, tls_.get(),
+                                                                             options.tls_insecure);
       break;
     case ServerUrl::Scheme::kWs:
       stream_ = std::make_unique<WsStream<tcp::socket>>(ioc_, nullptr, false, max_message_bytes_);
@@ -488,8 +485,8 @@ Status Connection::Connect(const ClientOptions& options, int timeout_ms) {
     });
     if (!RunUntil(done, deadline)) {
       Abort();
-      return IoError((url->tls() ? "TLS" : "WebSocket") + std::string(" handshake with ") +
-                     peer_ + " timed out after " + std::to_string(timeout_ms) + " ms");
+      return IoError((url->tls() ? "TLS" : "WebSocket") + std::string(" handshake with ") + peer_ +
+                     " timed out after " + std::to_string(timeout_ms) + " ms");
     }
     if (result) {
       const std::string message = stream_->HandshakeError(result);
@@ -500,8 +497,8 @@ Status Connection::Connect(const ClientOptions& options, int timeout_ms) {
   return Status::Ok();
 }
 
-Status Connection::Handshake(const ClientOptions& options, proto::Role role,
-                             proto::Joined* joined, ServerError* error) {
+Status Connection::Handshake(const ClientOptions& options, proto::Role role, proto::Joined* joined,
+                             ServerError* error) {
   proto::Envelope hello;
   hello.mutable_hello()->set_protocol_version(kProtocolVersion);
   hello.mutable_hello()->set_token(options.token);

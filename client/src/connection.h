@@ -92,10 +92,10 @@ class Connection {
   std::string peer_;  // "scheme://host:port" for messages
   EnvelopeParser parser_;
   const uint32_t max_message_bytes_;
-  bool reading_ = false;       // a read is pending
-  bool read_done_ = false;     // the last read completed (set by its handler)
+  bool reading_ = false;                  // a read is pending
+  bool read_done_ = false;                // the last read completed (set by its handler)
   boost::system::error_code read_error_;  // its error, if any
-  bool failed_ = false;        // an I/O error or timeout ended the connection
+  bool failed_ = false;                   // an I/O error or timeout ended the connection
   uint64_t bytes_read_ = 0;
 };
 

@@ -28,7 +28,9 @@ constexpr size_t kLibraryMapSizeOffset = 8;       // u32 width, u32 height
 constexpr size_t kLibraryTextureSizeOffset = 64;  // u32 width, u32 height
 constexpr size_t kLibraryFixedHeaderBytes = 72;
 
-double RoundToMs(double seconds) { return static_cast<double>(std::llround(seconds * 1000)) / 1000.0; }
+double RoundToMs(double seconds) {
+  return static_cast<double>(std::llround(seconds * 1000)) / 1000.0;
+}
 
 uint32_t ReadU32Le(const uint8_t* p) {
   return static_cast<uint32_t>(p[0]) | static_cast<uint32_t>(p[1]) << 8 |
@@ -57,7 +59,8 @@ bool IsVisemeModeHeader(const proto::StreamHeader& header) { return header.has_v
 // Publisher side.
 
 Status VisemeSourceOptions::Validate() const {
-  if (frame_rate < 1 || frame_rate > 240) return InvalidArgument("viseme mode: frame rate outside 1..240");
+  if (frame_rate < 1 || frame_rate > 240)
+    return InvalidArgument("viseme mode: frame rate outside 1..240");
   if (keyframe_interval < 1 || keyframe_interval > 10000)
     return InvalidArgument("viseme mode: keyframe interval outside 1..10000");
   if (!(mesh_max_edge_mm > 0 && mesh_max_edge_mm < 1000))
@@ -83,7 +86,8 @@ Result<VisemePerformance> LoadVisemePerformance(const std::string& audio_path,
   if (!in || !in.read(reinterpret_cast<char*>(performance.library.data()),
                       static_cast<std::streamsize>(size)))
     return IoError("cannot read " + library_path);
-  Result<VisemeLibrary> check = DecodeVisemeLibrary(performance.library.data(), performance.library.size());
+  Result<VisemeLibrary> check =
+      DecodeVisemeLibrary(performance.library.data(), performance.library.size());
   if (!check.ok()) return LibraryError(check.status()).WithContext(library_path);
 
   Result<AudioClip> audio = ReadAudioFile(audio_path);
@@ -102,13 +106,14 @@ Result<VisemePerformance> LoadVisemePerformance(const std::string& audio_path,
     const ProceduralHead head{ProceduralHeadOptions{}};
     const int frames = static_cast<int>(std::ceil(performance.timeline.back().end_s * 25.0)) + 1;
     performance.poses.reserve(static_cast<size_t>(frames));
-    for (int k = 0; k < frames; ++k) performance.poses.push_back(head.HeadPose(static_cast<uint32_t>(k)));
+    for (int k = 0; k < frames; ++k)
+      performance.poses.push_back(head.HeadPose(static_cast<uint32_t>(k)));
   }
   return performance;
 }
 
-Result<std::unique_ptr<VisemeStreamSource>> VisemeStreamSource::Create(VisemePerformance performance,
-                                                                       const VisemeSourceOptions& options) {
+Result<std::unique_ptr<VisemeStreamSource>> VisemeStreamSource::Create(
+    VisemePerformance performance, const VisemeSourceOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   Result<VisemeLibrary> library =
       DecodeVisemeLibrary(performance.library.data(), performance.library.size());
@@ -121,8 +126,10 @@ Result<std::unique_ptr<VisemeStreamSource>> VisemeStreamSource::Create(VisemePer
   for (const TimedViseme& v : performance.timeline) {
     if (!std::isfinite(v.start_s) || !std::isfinite(v.end_s) || v.start_s < 0 ||
         v.end_s < v.start_s || v.end_s * 1000 > static_cast<double>(kMaxTimeMs))
-      return InvalidArgument("viseme mode: viseme times must be finite, 0 <= start <= end <= 10^4 s");
-    if (static_cast<int>(v.viseme) >= kVisemeCount) return InvalidArgument("viseme mode: viseme id outside 0..16");
+      return InvalidArgument(
+          "viseme mode: viseme times must be finite, 0 <= start <= end <= 10^4 s");
+    if (static_cast<int>(v.viseme) >= kVisemeCount)
+      return InvalidArgument("viseme mode: viseme id outside 0..16");
     TimedViseme rounded{v.viseme, RoundToMs(v.start_s), RoundToMs(v.end_s)};
     if (!source->timeline_.empty() && rounded.start_s < source->timeline_.back().end_s)
       return InvalidArgument("viseme mode: visemes must be sorted and must not overlap");
@@ -160,7 +167,8 @@ Result<std::unique_ptr<VisemeStreamSource>> VisemeStreamSource::Create(VisemePer
     // Remember which packets each frame carries (AttachAudioToFrames keeps their order).
     size_t next = 0;
     for (size_t k = 0; k < frames.size(); ++k)
-      for (size_t n = 0; n < frames[k].audio.size(); ++n) source->audio_of_frame_[k].push_back(next++);
+      for (size_t n = 0; n < frames[k].audio.size(); ++n)
+        source->audio_of_frame_[k].push_back(next++);
     source->audio_packets_ = std::move(*packets);
     *h.mutable_audio() = track;
   }
@@ -170,7 +178,8 @@ Result<std::unique_ptr<VisemeStreamSource>> VisemeStreamSource::Create(VisemePer
 
 Pose VisemeStreamSource::PoseOf(int index) const {
   if (poses_.empty()) return Pose{};
-  return poses_[static_cast<size_t>(std::clamp<int>(index, 0, static_cast<int>(poses_.size()) - 1))];
+  return poses_[static_cast<size_t>(
+      std::clamp<int>(index, 0, static_cast<int>(poses_.size()) - 1))];
 }
 
 Result<proto::FramePacket> VisemeStreamSource::Next(bool force_keyframe) {
@@ -213,7 +222,8 @@ Result<proto::FramePacket> VisemeStreamSource::Next(bool force_keyframe) {
   header->set_timestamp_us(std::llround(f * 1e6 / options_.frame_rate));
   const std::vector<size_t>& audio = audio_of_frame_[static_cast<size_t>(f)];
   if (!audio.empty()) header->set_audio_pts(audio_packets_[audio.front()].pts);
-  for (size_t n : audio) out.add_audio(audio_packets_[n].data.data(), audio_packets_[n].data.size());
+  for (size_t n : audio)
+    out.add_audio(audio_packets_[n].data.data(), audio_packets_[n].data.size());
   out.set_visemes(bytes.data(), bytes.size());
   return out;
 }
@@ -222,15 +232,16 @@ Result<proto::FramePacket> VisemeStreamSource::Next(bool force_keyframe) {
 // Receiver side.
 
 Status VisemeReceiverOptions::Validate() const {
-  if (max_library_bytes < kLibraryFixedHeaderBytes) return InvalidArgument("viseme receiver: library cap too small");
+  if (max_library_bytes < kLibraryFixedHeaderBytes)
+    return InvalidArgument("viseme receiver: library cap too small");
   if (max_map_dimension < 8 || max_map_dimension > VisemeLibraryLimits::kMaxDimension ||
       max_texture_dimension < 8 || max_texture_dimension > VisemeLibraryLimits::kMaxDimension)
     return InvalidArgument("viseme receiver: map and texture caps must be in 8..1024");
   return Status::Ok();
 }
 
-Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(const proto::StreamHeader& header,
-                                                               const VisemeReceiverOptions& options) {
+Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(
+    const proto::StreamHeader& header, const VisemeReceiverOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (!IsVisemeModeHeader(header)) return InvalidArgument("not a viseme-mode stream header");
   if (header.has_displacement() || header.has_texture() || header.has_mask())
@@ -246,8 +257,10 @@ Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(const proto::Stre
                              " bytes, more than this receiver accepts (" +
                              std::to_string(options.max_library_bytes) + ")");
   const auto* data = reinterpret_cast<const uint8_t*>(bytes.data());
-  if (bytes.size() < kLibraryFixedHeaderBytes) return InvalidData("viseme library: truncated header");
-  if (std::memcmp(data, "FCVL", 4) != 0) return InvalidData("viseme library: not a viseme library (bad magic)");
+  if (bytes.size() < kLibraryFixedHeaderBytes)
+    return InvalidData("viseme library: truncated header");
+  if (std::memcmp(data, "FCVL", 4) != 0)
+    return InvalidData("viseme library: not a viseme library (bad magic)");
   const uint32_t map_w = ReadU32Le(data + kLibraryMapSizeOffset);
   const uint32_t map_h = ReadU32Le(data + kLibraryMapSizeOffset + 4);
   const uint32_t tex_w = ReadU32Le(data + kLibraryTextureSizeOffset);
@@ -271,7 +284,7 @@ Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(const proto::Stre
   std::unique_ptr<VisemeReceiver> receiver(new VisemeReceiver());
   receiver->header_ = header;
   receiver->frame_rate_ = static_cast<double>(header.frame_rate().num()) /
-                         static_cast<double>(header.frame_rate().den());
+                          static_cast<double>(header.frame_rate().den());
   SynthesisOptions synthesis;
   synthesis.frame_rate = receiver->frame_rate_;
   synthesis.mode = options.blend;
@@ -284,20 +297,23 @@ Result<std::unique_ptr<VisemeReceiver>> VisemeReceiver::Create(const proto::Stre
 Status VisemeReceiver::Merge(const std::vector<TimedViseme>& events, bool keyframe) {
   // Check first, so that a bad packet leaves the timeline as it was.
   for (size_t n = 0; n < events.size(); ++n) {
-    if (events[n].end_s < events[n].start_s) return InvalidData("viseme packet: event ends before it starts");
+    if (events[n].end_s < events[n].start_s)
+      return InvalidData("viseme packet: event ends before it starts");
     if (n > 0 && events[n].start_s < events[n - 1].end_s)
       return InvalidData("viseme packet: events overlap or go back in time");
   }
   if (events.empty()) return Status::Ok();
   if (keyframe) {
     // A keyframe repeats the events around its time: they replace what is held from there on.
-    while (!timeline_.empty() && timeline_.back().start_s >= events.front().start_s) timeline_.pop_back();
+    while (!timeline_.empty() && timeline_.back().start_s >= events.front().start_s)
+      timeline_.pop_back();
   }
   if (!timeline_.empty() && events.front().start_s < timeline_.back().end_s)
     return InvalidData("viseme packet: events overlap the ones received before");
   timeline_.insert(timeline_.end(), events.begin(), events.end());
   if (timeline_.size() > kMaxHeldEvents)
-    timeline_.erase(timeline_.begin(), timeline_.begin() + static_cast<std::ptrdiff_t>(kMaxHeldEvents / 2));
+    timeline_.erase(timeline_.begin(),
+                    timeline_.begin() + static_cast<std::ptrdiff_t>(kMaxHeldEvents / 2));
   return Status::Ok();
 }
 
@@ -317,7 +333,8 @@ Status VisemeReceiver::Accept(const proto::FramePacket& packet, VisemeFrameInfo*
     return s;
   };
   // pts / frame rate is the synthesis time; the packet format caps times at 10^7 ms.
-  if (h.pts() < 0 || static_cast<double>(h.pts()) / frame_rate_ * 1000 > static_cast<double>(kMaxTimeMs))
+  if (h.pts() < 0 ||
+      static_cast<double>(h.pts()) / frame_rate_ * 1000 > static_cast<double>(kMaxTimeMs))
     return bad(InvalidData("viseme frame: pts outside the stream's time range"));
   if (packet.visemes().empty()) return bad(InvalidData("viseme frame: no viseme packet"));
   const Pose previous = h.keyframe() ? Pose{} : previous_pose_;
@@ -338,7 +355,8 @@ Status VisemeReceiver::Accept(const proto::FramePacket& packet, VisemeFrameInfo*
     const int64_t step = header_.audio().frame_samples();
     for (int k = 0; k < packet.audio_size(); ++k) {
       const std::string& a = packet.audio(k);
-      info->audio.push_back(AudioPacket{std::vector<uint8_t>(a.begin(), a.end()), h.audio_pts() + k * step});
+      info->audio.push_back(
+          AudioPacket{std::vector<uint8_t>(a.begin(), a.end()), h.audio_pts() + k * step});
     }
   }
   return Status::Ok();

@@ -3,8 +3,8 @@
 extern "C" {
 #include <libavutil/channel_layout.h>
 #include <libavutil/intreadwrite.h>
-#include <libavutil/pixdesc.h>
 #include <libavutil/mem.h>
+#include <libavutil/pixdesc.h>
 }
 
 #include <cstring>
@@ -24,11 +24,15 @@ constexpr size_t kMaxAudioPacketsPerFrame = 64;
 
 AVCodecID CodecIdOf(proto::Codec codec) {
   switch (codec) {
-    case proto::CODEC_FFV1: return AV_CODEC_ID_FFV1;
+    case proto::CODEC_FFV1:
+      return AV_CODEC_ID_FFV1;
     case proto::CODEC_H264_RGB:
-    case proto::CODEC_H264: return AV_CODEC_ID_H264;
-    case proto::CODEC_HEVC: return AV_CODEC_ID_HEVC;
-    default: return AV_CODEC_ID_NONE;
+    case proto::CODEC_H264:
+      return AV_CODEC_ID_H264;
+    case proto::CODEC_HEVC:
+      return AV_CODEC_ID_HEVC;
+    default:
+      return AV_CODEC_ID_NONE;
   }
 }
 
@@ -79,9 +83,9 @@ class ArchiveWriterImpl final : public ArchiveWriter {
       stream->time_base = frame_time;
       stream->avg_frame_rate = AVRational{header.frame_rate().num(), header.frame_rate().den()};
       const char* title = track == &header.texture() ? "facecast texture"
-                          : track == &header.mask() ? "facecast mask (255 = measured)"
-                          : header.has_mask() ? "facecast displacement (windowed, mm)"
-                                              : "facecast displacement (24-bit packed, mm)";
+                          : track == &header.mask()  ? "facecast mask (255 = measured)"
+                          : header.has_mask()        ? "facecast displacement (windowed, mm)"
+                                                     : "facecast displacement (24-bit packed, mm)";
       av_dict_set(&stream->metadata, "title", title, 0);
     }
     if (header.has_audio()) {
@@ -117,9 +121,9 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     if (error < 0) return IoError("cannot create " + path + ": " + av::ErrorString(error));
     AVDictionary* mux_options = nullptr;
     if (!options.flush_every_frame) {
-      const std::string limit = std::to_string(
-          static_cast<int64_t>(header.gop_size()) * 1000 * header.frame_rate().den() /
-          header.frame_rate().num());
+      const std::string limit =
+          std::to_string(static_cast<int64_t>(header.gop_size()) * 1000 *
+                         header.frame_rate().den() / header.frame_rate().num());
       av_dict_set(&mux_options, "cluster_time_limit", limit.c_str(), 0);
     }
     error = avformat_write_header(raw, &mux_options);
@@ -145,12 +149,13 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     // Audio first: a reader collects audio packets until the displacement block that opens
     // the frame they travel with.
     for (size_t k = 0; k < frame.audio.size(); ++k) {
-      const int64_t pts = frame.header.audio_pts() +
-                          static_cast<int64_t>(k) * header_.audio().frame_samples();
+      const int64_t pts =
+          frame.header.audio_pts() + static_cast<int64_t>(k) * header_.audio().frame_samples();
       FACECAST_RETURN_IF_ERROR(WriteAudioPacket(frame.audio[k].data, pts));
     }
     std::string serialized;
-    if (!frame.header.SerializeToString(&serialized)) return Internal("cannot serialise frame header");
+    if (!frame.header.SerializeToString(&serialized))
+      return Internal("cannot serialise frame header");
     FACECAST_RETURN_IF_ERROR(WritePacket(0, frame, frame.displacement, &serialized));
     FACECAST_RETURN_IF_ERROR(WritePacket(1, frame, frame.texture, nullptr));
     if (header_.has_mask()) FACECAST_RETURN_IF_ERROR(WritePacket(2, frame, frame.mask, nullptr));
@@ -159,7 +164,8 @@ class ArchiveWriterImpl final : public ArchiveWriter {
       const int error = av_write_frame(context_.get(), nullptr);
       if (error < 0) return av::ToStatus(error, "flushing cluster");
       avio_flush(context_->pb);
-      if (context_->pb->error < 0) return IoError("write failed: " + av::ErrorString(context_->pb->error));
+      if (context_->pb->error < 0)
+        return IoError("write failed: " + av::ErrorString(context_->pb->error));
     }
     return Status::Ok();
   }
@@ -189,8 +195,8 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     p->duration = av_rescale_q(1, frame_time_, stream->time_base);
     if (frame.header.keyframe()) p->flags |= AV_PKT_FLAG_KEY;
     if (additional) {
-      uint8_t* side = av_packet_new_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL,
-                                              8 + additional->size());
+      uint8_t* side =
+          av_packet_new_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL, 8 + additional->size());
       if (!side) {
         av_packet_unref(p);
         return ResourceExhausted("side data");
@@ -250,8 +256,10 @@ struct MemorySource {
     auto* self = static_cast<MemorySource*>(opaque);
     if (whence == AVSEEK_SIZE) return static_cast<int64_t>(self->size);
     int64_t target = offset;
-    if ((whence & ~AVSEEK_FORCE) == SEEK_CUR) target += static_cast<int64_t>(self->position);
-    else if ((whence & ~AVSEEK_FORCE) == SEEK_END) target += static_cast<int64_t>(self->size);
+    if ((whence & ~AVSEEK_FORCE) == SEEK_CUR)
+      target += static_cast<int64_t>(self->position);
+    else if ((whence & ~AVSEEK_FORCE) == SEEK_END)
+      target += static_cast<int64_t>(self->size);
     if (target < 0 || target > static_cast<int64_t>(self->size)) return AVERROR(EINVAL);
     self->position = static_cast<size_t>(target);
     return target;
@@ -310,9 +318,12 @@ class ArchiveReaderImpl final : public ArchiveReader {
         const AVDictionaryEntry* filename = av_dict_get(s->metadata, "filename", nullptr, 0);
         if (filename && std::strcmp(filename->value, kHeaderAttachmentName) == 0) attachment = s;
       } else if (s->codecpar->codec_type == AVMEDIA_TYPE_VIDEO) {
-        if (displacement_stream_ < 0) displacement_stream_ = static_cast<int>(k);
-        else if (texture_stream_ < 0) texture_stream_ = static_cast<int>(k);
-        else if (mask_stream_ < 0) mask_stream_ = static_cast<int>(k);
+        if (displacement_stream_ < 0)
+          displacement_stream_ = static_cast<int>(k);
+        else if (texture_stream_ < 0)
+          texture_stream_ = static_cast<int>(k);
+        else if (mask_stream_ < 0)
+          mask_stream_ = static_cast<int>(k);
       } else if (s->codecpar->codec_type == AVMEDIA_TYPE_AUDIO && audio_stream_ < 0 &&
                  s->codecpar->codec_id == AV_CODEC_ID_OPUS) {
         audio_stream_ = static_cast<int>(k);
@@ -347,7 +358,8 @@ class ArchiveReaderImpl final : public ArchiveReader {
         return InvalidData(name + ": Matroska track parameters contradict the stream header");
       // The muxer stores H.264/HEVC packets length-prefixed with an avcC/hvcC record; the
       // decoder must be configured with the container's record, not the encoder's Annex B.
-      proto::VideoTrack* mutable_track = index == displacement_stream_ ? header_.mutable_displacement()
+      proto::VideoTrack* mutable_track = index == displacement_stream_
+                                             ? header_.mutable_displacement()
                                          : index == texture_stream_ ? header_.mutable_texture()
                                                                     : header_.mutable_mask();
       if (par->extradata_size > 0 && static_cast<size_t>(par->extradata_size) <= kMaxHeaderBytes)
@@ -391,14 +403,14 @@ class ArchiveReaderImpl final : public ArchiveReader {
         pending_audio_.push_back(AudioPacket{std::vector<uint8_t>(p->data, p->data + p->size), 0});
         continue;
       }
-      const int64_t pts = p->pts == AV_NOPTS_VALUE
-                              ? -1
-                              : av_rescale_q_rnd(p->pts, stream->time_base, frame_time_,
-                                                 AV_ROUND_NEAR_INF);
+      const int64_t pts =
+          p->pts == AV_NOPTS_VALUE
+              ? -1
+              : av_rescale_q_rnd(p->pts, stream->time_base, frame_time_, AV_ROUND_NEAR_INF);
       if (p->stream_index == displacement_stream_) {
         size_t side_size = 0;
-        const uint8_t* side = av_packet_get_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL,
-                                                      &side_size);
+        const uint8_t* side =
+            av_packet_get_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL, &side_size);
         if (!side || side_size < 8 || AV_RB64(side) != kFrameHeaderAdditionId)
           return InvalidData("displacement block without its frame header");
         pending_ = EncodedFrame{};

@@ -57,7 +57,8 @@ class AudioEncoderImpl final : public AudioEncoder {
     av_channel_layout_uninit(&layout);
     if (error < 0) return av::ToStatus(error, "configuring the resampler");
     resampler_.reset(raw_resampler);
-    if ((error = swr_init(resampler_.get())) < 0) return av::ToStatus(error, "opening the resampler");
+    if ((error = swr_init(resampler_.get())) < 0)
+      return av::ToStatus(error, "opening the resampler");
 
     frame_.reset(av_frame_alloc());
     packet_.reset(av_packet_alloc());
@@ -80,7 +81,8 @@ class AudioEncoderImpl final : public AudioEncoder {
     if (!pcm) return Flush();
     if (frames > static_cast<size_t>(INT32_MAX / 8))
       return InvalidArgument("audio chunk too large; send it in parts");
-    FACECAST_RETURN_IF_ERROR(Resample(reinterpret_cast<const uint8_t*>(pcm), static_cast<int>(frames)));
+    FACECAST_RETURN_IF_ERROR(
+        Resample(reinterpret_cast<const uint8_t*>(pcm), static_cast<int>(frames)));
     return EncodeWholeFrames();
   }
 
@@ -100,7 +102,8 @@ class AudioEncoderImpl final : public AudioEncoder {
     pending_.resize(start + static_cast<size_t>(capacity) * channels_);
     uint8_t* output = reinterpret_cast<uint8_t*>(pending_.data() + start);
     const uint8_t* inputs[] = {input};
-    const int produced = swr_convert(resampler_.get(), &output, capacity, input ? inputs : nullptr, frames);
+    const int produced =
+        swr_convert(resampler_.get(), &output, capacity, input ? inputs : nullptr, frames);
     if (produced < 0) return av::ToStatus(produced, "resampling");
     pending_.resize(start + static_cast<size_t>(produced) * channels_);
     return Status::Ok();
@@ -126,7 +129,8 @@ class AudioEncoderImpl final : public AudioEncoder {
     if (int e = av_channel_layout_copy(&f->ch_layout, &context_->ch_layout); e < 0)
       return av::ToStatus(e, "audio frame");
     if (int e = av_frame_get_buffer(f, 0); e < 0) return av::ToStatus(e, "audio frame");
-    std::memcpy(f->data[0], samples, static_cast<size_t>(frame_samples_) * channels_ * sizeof(int16_t));
+    std::memcpy(f->data[0], samples,
+                static_cast<size_t>(frame_samples_) * channels_ * sizeof(int16_t));
     f->pts = frames_in_++ * frame_samples_;
     const int error = avcodec_send_frame(context_.get(), f);
     if (error < 0) return av::ToStatus(error, "encoding audio");
@@ -144,8 +148,9 @@ class AudioEncoderImpl final : public AudioEncoder {
       }
       if (error < 0) return av::ToStatus(error, "encoding audio");
       // Coded timeline: packet k starts at k * frame_samples; the decoder drops the pre-skip.
-      ready_.push_back(AudioPacket{std::vector<uint8_t>(packet_->data, packet_->data + packet_->size),
-                                   packets_out_++ * frame_samples_});
+      ready_.push_back(
+          AudioPacket{std::vector<uint8_t>(packet_->data, packet_->data + packet_->size),
+                      packets_out_++ * frame_samples_});
       av_packet_unref(packet_.get());
     }
   }
@@ -198,7 +203,6 @@ class AudioDecoderImpl final : public AudioDecoder {
       std::memcpy(c->extradata, head.data(), head.size());
       c->extradata_size = static_cast<int>(head.size());
       // FFmpeg's Opus decoder reads the pre-skip from OpusHead and drops it itself.
-
     }
     if (const int e = avcodec_open2(c, codec, nullptr); e < 0)
       return av::ToStatus(e, "opening the Opus decoder");
@@ -229,7 +233,6 @@ class AudioDecoderImpl final : public AudioDecoder {
 
  private:
   void AppendSamples(const AVFrame* f, std::vector<int16_t>* pcm) {
-
     const int frame_channels = std::min(f->ch_layout.nb_channels, channels_);
     const bool planar = av_sample_fmt_is_planar(static_cast<AVSampleFormat>(f->format));
     for (int s = 0; s < f->nb_samples; ++s) {

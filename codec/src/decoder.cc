@@ -21,8 +21,8 @@ constexpr size_t kMaxQueuedFrames = 16;
 
 struct Picture {
   int64_t pts = 0;
-  ImageRgb8 image;            // RGB tracks
-  std::vector<uint8_t> plane; // windowed displacement (16-bit LE or 8-bit) or mask samples
+  ImageRgb8 image;             // RGB tracks
+  std::vector<uint8_t> plane;  // windowed displacement (16-bit LE or 8-bit) or mask samples
   int width = 0, height = 0, format = 0;
 };
 
@@ -45,8 +45,8 @@ class FrameDecoderImpl final : public FrameDecoder {
     FACECAST_RETURN_IF_ERROR(open(header.displacement(), "displacement", &displacement_));
     FACECAST_RETURN_IF_ERROR(open(header.texture(), "texture", &texture_));
     if (header.texture().pixel_format() == "yuv420p")
-      FACECAST_RETURN_IF_ERROR(colour_.PrepareFrameToRgb(static_cast<int>(header.texture().width()),
-                                                         static_cast<int>(header.texture().height())));
+      FACECAST_RETURN_IF_ERROR(colour_.PrepareFrameToRgb(
+          static_cast<int>(header.texture().width()), static_cast<int>(header.texture().height())));
     if (windowed_) FACECAST_RETURN_IF_ERROR(open(header.mask(), "mask", &mask_));
     return Status::Ok();
   }
@@ -69,7 +69,7 @@ class FrameDecoderImpl final : public FrameDecoder {
     Status t = texture_->Send(frame.texture, pts, key);
     Status m = mask_ ? mask_->Send(frame.mask, pts, key) : Status::Ok();
     Status collected = Collect();
-    Status status = !d.ok() ? d.WithContext("displacement track")
+    Status status = !d.ok()   ? d.WithContext("displacement track")
                     : !t.ok() ? t.WithContext("texture track")
                     : !m.ok() ? m.WithContext("mask track")
                               : collected;
@@ -111,7 +111,8 @@ class FrameDecoderImpl final : public FrameDecoder {
       }
       // Swap pixel buffers with the caller's frame so that a caller reusing `out` makes the
       // decoder allocation-free in steady state.
-      ImageRgb8 texture_buffer = std::move(out->texture), displacement_buffer = std::move(out->displacement);
+      ImageRgb8 texture_buffer = std::move(out->texture),
+                displacement_buffer = std::move(out->displacement);
       *out = std::move(pending.meta);
       out->texture = std::move(t.image);
       Recycle(std::move(texture_buffer));
@@ -178,7 +179,8 @@ class FrameDecoderImpl final : public FrameDecoder {
   }
 
   void Recycle(ImageRgb8&& image) {
-    if (!image.pixels.empty() && spare_images_.size() < 4) spare_images_.push_back(std::move(image));
+    if (!image.pixels.empty() && spare_images_.size() < 4)
+      spare_images_.push_back(std::move(image));
   }
   ImageRgb8 TakeSpareImage(int width, int height) {
     for (size_t k = 0; k < spare_images_.size(); ++k) {

@@ -61,8 +61,8 @@ Status AddFloatAttribute(draco::Mesh* out, draco::GeometryAttribute::Type type,
                          const std::vector<Array>& values) {
   constexpr int kComponents = static_cast<int>(std::tuple_size_v<Array>);
   draco::GeometryAttribute attribute;
-  attribute.Init(type, nullptr, kComponents, draco::DT_FLOAT32, false,
-                 sizeof(float) * kComponents, 0);
+  attribute.Init(type, nullptr, kComponents, draco::DT_FLOAT32, false, sizeof(float) * kComponents,
+                 0);
   const int id = out->AddAttribute(attribute, true, static_cast<uint32_t>(values.size()));
   if (id < 0) return Internal("Draco refused to add a mesh attribute");
   draco::PointAttribute* added = out->attribute(id);
@@ -81,11 +81,10 @@ Result<std::vector<uint8_t>> EncodeDracoUnchecked(const Mesh& mesh, const DracoO
     for (int c = 0; c < 3; ++c) df[c] = draco::PointIndex(face[c]);
     dm.SetFace(draco::FaceIndex(static_cast<uint32_t>(f)), df);
   }
-  FACECAST_RETURN_IF_ERROR(AddFloatAttribute(&dm, draco::GeometryAttribute::POSITION,
-                                             mesh.positions));
+  FACECAST_RETURN_IF_ERROR(
+      AddFloatAttribute(&dm, draco::GeometryAttribute::POSITION, mesh.positions));
   if (!mesh.uvs.empty())
-    FACECAST_RETURN_IF_ERROR(AddFloatAttribute(&dm, draco::GeometryAttribute::TEX_COORD,
-                                               mesh.uvs));
+    FACECAST_RETURN_IF_ERROR(AddFloatAttribute(&dm, draco::GeometryAttribute::TEX_COORD, mesh.uvs));
 
   draco::Encoder encoder;
   encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, options.position_bits);
@@ -108,8 +107,7 @@ Result<Mesh> DecodeDracoUnchecked(const uint8_t* data, size_t size) {
   const std::unique_ptr<draco::Mesh> dm = std::move(decoded).value();
   if (dm == nullptr) return InvalidData("Draco decoding returned no mesh");
 
-  const draco::PointAttribute* position =
-      dm->GetNamedAttribute(draco::GeometryAttribute::POSITION);
+  const draco::PointAttribute* position = dm->GetNamedAttribute(draco::GeometryAttribute::POSITION);
   if (position == nullptr) return InvalidData("Draco mesh has no POSITION attribute");
   if (position->num_components() < 3)
     return InvalidData("Draco POSITION attribute has fewer than 3 components");

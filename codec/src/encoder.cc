@@ -58,8 +58,10 @@ class FrameEncoderImpl final : public FrameEncoder {
         lo = std::min(lo, quantiser_.Distance(code));
         hi = std::max(hi, quantiser_.Distance(code));
       }
-      if (lo > hi) return InvalidArgument("the first frame has no valid displacement to set the "
-                                          "lossy window from; give the window explicitly");
+      if (lo > hi)
+        return InvalidArgument(
+            "the first frame has no valid displacement to set the "
+            "lossy window from; give the window explicitly");
       const double margin = std::max(0.2 * (hi - lo), 5.0);
       window_min = std::max(0.0, std::floor(lo - margin));
       window_max = std::min(params_.range_mm, std::ceil(hi + margin));
@@ -113,8 +115,8 @@ class FrameEncoderImpl final : public FrameEncoder {
     displacement_ = std::move(*d);
     texture_ = std::move(*t);
     if (!options_.lossless) {
-      Result<av::TrackEncoder> m = open(VideoCodec::kH264, av::TrackRate{true, 0, 0},
-                                        header_.mutable_mask(), "mask");
+      Result<av::TrackEncoder> m =
+          open(VideoCodec::kH264, av::TrackRate{true, 0, 0}, header_.mutable_mask(), "mask");
       if (!m.ok()) return m.status();
       mask_ = std::move(*m);
       if (options_.max_error_mm > 0) {
@@ -147,14 +149,16 @@ class FrameEncoderImpl final : public FrameEncoder {
     }
     if (frame->displacement.width != params_.map.width ||
         frame->displacement.height != params_.map.height ||
-        frame->displacement.pixels.size() != static_cast<size_t>(params_.map.width) * params_.map.height * 3)
+        frame->displacement.pixels.size() !=
+            static_cast<size_t>(params_.map.width) * params_.map.height * 3)
       return InvalidArgument("displacement map is " + std::to_string(frame->displacement.width) +
                              "x" + std::to_string(frame->displacement.height) +
                              ", the stream expects " + std::to_string(params_.map.width) + "x" +
                              std::to_string(params_.map.height));
     if (frame->texture.width != params_.texture_width ||
         frame->texture.height != params_.texture_height ||
-        frame->texture.pixels.size() != static_cast<size_t>(params_.texture_width) * params_.texture_height * 3)
+        frame->texture.pixels.size() !=
+            static_cast<size_t>(params_.texture_width) * params_.texture_height * 3)
       return InvalidArgument("texture map size differs from the stream's");
     FACECAST_RETURN_IF_ERROR(frame->ellipsoid.Validate());
     if (!opened_) FACECAST_RETURN_IF_ERROR(OpenTracks(frame));
@@ -262,8 +266,8 @@ class FrameEncoderImpl final : public FrameEncoder {
         // cannot have (keyframes' extra cost is repaid through the debt).
         if (!mask_packets_[k].keyframe) {
           const double overhead = bits + header_bits_;
-          overhead_bits_ = std::isnan(overhead_bits_) ? overhead
-                                                      : 0.7 * overhead_bits_ + 0.3 * overhead;
+          overhead_bits_ =
+              std::isnan(overhead_bits_) ? overhead : 0.7 * overhead_bits_ + 0.3 * overhead;
         }
         header_bits_ = 0;
         ++stats_.frames_coded;
@@ -279,7 +283,9 @@ class FrameEncoderImpl final : public FrameEncoder {
   struct RateModel {
     double inter = kNan, intra = kNan;  // m
     double Bits(double crf, bool key) const { return std::exp2((key ? intra : inter) - crf / 6); }
-    double Crf(double bits, bool key) const { return 6 * ((key ? intra : inter) - std::log2(bits)); }
+    double Crf(double bits, bool key) const {
+      return 6 * ((key ? intra : inter) - std::log2(bits));
+    }
   };
 
   void Account(const av::TrackPacket& packet, double crf, RateModel* model) {
@@ -298,8 +304,8 @@ class FrameEncoderImpl final : public FrameEncoder {
   Status ChooseQuality(bool keyframe) {
     const double debt = static_cast<double>(stats_.bits_spent) -
                         budget_bits_ * static_cast<double>(stats_.frames_coded);
-    const double frame = std::clamp(budget_bits_ - debt / kDebtFrames, 0.25 * budget_bits_,
-                                    2.0 * budget_bits_);
+    const double frame =
+        std::clamp(budget_bits_ - debt / kDebtFrames, 0.25 * budget_bits_, 2.0 * budget_bits_);
     const double overhead = std::isnan(overhead_bits_) ? 0.1 * budget_bits_ : overhead_bits_;
     const double video = std::max(frame - overhead, 0.1 * budget_bits_);
     const double share = options_.displacement_share;
@@ -341,7 +347,8 @@ class FrameEncoderImpl final : public FrameEncoder {
   }
 
   Status SetTextureCrf(double crf) {
-    crf = std::clamp(crf, std::max(kMinCrf, texture_crf_ - kMaxCrfStep), std::min(51.0, texture_crf_ + kMaxCrfStep));
+    crf = std::clamp(crf, std::max(kMinCrf, texture_crf_ - kMaxCrfStep),
+                     std::min(51.0, texture_crf_ + kMaxCrfStep));
     if (std::abs(crf - texture_crf_) >= 0.05) {
       texture_crf_ = crf;
       FACECAST_RETURN_IF_ERROR(texture_->SetCrf(texture_crf_));
@@ -360,7 +367,8 @@ class FrameEncoderImpl final : public FrameEncoder {
       column[static_cast<size_t>(x)] =
           static_cast<int>(static_cast<int64_t>(x) * displacement.width / source.width);
     for (int y = 0; y < source.height; ++y) {
-      const int dy = static_cast<int>(static_cast<int64_t>(y) * displacement.height / source.height);
+      const int dy =
+          static_cast<int>(static_cast<int64_t>(y) * displacement.height / source.height);
       const uint8_t* a = decoded.At(0, y);
       const uint8_t* b = source.At(0, y);
       const uint8_t* d = displacement.At(0, dy);
@@ -399,8 +407,8 @@ class FrameEncoderImpl final : public FrameEncoder {
     stats_.last_texture_psnr_db = psnr;
     if (std::isnan(psnr)) return Status::Ok();
     // Keyframes are coded finer than inter frames at the same CRF: steer on inter frames.
-    const double step = std::clamp(0.6 * (psnr - options_.texture_psnr_db) / kDbPerCrf,
-                                   -kMaxCrfStep, kMaxCrfStep);
+    const double step =
+        std::clamp(0.6 * (psnr - options_.texture_psnr_db) / kDbPerCrf, -kMaxCrfStep, kMaxCrfStep);
     texture_crf_psnr_ = texture_crf_ + step;
     return Status::Ok();
   }
@@ -411,9 +419,9 @@ class FrameEncoderImpl final : public FrameEncoder {
   Status TrialCode(const EllipsoidFrame& first) {
     auto probe = [&](VideoCodec codec, proto::VideoTrack track, double crf,
                      const av::PictureFill& fill, std::vector<uint8_t>* data) -> Status {
-      Result<av::TrackEncoder> encoder = av::TrackEncoder::Open(
-          codec, options_, av::TrackRate{false, 0, crf}, params_.frame_rate_num,
-          params_.frame_rate_den, &track);
+      Result<av::TrackEncoder> encoder =
+          av::TrackEncoder::Open(codec, options_, av::TrackRate{false, 0, crf},
+                                 params_.frame_rate_num, params_.frame_rate_den, &track);
       if (!encoder.ok()) return encoder.status().WithContext("trial coding");
       FACECAST_RETURN_IF_ERROR(encoder->Send(fill, 0, true));
       FACECAST_RETURN_IF_ERROR(encoder->Flush());
@@ -436,7 +444,9 @@ class FrameEncoderImpl final : public FrameEncoder {
     std::vector<uint8_t> displacement_probe;
     FACECAST_RETURN_IF_ERROR(probe(
         VideoCodec::kH264, header_.displacement(), kProbeCrf,
-        [&](AVFrame* f) { return av::FillWindowedDisplacement(first.displacement, quantiser_, window_, f); },
+        [&](AVFrame* f) {
+          return av::FillWindowedDisplacement(first.displacement, quantiser_, window_, f);
+        },
         &displacement_probe));
     FACECAST_RETURN_IF_ERROR(probe(
         VideoCodec::kH264, header_.texture(), kProbeCrf,
@@ -455,7 +465,8 @@ class FrameEncoderImpl final : public FrameEncoder {
     texture_crf_ = std::clamp(texture_crf_, kMinCrf, 51.0);
     const double rest = std::max(video - texture_model_.Bits(texture_crf_, true),
                                  EncoderOptions::kMinDisplacementShare * video);
-    crf_ = std::clamp(displacement_model_.Crf(share > 0 ? share * video : rest, true), kMinCrf, 51.0);
+    crf_ =
+        std::clamp(displacement_model_.Crf(share > 0 ? share * video : rest, true), kMinCrf, 51.0);
     texture_crf_psnr_ = texture_crf_;
     stats_.displacement_crf = crf_;
     stats_.texture_crf = texture_crf_;
@@ -495,8 +506,10 @@ class FrameEncoderImpl final : public FrameEncoder {
     // Proportional steering in CRF steps: 6 CRF halve or double the error roughly.
     const double ratio = rms > 0 ? options_.max_error_mm / rms : 2.0;
     double next = crf_;
-    if (ratio < 1.0) next -= std::min(6.0, 6.0 * std::log2(1.0 / ratio) + 1.0);
-    else if (ratio > 1.25) next += std::min(1.0, 6.0 * std::log2(ratio / 1.15));
+    if (ratio < 1.0)
+      next -= std::min(6.0, 6.0 * std::log2(1.0 / ratio) + 1.0);
+    else if (ratio > 1.25)
+      next += std::min(1.0, 6.0 * std::log2(ratio / 1.15));
     next = std::clamp(next, 0.0, 51.0);
     if (std::abs(next - crf_) >= 0.25) {
       crf_ = next;
@@ -529,9 +542,9 @@ class FrameEncoderImpl final : public FrameEncoder {
   double probe_psnr_ = kNan;
   int64_t inter_frames_checked_ = 0;  ///< inter frames seen by MeasureTexture
   bool rate_loop_ = false, psnr_loop_ = false;
-  double budget_bits_ = 0;             // per frame
-  double header_bits_ = 0;             // frame headers not yet paired with a mask packet
-  double overhead_bits_ = kNan;        // mask + header bits of an inter frame (average)
+  double budget_bits_ = 0;       // per frame
+  double header_bits_ = 0;       // frame headers not yet paired with a mask packet
+  double overhead_bits_ = kNan;  // mask + header bits of an inter frame (average)
   RateModel displacement_model_, texture_model_;
   double texture_crf_ = 0, texture_crf_psnr_ = 0;
   EncoderStats stats_;

@@ -17,8 +17,8 @@ Result<std::vector<ImageRgb8>> CodeNaivePacked(const std::vector<ImageRgb8>& map
   track.set_height(static_cast<uint32_t>(maps[0].height));
   track.set_pixel_format("rgb24");
   track.set_lossless(true);  // pixel-format family for the decoder; the coding is lossy
-  Result<av::TrackEncoder> encoder =
-      av::TrackEncoder::Open(VideoCodec::kH264Rgb, options, av::TrackRate{false, 0, crf}, fps, 1, &track);
+  Result<av::TrackEncoder> encoder = av::TrackEncoder::Open(
+      VideoCodec::kH264Rgb, options, av::TrackRate{false, 0, crf}, fps, 1, &track);
   if (!encoder.ok()) return encoder.status();
   Result<av::TrackDecoder> decoder = av::TrackDecoder::Open(track);
   if (!decoder.ok()) return decoder.status();
@@ -27,9 +27,9 @@ Result<std::vector<ImageRgb8>> CodeNaivePacked(const std::vector<ImageRgb8>& map
   *bytes = 0;
   for (size_t k = 0; k <= maps.size(); ++k) {
     if (k < maps.size()) {
-      FACECAST_RETURN_IF_ERROR(encoder->Send(
-          [&](AVFrame* f) { return av::FillFrameFromRgb(maps[k], f); }, static_cast<int64_t>(k),
-          k == 0));
+      FACECAST_RETURN_IF_ERROR(
+          encoder->Send([&](AVFrame* f) { return av::FillFrameFromRgb(maps[k], f); },
+                        static_cast<int64_t>(k), k == 0));
     } else {
       FACECAST_RETURN_IF_ERROR(encoder->Flush());
     }

@@ -48,7 +48,8 @@ Status EnvelopeParser::Next(proto::Envelope* out) {
     buffer_.clear();
     return length.status();
   }
-  if (available < kFrameLengthBytes + *length) return {StatusCode::kNeedMoreInput, "need more bytes"};
+  if (available < kFrameLengthBytes + *length)
+    return {StatusCode::kNeedMoreInput, "need more bytes"};
   const uint8_t* body = buffer_.data() + consumed_ + kFrameLengthBytes;
   if (!out->ParseFromArray(body, static_cast<int>(*length))) {
     failed_ = true;
@@ -66,7 +67,8 @@ proto::Envelope MakeFrameEnvelope(const EncodedFrame& frame) {
   packet->set_displacement(frame.displacement.data(), frame.displacement.size());
   packet->set_texture(frame.texture.data(), frame.texture.size());
   if (!frame.mask.empty()) packet->set_mask(frame.mask.data(), frame.mask.size());
-  for (const AudioPacket& audio : frame.audio) packet->add_audio(audio.data.data(), audio.data.size());
+  for (const AudioPacket& audio : frame.audio)
+    packet->add_audio(audio.data.data(), audio.data.size());
   return envelope;
 }
 

@@ -67,8 +67,8 @@ void AppendF32Le(std::string* out, float value) {
 // locale-independent, and much faster than snprintf).
 void AppendFixed4(std::string* out, float value) {
   char buffer[64];
-  const auto [end, ec] = std::to_chars(buffer, buffer + sizeof(buffer), value,
-                                       std::chars_format::fixed, 4);
+  const auto [end, ec] =
+      std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::fixed, 4);
   if (ec != std::errc()) {  // only for absurd magnitudes; fall back to scientific
     const auto [end2, ec2] = std::to_chars(buffer, buffer + sizeof(buffer), value);
     if (ec2 != std::errc()) {

@@ -44,10 +44,14 @@ const char* TrackPixelFormat(VideoCodec codec, TrackKind kind, bool lossless, in
   if (kind == TrackKind::kMask) return codec == VideoCodec::kH264 && lossless ? "gray" : "";
   if (lossless) {
     switch (codec) {
-      case VideoCodec::kFfv1: return "bgr0";  // FFV1's 8-bit RGB mode (reversible colour transform)
-      case VideoCodec::kH264Rgb: return "rgb24";
-      case VideoCodec::kHevc: return "gbrp";
-      case VideoCodec::kH264: return "";  // 4:2:0/4:4:4 YUV cannot hold RGB losslessly
+      case VideoCodec::kFfv1:
+        return "bgr0";  // FFV1's 8-bit RGB mode (reversible colour transform)
+      case VideoCodec::kH264Rgb:
+        return "rgb24";
+      case VideoCodec::kHevc:
+        return "gbrp";
+      case VideoCodec::kH264:
+        return "";  // 4:2:0/4:4:4 YUV cannot hold RGB losslessly
     }
     return "";
   }
@@ -68,31 +72,44 @@ Result<VideoCodec> ParseVideoCodec(const std::string& name) {
 
 const char* VideoCodecName(VideoCodec codec) {
   switch (codec) {
-    case VideoCodec::kFfv1: return "ffv1";
-    case VideoCodec::kH264Rgb: return "x264rgb";
-    case VideoCodec::kHevc: return "x265";
-    case VideoCodec::kH264: return "x264";
+    case VideoCodec::kFfv1:
+      return "ffv1";
+    case VideoCodec::kH264Rgb:
+      return "x264rgb";
+    case VideoCodec::kHevc:
+      return "x265";
+    case VideoCodec::kH264:
+      return "x264";
   }
   return "?";
 }
 
 proto::Codec ToProtoCodec(VideoCodec codec) {
   switch (codec) {
-    case VideoCodec::kFfv1: return proto::CODEC_FFV1;
-    case VideoCodec::kH264Rgb: return proto::CODEC_H264_RGB;
-    case VideoCodec::kHevc: return proto::CODEC_HEVC;
-    case VideoCodec::kH264: return proto::CODEC_H264;
+    case VideoCodec::kFfv1:
+      return proto::CODEC_FFV1;
+    case VideoCodec::kH264Rgb:
+      return proto::CODEC_H264_RGB;
+    case VideoCodec::kHevc:
+      return proto::CODEC_HEVC;
+    case VideoCodec::kH264:
+      return proto::CODEC_H264;
   }
   return proto::CODEC_UNSPECIFIED;
 }
 
 Result<VideoCodec> FromProtoCodec(proto::Codec codec) {
   switch (codec) {
-    case proto::CODEC_FFV1: return VideoCodec::kFfv1;
-    case proto::CODEC_H264_RGB: return VideoCodec::kH264Rgb;
-    case proto::CODEC_HEVC: return VideoCodec::kHevc;
-    case proto::CODEC_H264: return VideoCodec::kH264;
-    default: return Unsupported("unsupported codec id " + std::to_string(static_cast<int>(codec)));
+    case proto::CODEC_FFV1:
+      return VideoCodec::kFfv1;
+    case proto::CODEC_H264_RGB:
+      return VideoCodec::kH264Rgb;
+    case proto::CODEC_HEVC:
+      return VideoCodec::kHevc;
+    case proto::CODEC_H264:
+      return VideoCodec::kH264;
+    default:
+      return Unsupported("unsupported codec id " + std::to_string(static_cast<int>(codec)));
   }
 }
 
@@ -111,8 +128,9 @@ Status StreamParams::Validate() const {
 Status EncoderOptions::Validate() const {
   if (lossless) {
     if (displacement_codec == VideoCodec::kH264 || texture_codec == VideoCodec::kH264)
-      return InvalidArgument("codec x264 (YUV) cannot code losslessly in RGB; use ffv1, x264rgb "
-                             "or x265, or lossy mode");
+      return InvalidArgument(
+          "codec x264 (YUV) cannot code losslessly in RGB; use ffv1, x264rgb "
+          "or x265, or lossy mode");
   } else {
     for (VideoCodec codec : {displacement_codec, texture_codec})
       if (codec != VideoCodec::kH264 && codec != VideoCodec::kHevc)
@@ -135,28 +153,28 @@ Status EncoderOptions::Validate() const {
     if (max_error_mm < 0 || !std::isfinite(max_error_mm))
       return InvalidArgument("the error bound must be a non-negative number of mm");
     if (max_error_mm > 0 && max_error_mm < 0.005)
-      return InvalidArgument("an error bound below 0.005 mm is not reachable by lossy coding; "
-                             "use lossless mode");
+      return InvalidArgument(
+          "an error bound below 0.005 mm is not reachable by lossy coding; "
+          "use lossless mode");
     const bool automatic = window_min_mm == 0 && window_max_mm == 0;
-    if (!automatic && !(window_min_mm >= 0 && window_max_mm > window_min_mm &&
-                        std::isfinite(window_max_mm)))
+    if (!automatic &&
+        !(window_min_mm >= 0 && window_max_mm > window_min_mm && std::isfinite(window_max_mm)))
       return InvalidArgument("displacement window must satisfy 0 <= min < max");
     if (max_error_mm > 0 && !automatic) {
       // The window's own quantisation (uniform, RMS step / sqrt(12)) is a floor.
-      const double floor_mm = (window_max_mm - window_min_mm) / ((1 << displacement_bits) - 1) /
-                              std::sqrt(12.0);
+      const double floor_mm =
+          (window_max_mm - window_min_mm) / ((1 << displacement_bits) - 1) / std::sqrt(12.0);
       if (max_error_mm < floor_mm)
         return InvalidArgument("error bound " + std::to_string(max_error_mm) +
                                " mm is below the quantisation floor " + std::to_string(floor_mm) +
                                " mm of a " + std::to_string(displacement_bits) + "-bit window");
     }
-    if (!(displacement_crf >= 0 && displacement_crf <= 51 && texture_crf >= 0 &&
-          texture_crf <= 51))
+    if (!(displacement_crf >= 0 && displacement_crf <= 51 && texture_crf >= 0 && texture_crf <= 51))
       return InvalidArgument("CRF values must be in 0..51");
   }
   if (gop_size < 1 || gop_size > 10000) return InvalidArgument("GOP size outside 1..10000");
   if (threads < 1 || threads > 64) return InvalidArgument("threads outside 1..64");
-  static const char* kPresets[] = {"ultrafast", "superfast", "veryfast", "faster", "fast",
+  static const char* kPresets[] = {"ultrafast", "superfast", "veryfast", "faster",  "fast",
                                    "medium",    "slow",      "slower",   "veryslow"};
   bool known = false;
   for (const char* p : kPresets) known |= preset == p;
@@ -177,8 +195,8 @@ proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOp
   const int bits = options.lossless ? 24 : options.displacement_bits;
   FillTrack(options.displacement_codec, TrackKind::kDisplacement, params.map.width,
             params.map.height, options.lossless, bits, header.mutable_displacement());
-  FillTrack(options.texture_codec, TrackKind::kTexture, params.texture_width,
-            params.texture_height, options.lossless, bits, header.mutable_texture());
+  FillTrack(options.texture_codec, TrackKind::kTexture, params.texture_width, params.texture_height,
+            options.lossless, bits, header.mutable_texture());
   if (!options.lossless) {
     proto::Quantisation* q = header.mutable_quantisation();
     q->set_packing(proto::DISPLACEMENT_PACKING_WINDOWED);
@@ -255,8 +273,8 @@ Status ValidateStreamHeader(const proto::StreamHeader& header) {
   } else {
     return Unsupported("unknown displacement packing " + std::to_string(q.packing()));
   }
-  FACECAST_RETURN_IF_ERROR(ValidateTrack(header.texture(), TrackKind::kTexture,
-                                         static_cast<int>(q.bits()), "texture"));
+  FACECAST_RETURN_IF_ERROR(
+      ValidateTrack(header.texture(), TrackKind::kTexture, static_cast<int>(q.bits()), "texture"));
   if (header.displacement().width() != header.map().width() ||
       header.displacement().height() != header.map().height())
     return InvalidData("displacement track size differs from the map geometry");

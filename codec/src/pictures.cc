@@ -12,12 +12,16 @@ int LumaBits(int format) {
   switch (format) {
     case AV_PIX_FMT_GRAY8:
     case AV_PIX_FMT_YUV420P:
-    case AV_PIX_FMT_YUVJ420P: return 8;
+    case AV_PIX_FMT_YUVJ420P:
+      return 8;
     case AV_PIX_FMT_GRAY10LE:
-    case AV_PIX_FMT_YUV420P10LE: return 10;
+    case AV_PIX_FMT_YUV420P10LE:
+      return 10;
     case AV_PIX_FMT_GRAY12LE:
-    case AV_PIX_FMT_YUV420P12LE: return 12;
-    default: return 0;
+    case AV_PIX_FMT_YUV420P12LE:
+      return 12;
+    default:
+      return 0;
   }
 }
 
@@ -81,7 +85,8 @@ Status FillWindowedDisplacement(const ImageRgb8& packed, const DisplacementQuant
   // Rows first, then every column through the rows that had no valid sample.
   bool all_rows = true;
   for (int y = 0; y < h; ++y) {
-    row_done[y] = FillLine(&codes[static_cast<size_t>(y) * w], &valid[static_cast<size_t>(y) * w], w, 1);
+    row_done[y] =
+        FillLine(&codes[static_cast<size_t>(y) * w], &valid[static_cast<size_t>(y) * w], w, 1);
     all_rows = all_rows && row_done[y];
   }
   // The column pass in row order: the valid samples of every column are the same rows, so
@@ -101,7 +106,8 @@ Status FillWindowedDisplacement(const ImageRgb8& packed, const DisplacementQuant
         } else {
           const double* a = row_at(previous);
           const double* b = row_at(y);
-          for (int x = 0; x < w; ++x) out[x] = a[x] + (b[x] - a[x]) * (m - previous) / (y - previous);
+          for (int x = 0; x < w; ++x)
+            out[x] = a[x] + (b[x] - a[x]) * (m - previous) / (y - previous);
         }
       }
       previous = y;
@@ -155,7 +161,8 @@ Status PackWindowedDisplacement(const AVFrame* displacement, const AVFrame* mask
   if (packed->width != w || packed->height != h) *packed = ImageRgb8(w, h);
   for (int y = 0; y < h; ++y) {
     const uint8_t* mask_row = mask->data[0] + static_cast<ptrdiff_t>(y) * mask->linesize[0];
-    const uint8_t* row = displacement->data[0] + static_cast<ptrdiff_t>(y) * displacement->linesize[0];
+    const uint8_t* row =
+        displacement->data[0] + static_cast<ptrdiff_t>(y) * displacement->linesize[0];
     uint8_t* p = packed->At(0, y);
     for (int x = 0; x < w; ++x, p += 3) {
       // Lossless mask: exactly 0 or 255; anything else is corruption, read as "valid" >= 128.
@@ -196,8 +203,8 @@ Status ColourConverter::FrameToRgb(const AVFrame* frame, ImageRgb8* image) {
   }
   if (!to_rgb_)
     to_rgb_.reset(sws_getContext(frame->width, frame->height, AV_PIX_FMT_YUV420P, frame->width,
-                                 frame->height, AV_PIX_FMT_RGB24, kColourSwsFlags, nullptr,
-                                 nullptr, nullptr));
+                                 frame->height, AV_PIX_FMT_RGB24, kColourSwsFlags, nullptr, nullptr,
+                                 nullptr));
   if (!to_rgb_) return Internal("cannot create the YUV to RGB converter");
   uint8_t* destination[1] = {image->pixels.data()};
   const int stride[1] = {image->width * 3};

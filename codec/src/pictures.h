@@ -9,8 +9,8 @@ extern "C" {
 #include <vector>
 
 #include "av_util.h"
-#include "yuv_to_rgb.h"
 #include "facecast/capture/maps.h"
+#include "yuv_to_rgb.h"
 
 namespace facecast::av {
 

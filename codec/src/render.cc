@@ -12,10 +12,10 @@
 namespace facecast {
 namespace {
 
-constexpr int kMaxRenderSide = 16384;        // larger requests get an empty image
+constexpr int kMaxRenderSide = 16384;  // larger requests get an empty image
 constexpr double kVerticalFovDeg = 25.0;
-constexpr double kNearMm = 1.0;              // triangles with a vertex nearer are dropped
-constexpr double kMaxPitchDeg = 89.0;        // keeps the camera's up vector defined
+constexpr double kNearMm = 1.0;        // triangles with a vertex nearer are dropped
+constexpr double kMaxPitchDeg = 89.0;  // keeps the camera's up vector defined
 constexpr double kDefaultDistanceMm = 700.0;
 constexpr uint8_t kBackground = 64;
 constexpr double kAmbient = 0.2;
@@ -71,9 +71,7 @@ void SampleBilinear(const TextureMap& texture, double u, double v, double out[3]
   }
 }
 
-uint8_t ToByte(double value) {
-  return static_cast<uint8_t>(std::clamp(value + 0.5, 0.0, 255.0));
-}
+uint8_t ToByte(double value) { return static_cast<uint8_t>(std::clamp(value + 0.5, 0.0, 255.0)); }
 
 }  // namespace
 
@@ -100,9 +98,9 @@ ImageRgb8 RenderMesh(const Mesh& mesh, const RenderView& view, int width, int he
 
   // The camera: on the sphere of radius distance around the target, looking at it.
   const double yaw = (std::isfinite(view.yaw_deg) ? view.yaw_deg : 0.0) * kPi / 180.0;
-  const double pitch =
-      std::clamp(std::isfinite(view.pitch_deg) ? view.pitch_deg : 0.0, -kMaxPitchDeg,
-                 kMaxPitchDeg) * kPi / 180.0;
+  const double pitch = std::clamp(std::isfinite(view.pitch_deg) ? view.pitch_deg : 0.0,
+                                  -kMaxPitchDeg, kMaxPitchDeg) *
+                       kPi / 180.0;
   const double distance = (std::isfinite(view.distance_mm) && view.distance_mm > 0)
                               ? view.distance_mm
                               : kDefaultDistanceMm;
@@ -114,8 +112,8 @@ ImageRgb8 RenderMesh(const Mesh& mesh, const RenderView& view, int width, int he
   const Vec3 right = Normalised(Cross(forward, {0, 1, 0}));
   const Vec3 up = Cross(right, forward);
   // A headlight slightly above the camera, so that shapes facing the viewer still show relief.
-  const Vec3 light = Normalised({to_camera[0] + 0.3 * up[0], to_camera[1] + 0.3 * up[1],
-                                 to_camera[2] + 0.3 * up[2]});
+  const Vec3 light = Normalised(
+      {to_camera[0] + 0.3 * up[0], to_camera[1] + 0.3 * up[1], to_camera[2] + 0.3 * up[2]});
 
   const double focal = (height / 2.0) / std::tan(kVerticalFovDeg / 2.0 * kPi / 180.0);
   const double cx = width / 2.0;

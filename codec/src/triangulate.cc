@@ -167,8 +167,8 @@ Result<Mesh> TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& ge
 }
 
 Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry,
-                        const DisplacementQuantiser& quantiser,
-                        const TriangulationOptions& options, Mesh* mesh) {
+                        const DisplacementQuantiser& quantiser, const TriangulationOptions& options,
+                        Mesh* mesh) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   FACECAST_RETURN_IF_ERROR(geometry.Validate());
   FACECAST_RETURN_IF_ERROR(frame.ellipsoid.Validate());

@@ -15,20 +15,27 @@ namespace {
 
 const char* EncoderName(VideoCodec codec) {
   switch (codec) {
-    case VideoCodec::kFfv1: return "ffv1";
-    case VideoCodec::kH264Rgb: return "libx264rgb";
-    case VideoCodec::kHevc: return "libx265";
-    case VideoCodec::kH264: return "libx264";
+    case VideoCodec::kFfv1:
+      return "ffv1";
+    case VideoCodec::kH264Rgb:
+      return "libx264rgb";
+    case VideoCodec::kHevc:
+      return "libx265";
+    case VideoCodec::kH264:
+      return "libx264";
   }
   return "";
 }
 
 AVCodecID CodecId(VideoCodec codec) {
   switch (codec) {
-    case VideoCodec::kFfv1: return AV_CODEC_ID_FFV1;
+    case VideoCodec::kFfv1:
+      return AV_CODEC_ID_FFV1;
     case VideoCodec::kH264Rgb:
-    case VideoCodec::kH264: return AV_CODEC_ID_H264;
-    case VideoCodec::kHevc: return AV_CODEC_ID_HEVC;
+    case VideoCodec::kH264:
+      return AV_CODEC_ID_H264;
+    case VideoCodec::kHevc:
+      return AV_CODEC_ID_HEVC;
   }
   return AV_CODEC_ID_NONE;
 }
@@ -64,8 +71,8 @@ Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, const EncoderOptions& 
   const std::string keyint = std::to_string(options.gop_size);
   // No B-frames and no lookahead: every picture leaves the encoder before the next one
   // enters (low latency for live use), and GOPs of all tracks stay aligned.
-  const std::string gop_params = "scenecut=0:bframes=0:rc-lookahead=0:keyint=" + keyint +
-                                 ":min-keyint=" + keyint;
+  const std::string gop_params =
+      "scenecut=0:bframes=0:rc-lookahead=0:keyint=" + keyint + ":min-keyint=" + keyint;
   if (rate.bitrate_bps > 0) {
     c->bit_rate = rate.bitrate_bps;
     c->rc_max_rate = rate.bitrate_bps * 3 / 2;
@@ -95,8 +102,10 @@ Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, const EncoderOptions& 
       av_dict_set(&raw, "preset", options.preset.c_str(), 0);
       av_dict_set(&raw, "forced-idr", "1", 0);
       std::string params = "log-level=error:frame-threads=1:pools=none:" + gop_params;
-      if (rate.lossless) params += ":lossless=1";
-      else if (rate.bitrate_bps == 0) params += ":crf=" + std::to_string(rate.crf);
+      if (rate.lossless)
+        params += ":lossless=1";
+      else if (rate.bitrate_bps == 0)
+        params += ":crf=" + std::to_string(rate.crf);
       if (!rate.lossless) av_dict_set(&raw, "tune", "psnr", 0);
       av_dict_set(&raw, "x265-params", params.c_str(), 0);
       break;
@@ -130,8 +139,7 @@ Status TrackEncoder::SetCrf(double crf) {
 
 Status TrackEncoder::Send(const PictureFill& fill, int64_t pts, bool force_keyframe) {
   // The encoder may still reference the previous frame's buffer.
-  if (const int e = av_frame_make_writable(frame_.get()); e < 0)
-    return ToStatus(e, "frame buffer");
+  if (const int e = av_frame_make_writable(frame_.get()); e < 0) return ToStatus(e, "frame buffer");
   FACECAST_RETURN_IF_ERROR(fill(frame_.get()));
   frame_->pts = pts;
   frame_->pict_type = force_keyframe ? AV_PICTURE_TYPE_I : AV_PICTURE_TYPE_NONE;
@@ -172,13 +180,14 @@ Result<TrackDecoder> TrackDecoder::Open(const proto::VideoTrack& track) {
   c->flags |= AV_CODEC_FLAG_LOW_DELAY;
   c->err_recognition = AV_EF_CRCCHECK | AV_EF_EXPLODE;
   if (!track.extradata().empty()) {
-    c->extradata = static_cast<uint8_t*>(
-        av_mallocz(track.extradata().size() + AV_INPUT_BUFFER_PADDING_SIZE));
+    c->extradata =
+        static_cast<uint8_t*>(av_mallocz(track.extradata().size() + AV_INPUT_BUFFER_PADDING_SIZE));
     if (!c->extradata) return ResourceExhausted("cannot allocate extradata");
     std::memcpy(c->extradata, track.extradata().data(), track.extradata().size());
     c->extradata_size = static_cast<int>(track.extradata().size());
   }
-  if (const int e = avcodec_open2(c, decoder, nullptr); e < 0) return ToStatus(e, "opening decoder");
+  if (const int e = avcodec_open2(c, decoder, nullptr); e < 0)
+    return ToStatus(e, "opening decoder");
   result.width_ = c->width;
   result.height_ = c->height;
   result.format_ = av_get_pix_fmt(track.pixel_format().c_str());
@@ -222,14 +231,13 @@ Status TrackDecoder::Receive(const AVFrame** picture, int64_t* pts) {
   }(format_);
   const bool gray_family = format_ == AV_PIX_FMT_GRAY8 || format_ == AV_PIX_FMT_GRAY10LE ||
                            format_ == AV_PIX_FMT_GRAY12LE;
-  const bool matches = frame_->width == width_ && frame_->height == height_ &&
-                       (frame_->format == format_ ||
-                        (gray_family && LumaBits(frame_->format) == LumaBits(format_)) ||
-                        (rgb_family && (frame_->format == AV_PIX_FMT_GBRP ||
-                                        frame_->format == AV_PIX_FMT_RGB24 ||
-                                        frame_->format == AV_PIX_FMT_BGR0)));
-  if (!matches || (frame_->decode_error_flags != 0) ||
-      (frame_->flags & AV_FRAME_FLAG_CORRUPT)) {
+  const bool matches =
+      frame_->width == width_ && frame_->height == height_ &&
+      (frame_->format == format_ ||
+       (gray_family && LumaBits(frame_->format) == LumaBits(format_)) ||
+       (rgb_family && (frame_->format == AV_PIX_FMT_GBRP || frame_->format == AV_PIX_FMT_RGB24 ||
+                       frame_->format == AV_PIX_FMT_BGR0)));
+  if (!matches || (frame_->decode_error_flags != 0) || (frame_->flags & AV_FRAME_FLAG_CORRUPT)) {
     av_frame_unref(frame_.get());
     return InvalidData(matches ? "decoded picture is corrupt"
                                : "decoded picture does not match the stream header's size or "

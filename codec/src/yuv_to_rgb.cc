@@ -25,8 +25,11 @@ SwsPtr Context(int src_w, int src_h, AVPixelFormat src, int dst_w, int dst_h, AV
 // A YUV 4:2:0 picture in three tightly packed planes.
 struct Planes {
   Planes(int w, int h)
-      : width(w), height(h), y(static_cast<size_t>(w) * h),
-        u(static_cast<size_t>(w / 2) * (h / 2)), v(u.size()) {}
+      : width(w),
+        height(h),
+        y(static_cast<size_t>(w) * h),
+        u(static_cast<size_t>(w / 2) * (h / 2)),
+        v(u.size()) {}
   int width, height;
   std::vector<uint8_t> y, u, v;
 
@@ -64,10 +67,10 @@ void FilterRow(const uint8_t* plane, ptrdiff_t stride, int first, const std::arr
 #if defined(__SSE2__)
   // Pairs of rows times pairs of weights (pmaddwd), exact in 32 bits; the saturating packs
   // are the clip to 0..255.
-  const __m128i w01 = _mm_set1_epi32(static_cast<int32_t>(static_cast<uint16_t>(w[0]) |
-                                                          (static_cast<uint32_t>(static_cast<uint16_t>(w[1])) << 16)));
-  const __m128i w23 = _mm_set1_epi32(static_cast<int32_t>(static_cast<uint16_t>(w[2]) |
-                                                          (static_cast<uint32_t>(static_cast<uint16_t>(w[3])) << 16)));
+  const __m128i w01 = _mm_set1_epi32(static_cast<int32_t>(
+      static_cast<uint16_t>(w[0]) | (static_cast<uint32_t>(static_cast<uint16_t>(w[1])) << 16)));
+  const __m128i w23 = _mm_set1_epi32(static_cast<int32_t>(
+      static_cast<uint16_t>(w[2]) | (static_cast<uint32_t>(static_cast<uint16_t>(w[3])) << 16)));
   const __m128i zero = _mm_setzero_si128(), round = _mm_set1_epi32(2048);
   for (; x + 8 <= n; x += 8) {
     auto load = [&](const uint8_t* row) {
@@ -173,7 +176,8 @@ bool Yuv420ToRgb::MeasureFilter() {
     taps.first = std::clamp(first, 0, ch - 4);
     taps.weights.fill(0);
     for (int r = first; r <= last; ++r)
-      taps.weights[static_cast<size_t>(r - taps.first)] = static_cast<int16_t>(weights[r - centre + kReach]);
+      taps.weights[static_cast<size_t>(r - taps.first)] =
+          static_cast<int16_t>(weights[r - centre + kReach]);
   }
   return true;
 }
@@ -185,7 +189,8 @@ bool Yuv420ToRgb::MeasureTables() {
   SwsPtr probe = Context(512, 256, AV_PIX_FMT_YUV420P, 512, 256, AV_PIX_FMT_RGB24);
   if (!probe) return false;
   Planes planes(512, 256);
-  for (int y = 0; y < 256; ++y) std::fill_n(&planes.y[static_cast<size_t>(y) * 512], 512, static_cast<uint8_t>(y));
+  for (int y = 0; y < 256; ++y)
+    std::fill_n(&planes.y[static_cast<size_t>(y) * 512], 512, static_cast<uint8_t>(y));
   auto sweep = [&](std::vector<uint8_t>* varying, std::vector<uint8_t>* fixed) {
     for (int r = 0; r < 128; ++r)
       for (int x = 0; x < 256; ++x) {
@@ -200,7 +205,8 @@ bool Yuv420ToRgb::MeasureTables() {
   std::vector<uint8_t> green_v(256 * 256), green_u(256 * 256);  // [chroma * 256 + Y]
   for (int c = 0; c < 256; ++c)
     for (int y = 0; y < 256; ++y) {
-      const size_t pixel = (static_cast<size_t>(y) * 512 + 2 * c) * 3, k = static_cast<size_t>(c) * 256 + y;
+      const size_t pixel = (static_cast<size_t>(y) * 512 + 2 * c) * 3,
+                   k = static_cast<size_t>(c) * 256 + y;
       red_[k] = by_v[pixel];
       green_v[k] = by_v[pixel + 1];
       blue_[k] = by_u[pixel + 2];
@@ -244,7 +250,8 @@ bool Yuv420ToRgb::MeasureTables() {
   for (int c = 0; c < 256; ++c)
     for (int y = 0; y < 256; ++y) {
       const size_t k = static_cast<size_t>(c) * 256 + y;
-      if (!put(y + green_u_[static_cast<size_t>(c)] + u_base + green_v_[128] + v_base, green_u[k]) ||
+      if (!put(y + green_u_[static_cast<size_t>(c)] + u_base + green_v_[128] + v_base,
+               green_u[k]) ||
           !put(y + green_u_[128] + u_base + green_v_[static_cast<size_t>(c)] + v_base, green_v[k]))
         return false;
     }

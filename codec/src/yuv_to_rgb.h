@@ -48,10 +48,10 @@ class Yuv420ToRgb {
   bool MeasureTables();
 
   int width_ = 0, height_ = 0;
-  std::vector<Taps> rows_;        ///< per output row
-  std::vector<uint8_t> red_;      ///< [V * 256 + Y]
-  std::vector<uint8_t> blue_;     ///< [U * 256 + Y]
-  std::vector<uint8_t> green_;    ///< [Y + green_u_[U] + green_v_[V]]
+  std::vector<Taps> rows_;      ///< per output row
+  std::vector<uint8_t> red_;    ///< [V * 256 + Y]
+  std::vector<uint8_t> blue_;   ///< [U * 256 + Y]
+  std::vector<uint8_t> green_;  ///< [Y + green_u_[U] + green_v_[V]]
   std::array<int, 256> green_u_{}, green_v_{};
 };
 

@@ -35,8 +35,7 @@ bool HmacSha256(std::string_view secret, std::string_view data, std::array<uint8
 Status ValidateRoomName(std::string_view room) {
   if (room.empty()) return InvalidArgument("room name is empty");
   if (room.size() > kMaxRoomNameBytes)
-    return InvalidArgument("room name longer than " + std::to_string(kMaxRoomNameBytes) +
-                           " bytes");
+    return InvalidArgument("room name longer than " + std::to_string(kMaxRoomNameBytes) + " bytes");
   for (char c : room) {
     const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
                     c == '.' || c == '_' || c == '-';
@@ -47,9 +46,12 @@ Status ValidateRoomName(std::string_view room) {
 
 std::string_view RoleName(proto::Role role) {
   switch (role) {
-    case proto::ROLE_PUBLISH: return "publish";
-    case proto::ROLE_SUBSCRIBE: return "subscribe";
-    default: return "";
+    case proto::ROLE_PUBLISH:
+      return "publish";
+    case proto::ROLE_SUBSCRIBE:
+      return "subscribe";
+    default:
+      return "";
   }
 }
 
@@ -65,7 +67,8 @@ std::string Base64UrlEncode(std::string_view bytes) {
   size_t i = 0;
   for (; i + 3 <= bytes.size(); i += 3) {
     const uint32_t v = (static_cast<uint8_t>(bytes[i]) << 16) |
-                       (static_cast<uint8_t>(bytes[i + 1]) << 8) | static_cast<uint8_t>(bytes[i + 2]);
+                       (static_cast<uint8_t>(bytes[i + 1]) << 8) |
+                       static_cast<uint8_t>(bytes[i + 2]);
     out += kAlphabet[(v >> 18) & 63];
     out += kAlphabet[(v >> 12) & 63];
     out += kAlphabet[(v >> 6) & 63];
@@ -77,7 +80,8 @@ std::string Base64UrlEncode(std::string_view bytes) {
     out += kAlphabet[(v >> 18) & 63];
     out += kAlphabet[(v >> 12) & 63];
   } else if (rest == 2) {
-    const uint32_t v = (static_cast<uint8_t>(bytes[i]) << 16) | (static_cast<uint8_t>(bytes[i + 1]) << 8);
+    const uint32_t v =
+        (static_cast<uint8_t>(bytes[i]) << 16) | (static_cast<uint8_t>(bytes[i + 1]) << 8);
     out += kAlphabet[(v >> 18) & 63];
     out += kAlphabet[(v >> 12) & 63];
     out += kAlphabet[(v >> 6) & 63];
@@ -153,8 +157,8 @@ TokenCheck VerifyToken(std::string_view token, std::string_view secret, int64_t 
 
   // Signed by us: now the payload can be trusted to be well formed, but check anyway.
   const size_t bar2 = payload.rfind('|');
-  const size_t bar1 = bar2 == std::string::npos || bar2 == 0 ? std::string::npos
-                                                              : payload.rfind('|', bar2 - 1);
+  const size_t bar1 =
+      bar2 == std::string::npos || bar2 == 0 ? std::string::npos : payload.rfind('|', bar2 - 1);
   if (bar1 == std::string::npos) return fail(TokenError::kMalformed, "token payload malformed");
   TokenClaims claims;
   claims.room = payload.substr(0, bar1);

@@ -8,9 +8,12 @@ namespace {
 
 const char* RoleText(proto::Role role) {
   switch (role) {
-    case proto::ROLE_PUBLISH: return "publish";
-    case proto::ROLE_SUBSCRIBE: return "subscribe";
-    default: return "none";
+    case proto::ROLE_PUBLISH:
+      return "publish";
+    case proto::ROLE_SUBSCRIBE:
+      return "subscribe";
+    default:
+      return "none";
   }
 }
 
@@ -38,12 +41,14 @@ HandshakeStep Handshake::Fail(proto::Error::Code code, std::string message, bool
   return step;
 }
 
-HandshakeStep Handshake::OnMessage(const proto::Envelope& envelope,
-                                   const HandshakePolicy& policy) {
+HandshakeStep Handshake::OnMessage(const proto::Envelope& envelope, const HandshakePolicy& policy) {
   switch (phase_) {
-    case Phase::kHello: return OnHello(envelope);
-    case Phase::kJoin: return OnJoin(envelope, policy);
-    case Phase::kDone: break;
+    case Phase::kHello:
+      return OnHello(envelope);
+    case Phase::kJoin:
+      return OnJoin(envelope, policy);
+    case Phase::kDone:
+      break;
   }
   return Fail(proto::Error::CODE_BAD_MESSAGE, "handshake already finished");
 }
@@ -66,7 +71,8 @@ HandshakeStep Handshake::OnHello(const proto::Envelope& envelope) {
 }
 
 HandshakeStep Handshake::OnJoin(const proto::Envelope& envelope, const HandshakePolicy& policy) {
-  if (!envelope.has_join()) return Fail(proto::Error::CODE_BAD_MESSAGE, "expected Join after Hello");
+  if (!envelope.has_join())
+    return Fail(proto::Error::CODE_BAD_MESSAGE, "expected Join after Hello");
   const proto::Join& join = envelope.join();
   if (Status s = ValidateRoomName(join.room()); !s.ok())
     return Fail(proto::Error::CODE_BAD_MESSAGE, s.message());

@@ -30,8 +30,8 @@ struct HandshakePolicy {
 /// What a connection asked for once Hello and Join passed.
 struct HandshakeRequest {
   std::string token;
-  std::string client_name;  ///< at most kMaxClientNameBytes
-  std::string room;         ///< valid room name
+  std::string client_name;                     ///< at most kMaxClientNameBytes
+  std::string room;                            ///< valid room name
   proto::Role role = proto::ROLE_UNSPECIFIED;  ///< ROLE_PUBLISH or ROLE_SUBSCRIBE
 };
 

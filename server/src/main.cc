@@ -1,7 +1,7 @@
 // facecast-server: the fan-out server as a program. A thin layer over facecast::server.
+#include <google/protobuf/stubs/logging.h>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
-#include <google/protobuf/stubs/logging.h>
 
 #include <csignal>
 #include <cstdio>
@@ -43,9 +43,9 @@ constexpr char kUsage[] =
 void ProtobufLog(google::protobuf::LogLevel level, const char* filename, int line,
                  const std::string& message) {
   using facecast::server::LogLevel;
-  facecast::server::Log(level >= google::protobuf::LOGLEVEL_FATAL ? LogLevel::kError : LogLevel::kDebug,
-                        "protobuf", {{"at", std::string(filename) + ":" + std::to_string(line)},
-                                     {"message", message}});
+  facecast::server::Log(
+      level >= google::protobuf::LOGLEVEL_FATAL ? LogLevel::kError : LogLevel::kDebug, "protobuf",
+      {{"at", std::string(filename) + ":" + std::to_string(line)}, {"message", message}});
 }
 
 int UsageError(const std::string& message) {

@@ -14,9 +14,8 @@ namespace facecast::server {
 /// A fixed-bucket latency histogram with lock-free updates.
 class LatencyHistogram {
  public:
-  static constexpr std::array<double, 14> kBounds = {0.0001, 0.00025, 0.0005, 0.001, 0.0025,
-                                                     0.005,  0.01,    0.02,   0.05,  0.1,
-                                                     0.25,   0.5,     1.0,    5.0};
+  static constexpr std::array<double, 14> kBounds = {
+      0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 5.0};
   void Observe(std::chrono::nanoseconds latency);
   /// Appends the _bucket, _sum and _count lines of `name`.
   void Render(const std::string& name, std::string* out) const;

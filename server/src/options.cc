@@ -14,8 +14,10 @@ namespace facecast::server {
 namespace {
 
 std::string_view Trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r'))
+    s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
   return s;
 }
 
@@ -33,8 +35,14 @@ Status ParseInt(std::string_view key, std::string_view value, T lo, T hi, T* out
 }
 
 Status ParseBool(std::string_view key, std::string_view value, bool* out) {
-  if (value == "true" || value == "1" || value == "yes") { *out = true; return Status::Ok(); }
-  if (value == "false" || value == "0" || value == "no") { *out = false; return Status::Ok(); }
+  if (value == "true" || value == "1" || value == "yes") {
+    *out = true;
+    return Status::Ok();
+  }
+  if (value == "false" || value == "0" || value == "no") {
+    *out = false;
+    return Status::Ok();
+  }
   return InvalidArgument(std::string(key) + ": '" + std::string(value) + "' is not true/false");
 }
 
@@ -107,8 +115,8 @@ Status ServerOptions::Validate() const {
   FACECAST_RETURN_IF_ERROR(
       CheckRange("socket_send_buffer_bytes", socket_send_buffer_bytes, 0, 64 << 20));
   FACECAST_RETURN_IF_ERROR(CheckRange("shutdown_grace_ms", shutdown_grace_ms, 0, 600000));
-  if (log_level != "debug" && log_level != "info" && log_level != "warn" &&
-      log_level != "error" && log_level != "off")
+  if (log_level != "debug" && log_level != "info" && log_level != "warn" && log_level != "error" &&
+      log_level != "off")
     return InvalidArgument("log_level '" + log_level + "' is not debug, info, warn, error or off");
   return Status::Ok();
 }
@@ -116,7 +124,10 @@ Status ServerOptions::Validate() const {
 Status SetOption(ServerOptions* o, std::string_view key, std::string_view value) {
   using Setter = std::function<Status(std::string_view)>;
   auto str = [](std::string* field) {
-    return Setter([field](std::string_view v) { *field = std::string(v); return Status::Ok(); });
+    return Setter([field](std::string_view v) {
+      *field = std::string(v);
+      return Status::Ok();
+    });
   };
   auto integer = [key](auto* field) {
     using T = std::remove_pointer_t<decltype(field)>;

@@ -29,9 +29,9 @@ struct QueueItem {
   SharedBuffer buffer;
   Kind kind = Kind::kControl;
   bool keyframe = false;
-  bool replay = false;          ///< from the GOP cache (no latency sample, no queue bound)
-  Clock::time_point received;   ///< when the server finished reading it from the publisher
-  Clock::time_point enqueued;   ///< when it entered this connection's queue
+  bool replay = false;         ///< from the GOP cache (no latency sample, no queue bound)
+  Clock::time_point received;  ///< when the server finished reading it from the publisher
+  Clock::time_point enqueued;  ///< when it entered this connection's queue
 };
 
 class Session;
@@ -40,8 +40,8 @@ class ServerState;
 /// Everything a new subscriber must receive before live frames, taken atomically with its
 /// registration so that no frame is missed or sent twice.
 struct JoinSnapshot {
-  SharedBuffer header;             ///< null when no publisher has sent one yet
-  std::vector<QueueItem> gop;      ///< starts with a keyframe, or is empty
+  SharedBuffer header;         ///< null when no publisher has sent one yet
+  std::vector<QueueItem> gop;  ///< starts with a keyframe, or is empty
 };
 
 /// A framed EndOfStream envelope.

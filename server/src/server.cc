@@ -87,7 +87,9 @@ enum class ListenerKind { kStream, kWebSocket, kMetrics };
 
 struct Server::Impl {
   explicit Impl(const ServerOptions& o)
-      : options(o), state(std::make_unique<ServerState>(o)), ioc(o.threads),
+      : options(o),
+        state(std::make_unique<ServerState>(o)),
+        ioc(o.threads),
         acceptor_strand(asio::make_strand(ioc)) {}
 
   Status Bind(const std::string& address, ListenerKind kind, uint16_t* port);
@@ -121,8 +123,7 @@ Status Server::Impl::Bind(const std::string& address, ListenerKind kind, uint16_
   tcp::resolver resolver(ioc);
   auto results = resolver.resolve(hp->host, std::to_string(hp->port),
                                   tcp::resolver::passive | tcp::resolver::numeric_service, ec);
-  if (ec || results.empty())
-    return IoError("cannot resolve " + address + ": " + ec.message());
+  if (ec || results.empty()) return IoError("cannot resolve " + address + ": " + ec.message());
   const tcp::endpoint endpoint = results.begin()->endpoint();
   auto acceptor = std::make_unique<tcp::acceptor>(acceptor_strand);
   acceptor->open(endpoint.protocol(), ec);
@@ -142,8 +143,7 @@ Status Server::Impl::Bind(const std::string& address, ListenerKind kind, uint16_
 void Server::Impl::Accept(tcp::acceptor* acceptor, ListenerKind kind) {
   acceptor->async_accept(
       asio::make_strand(ioc), [this, acceptor, kind](error_code ec, tcp::socket socket) {
-        if (ec == asio::error::operation_aborted || !acceptor->is_open() || state->stopping)
-          return;
+        if (ec == asio::error::operation_aborted || !acceptor->is_open() || state->stopping) return;
         if (ec) {
           // Out of descriptors or similar: back off instead of spinning.
           Log(LogLevel::kWarn, "accept_failed", {{"error", ec.message()}});
@@ -174,9 +174,11 @@ void Server::Impl::OnAccepted(tcp::socket socket, ListenerKind kind) {
   socket.set_option(asio::socket_base::keep_alive(true), ec);
   std::unique_ptr<Transport> transport;
   if (kind == ListenerKind::kWebSocket) {
-    transport = tls ? MakeWssTransport(std::move(socket), *tls) : MakeWsTransport(std::move(socket));
+    transport =
+        tls ? MakeWssTransport(std::move(socket), *tls) : MakeWsTransport(std::move(socket));
   } else {
-    transport = tls ? MakeTlsTransport(std::move(socket), *tls) : MakeTcpTransport(std::move(socket));
+    transport =
+        tls ? MakeTlsTransport(std::move(socket), *tls) : MakeTcpTransport(std::move(socket));
   }
   std::make_shared<Session>(state.get(), std::move(transport))->Start();
 }
@@ -237,8 +239,10 @@ Status Server::Start() {
     });
   }
   Log(LogLevel::kInfo, "listening",
-      {{"port", std::to_string(d.port)}, {"metrics_port", std::to_string(d.metrics_port)},
-       {"ws_port", std::to_string(d.ws_port)}, {"tls", d.tls ? "true" : "false"},
+      {{"port", std::to_string(d.port)},
+       {"metrics_port", std::to_string(d.metrics_port)},
+       {"ws_port", std::to_string(d.ws_port)},
+       {"tls", d.tls ? "true" : "false"},
        {"threads", std::to_string(d.options.threads)}});
   return Status::Ok();
 }

@@ -19,9 +19,12 @@ int64_t Ms(Clock::duration d) { return std::chrono::duration_cast<milliseconds>(
 
 const char* RoleText(proto::Role role) {
   switch (role) {
-    case proto::ROLE_PUBLISH: return "publish";
-    case proto::ROLE_SUBSCRIBE: return "subscribe";
-    default: return "none";
+    case proto::ROLE_PUBLISH:
+      return "publish";
+    case proto::ROLE_SUBSCRIBE:
+      return "subscribe";
+    default:
+      return "none";
   }
 }
 
@@ -63,11 +66,11 @@ void Session::Start() {
       self->state_->metrics.connections_refused.fetch_add(1, std::memory_order_relaxed);
     }
     Log(LogLevel::kDebug, "connect",
-        {{"session", std::to_string(self->id_)}, {"remote", self->remote_},
+        {{"session", std::to_string(self->id_)},
+         {"remote", self->remote_},
          {"transport", self->transport_->name()}});
     self->ArmWatchdog();
-    self->transport_->AsyncStart(
-        [self](boost::system::error_code ec) { self->OnStarted(ec); });
+    self->transport_->AsyncStart([self](boost::system::error_code ec) { self->OnStarted(ec); });
   });
 }
 
@@ -112,18 +115,17 @@ void Session::ReadNext() {
   if (phase_ == Phase::kClosed || phase_ == Phase::kStarting || reading_) return;
   if (phase_ == Phase::kClosing) {
     reading_ = true;
-    transport_->AsyncDiscard([self = shared_from_this()](boost::system::error_code ec) {
-      self->OnRead(ec, {});
-    });
+    transport_->AsyncDiscard(
+        [self = shared_from_this()](boost::system::error_code ec) { self->OnRead(ec, {}); });
     return;
   }
   const uint32_t max = phase_ == Phase::kPublisher ? state_->options.max_message_bytes
                                                    : state_->options.max_control_message_bytes;
   reading_ = true;
-  transport_->AsyncRead(max, [self = shared_from_this()](boost::system::error_code ec,
-                                                         std::vector<uint8_t> framed) {
-    self->OnRead(ec, std::move(framed));
-  });
+  transport_->AsyncRead(
+      max, [self = shared_from_this()](boost::system::error_code ec, std::vector<uint8_t> framed) {
+        self->OnRead(ec, std::move(framed));
+      });
 }
 
 void Session::OnRead(boost::system::error_code ec, std::vector<uint8_t> framed) {
@@ -164,10 +166,17 @@ void Session::OnRead(boost::system::error_code ec, std::vector<uint8_t> framed) 
   }
   switch (phase_) {
     case Phase::kHello:
-    case Phase::kJoin: OnHandshakeMessage(envelope); break;
-    case Phase::kPublisher: OnPublisherMessage(envelope, std::move(framed)); break;
-    case Phase::kSubscriber: OnSubscriberMessage(envelope); break;
-    default: break;
+    case Phase::kJoin:
+      OnHandshakeMessage(envelope);
+      break;
+    case Phase::kPublisher:
+      OnPublisherMessage(envelope, std::move(framed));
+      break;
+    case Phase::kSubscriber:
+      OnSubscriberMessage(envelope);
+      break;
+    default:
+      break;
   }
   ReadNext();
 }
@@ -183,8 +192,7 @@ void Session::OnHandshakeMessage(const proto::Envelope& envelope) {
       phase_ = Phase::kJoin;
       return;
     case HandshakeStep::State::kFailed:
-      if (step.auth_failure)
-        state_->metrics.auth_failures.fetch_add(1, std::memory_order_relaxed);
+      if (step.auth_failure) state_->metrics.auth_failures.fetch_add(1, std::memory_order_relaxed);
       Fail(step.code, step.message);
       return;
     case HandshakeStep::State::kJoined:
@@ -208,8 +216,12 @@ void Session::OnJoined(const HandshakeRequest& request) {
   role_ = request.role;
   phase_ = role_ == proto::ROLE_PUBLISH ? Phase::kPublisher : Phase::kSubscriber;
   Log(LogLevel::kInfo, "join",
-      {{"session", std::to_string(id_)}, {"remote", remote_}, {"room", room_->name()},
-       {"role", RoleText(role_)}, {"client", client_name_}, {"transport", transport_->name()}});
+      {{"session", std::to_string(id_)},
+       {"remote", remote_},
+       {"room", room_->name()},
+       {"role", RoleText(role_)},
+       {"client", client_name_},
+       {"transport", transport_->name()}});
 
   proto::Envelope joined;
   joined.mutable_joined()->set_room(room_->name());
@@ -259,7 +271,8 @@ void Session::OnPublisherMessage(proto::Envelope& envelope, std::vector<uint8_t>
     have_header_ = false;
     const proto::EndOfStream& end = envelope.end_of_stream();
     Log(LogLevel::kInfo, "stream_end",
-        {{"session", std::to_string(id_)}, {"room", room_->name()},
+        {{"session", std::to_string(id_)},
+         {"room", room_->name()},
          {"reason", end.reason().substr(0, 128)}});
     // Re-framed with the reason capped, not relayed byte for byte.
     room_->PublishEnd(this, EndOfStreamMessage(end.reason().substr(0, 128), end.last_pts()), now);
@@ -275,9 +288,11 @@ void Session::OnPublisherMessage(proto::Envelope& envelope, std::vector<uint8_t>
 
 void Session::OnSubscriberMessage(const proto::Envelope& envelope) {
   if (envelope.has_keyframe_request()) {
-    const bool forwarded = room_->RequestKeyframe(envelope.keyframe_request().reason().substr(0, 128));
+    const bool forwarded =
+        room_->RequestKeyframe(envelope.keyframe_request().reason().substr(0, 128));
     Log(LogLevel::kDebug, "keyframe_request",
-        {{"session", std::to_string(id_)}, {"room", room_->name()},
+        {{"session", std::to_string(id_)},
+         {"room", room_->name()},
          {"forwarded", forwarded ? "true" : "false"}});
   } else if (envelope.has_error()) {
     Close("subscriber sent an error");
@@ -389,10 +404,9 @@ void Session::Enqueue(QueueItem item) {
 void Session::StartWrite() {
   if (writing_ || queue_.empty() || phase_ == Phase::kClosed) return;
   writing_ = true;
-  transport_->AsyncWrite(queue_.front().buffer, [self = shared_from_this()](
-                                                    boost::system::error_code ec) {
-    self->OnWrite(ec);
-  });
+  transport_->AsyncWrite(
+      queue_.front().buffer,
+      [self = shared_from_this()](boost::system::error_code ec) { self->OnWrite(ec); });
 }
 
 void Session::OnWrite(boost::system::error_code ec) {
@@ -452,13 +466,13 @@ void Session::OnWatchdog() {
              "publisher sent nothing for " + std::to_string(o.idle_timeout_ms) + " ms");
       break;
     case Phase::kSubscriber: {
-      const Clock::duration lag = queue_.empty() ? Clock::duration::zero()
-                                                 : now - queue_.front().enqueued;
+      const Clock::duration lag =
+          queue_.empty() ? Clock::duration::zero() : now - queue_.front().enqueued;
       const Clock::duration skipping = behind_ ? now - behind_since_ : Clock::duration::zero();
       if (lag > milliseconds(o.max_lag_ms) || skipping > milliseconds(o.max_lag_ms)) {
         Fail(proto::Error::CODE_TOO_SLOW,
-             "subscriber stayed behind for more than " + std::to_string(o.max_lag_ms) +
-                 " ms (" + std::to_string(dropped_) + " frames dropped, oldest unsent " +
+             "subscriber stayed behind for more than " + std::to_string(o.max_lag_ms) + " ms (" +
+                 std::to_string(dropped_) + " frames dropped, oldest unsent " +
                  std::to_string(Ms(lag)) + " ms)");
       }
       break;
@@ -479,9 +493,12 @@ void Session::Fail(proto::Error::Code code, const std::string& message, int grac
   if (phase_ == Phase::kClosing || phase_ == Phase::kClosed) return;
   const LogLevel level = code == proto::Error::CODE_SHUTDOWN ? LogLevel::kDebug : LogLevel::kWarn;
   Log(level, "error",
-      {{"session", std::to_string(id_)}, {"remote", remote_},
-       {"room", room_ ? room_->name() : std::string()}, {"role", RoleText(role_)},
-       {"code", proto::Error::Code_Name(code)}, {"message", message}});
+      {{"session", std::to_string(id_)},
+       {"remote", remote_},
+       {"room", room_ ? room_->name() : std::string()},
+       {"role", RoleText(role_)},
+       {"code", proto::Error::Code_Name(code)},
+       {"message", message}});
   state_->metrics.errors_sent[static_cast<size_t>(code)].fetch_add(1, std::memory_order_relaxed);
   LeaveRoom();
   phase_ = Phase::kClosing;
@@ -503,7 +520,9 @@ void Session::LeaveRoom() {
   if (!room_) return;
   state_->LeaveRoom(room_, id_, role_);
   Log(LogLevel::kInfo, "leave",
-      {{"session", std::to_string(id_)}, {"room", room_->name()}, {"role", RoleText(role_)},
+      {{"session", std::to_string(id_)},
+       {"room", room_->name()},
+       {"role", RoleText(role_)},
        {"dropped", std::to_string(dropped_)}});
   room_.reset();
 }

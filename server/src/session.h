@@ -83,9 +83,9 @@ class Session : public std::enable_shared_from_this<Session> {
   // Write queue. The front item is in flight while writing_.
   std::deque<QueueItem> queue_;
   bool writing_ = false;
-  int live_frames_ = 0;        ///< queued frames that count against the bound (not replays)
+  int live_frames_ = 0;  ///< queued frames that count against the bound (not replays)
   size_t live_bytes_ = 0;
-  size_t queued_bytes_ = 0;    ///< all queued items (metrics gauge share)
+  size_t queued_bytes_ = 0;  ///< all queued items (metrics gauge share)
   int queued_frames_ = 0;
   bool awaiting_keyframe_ = true;  ///< new subscriber or new header: skip until a keyframe
   bool dropping_ = false;          ///< queue overflowed: skip (counted) until a keyframe

@@ -88,10 +88,9 @@ class StreamTransport final : public Transport {
   }
 
   void AsyncWrite(const SharedBuffer& framed, WriteHandler handler) override {
-    asio::async_write(stream_, asio::buffer(*framed),
-                      [framed, handler = std::move(handler)](error_code ec, size_t) {
-                        handler(ec);
-                      });
+    asio::async_write(
+        stream_, asio::buffer(*framed),
+        [framed, handler = std::move(handler)](error_code ec, size_t) { handler(ec); });
   }
 
   void AsyncDiscard(WriteHandler handler) override {
@@ -141,15 +140,14 @@ class WsTransport final : public Transport {
 
   void AsyncStart(StartHandler handler) override {
     if constexpr (kTls) {
-      ws_.next_layer().async_handshake(
-          asio::ssl::stream_base::server,
-          [this, handler = std::move(handler)](error_code ec) mutable {
-            if (ec) {
-              handler(ec);
-              return;
-            }
-            Accept(std::move(handler));
-          });
+      ws_.next_layer().async_handshake(asio::ssl::stream_base::server,
+                                       [this, handler = std::move(handler)](error_code ec) mutable {
+                                         if (ec) {
+                                           handler(ec);
+                                           return;
+                                         }
+                                         Accept(std::move(handler));
+                                       });
     } else {
       Accept(std::move(handler));
     }
@@ -224,8 +222,8 @@ std::unique_ptr<Transport> MakeTcpTransport(tcp::socket socket) {
 
 std::unique_ptr<Transport> MakeTlsTransport(tcp::socket socket, asio::ssl::context& tls) {
   std::string remote = RemoteOf(socket);
-  return std::make_unique<StreamTransport<asio::ssl::stream<tcp::socket>>>(
-      std::move(remote), std::move(socket), tls);
+  return std::make_unique<StreamTransport<asio::ssl::stream<tcp::socket>>>(std::move(remote),
+                                                                           std::move(socket), tls);
 }
 
 std::unique_ptr<Transport> MakeWsTransport(tcp::socket socket) {

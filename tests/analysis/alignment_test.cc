@@ -96,8 +96,8 @@ TEST(Alignment, EccentricityWeightsPreferCornersToEdges) {
   TextureMap t(kSize, kSize);
   for (int y = 0; y < kSize; ++y)
     for (int x = 0; x < kSize; ++x) {
-      const bool edge = x >= 40 && y >= 64;                // vertical edge at x = 40, rows 64..
-      const bool corner = x >= 90 && y >= 90;               // corner at (90, 90)
+      const bool edge = x >= 40 && y >= 64;    // vertical edge at x = 40, rows 64..
+      const bool corner = x >= 90 && y >= 90;  // corner at (90, 90)
       uint8_t* p = t.At(x, y);
       p[0] = p[1] = p[2] = (edge && x < 70) || corner ? 200 : 50;
     }
@@ -203,7 +203,8 @@ TEST(Alignment, ThesisConfigurationIsSelectableAndOptionsAreChecked) {
   ASSERT_TRUE(f.ok());
   // Integer vectors only.
   for (int y = 74; y < 112; ++y)
-    for (int x = 36; x < 92; ++x) ASSERT_EQ(f->dx[f->Index(x, y)], std::round(f->dx[f->Index(x, y)]));
+    for (int x = 36; x < 92; ++x)
+      ASSERT_EQ(f->dx[f->Index(x, y)], std::round(f->dx[f->Index(x, y)]));
   EXPECT_LT(MeanError(*f, 3, -2), 0.2);
   AlignmentOptions bad;
   bad.variational.smoothness = 0;
@@ -224,7 +225,7 @@ TEST(Alignment, ThesisConfigurationIsSelectableAndOptionsAreChecked) {
 
 TEST(Alignment, BadInputFails) {
   const Frame f = MakeFrame(0, 0);
-  EXPECT_FALSE(AlignSequence({f.texture}, {f.shape}).ok());   // one frame
+  EXPECT_FALSE(AlignSequence({f.texture}, {f.shape}).ok());  // one frame
   EXPECT_FALSE(AlignSequence({}, {}).ok());
   EXPECT_FALSE(AlignSequence({f.texture, f.texture}, {f.shape}).ok());
   EXPECT_FALSE(AlignSequence({f.texture, TextureMap(64, 64)}, {f.shape, f.shape}).ok());

@@ -93,12 +93,12 @@ TEST(Filtering, FixedWindowAveragesNoiseOnRigidSurfaces) {
 TEST(Filtering, AdaptiveSizesFollowTheCumulativeHistogram) {
   std::vector<double> error(1000);
   for (size_t k = 0; k < error.size(); ++k) error[k] = 0.5 + 2.0 * k / 999.0;  // uniform
-  error[3] = -1;  // never measured
+  error[3] = -1;                                                               // never measured
   Result<std::vector<int>> g = AdaptiveTemporalSizes(error, 10, 100);
   ASSERT_TRUE(g.ok());
   EXPECT_EQ((*g)[3], 0);
-  EXPECT_EQ((*g)[0], 10);     // the smallest error: nearly nothing below it
-  EXPECT_EQ((*g)[999], 0);    // the largest: everything below it
+  EXPECT_EQ((*g)[0], 10);        // the smallest error: nearly nothing below it
+  EXPECT_EQ((*g)[999], 0);       // the largest: everything below it
   EXPECT_NEAR((*g)[500], 5, 1);  // the median: half of gmax
   for (size_t k = 1; k < error.size(); ++k)
     if (k != 3 && k != 4) {

@@ -10,7 +10,9 @@ namespace facecast {
 namespace {
 
 // A smooth test pattern: f(x, y), so exact values at any sub-pixel position are known.
-double Pattern(double x, double y) { return 100 + 40 * std::sin(0.21 * x) + 30 * std::cos(0.17 * y); }
+double Pattern(double x, double y) {
+  return 100 + 40 * std::sin(0.21 * x) + 30 * std::cos(0.17 * y);
+}
 
 ImageRgb8 PatternImage(int w, int h) {
   ImageRgb8 image(w, h);
@@ -71,7 +73,8 @@ TEST(Flow, BackwardWarpSamplesTheTargetAtXPlusF) {
   for (int y = 5; y < 35; ++y)
     for (int x = 5; x < 45; ++x) {
       ASSERT_TRUE(p->mask[p->Index(x, y)]);
-      worst = std::max(worst, std::abs(p->distance_mm[p->Index(x, y)] - Pattern(x + 2.25, y - 1.5)));
+      worst =
+          std::max(worst, std::abs(p->distance_mm[p->Index(x, y)] - Pattern(x + 2.25, y - 1.5)));
     }
   // Bilinear interpolation error of the smooth pattern: |f''| h^2 / 8 ~ 40 * 0.21^2 / 8 = 0.22.
   EXPECT_LT(worst, 0.3);

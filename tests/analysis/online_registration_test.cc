@@ -89,7 +89,8 @@ TEST_F(OnlineRegistrationTest, PoseFollowsTheHeadAndMapsLineUpWithFrameZero) {
     // later frames stay within twice that (the eval at 200² is ten times closer).
     const Eigen::Isometry3d pose = loop.head_pose().ToIsometry();
     EXPECT_LT(RotationError(pose, TrueMotion(t)) / kDeg, 0.4) << "frame " << t;
-    EXPECT_LT(TranslationError(pose, TrueMotion(t), Eigen::Vector3d::Zero()), 0.15) << "frame " << t;
+    EXPECT_LT(TranslationError(pose, TrueMotion(t), Eigen::Vector3d::Zero()), 0.15)
+        << "frame " << t;
     // Stabilised: on the rigid rows frame t's map equals frame 0's pixel by pixel.
     int compared = 0;
     EXPECT_LT(RigidRowsRms(stabilised, first, &compared), 0.2) << "frame " << t;

@@ -30,7 +30,8 @@ Ellipsoid World(const MapGeometry& g) {
   return Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, g.alpha);
 }
 
-Eigen::Isometry3d Motion(double degrees, const Eigen::Vector3d& axis, const Eigen::Vector3d& shift) {
+Eigen::Isometry3d Motion(double degrees, const Eigen::Vector3d& axis,
+                         const Eigen::Vector3d& shift) {
   Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
   m.linear() = Eigen::AngleAxisd(degrees * kDeg, axis.normalized()).toRotationMatrix();
   m.translation() = shift;
@@ -62,7 +63,8 @@ TEST_F(Head, MappingOnTheHeadsOwnEllipsoidIsTheGroundTruth) {
   ASSERT_EQ(mapped.ValidCount(), truth.ValidCount());
   double worst = 0;
   for (size_t k = 0; k < truth.mask.size(); ++k)
-    if (truth.mask[k]) worst = std::max(worst, std::abs(truth.distance_mm[k] - mapped.distance_mm[k]));
+    if (truth.mask[k])
+      worst = std::max(worst, std::abs(truth.distance_mm[k] - mapped.distance_mm[k]));
   EXPECT_LT(worst, 1e-5);
 }
 
@@ -183,7 +185,8 @@ TEST_F(Head, StopWithinStandardErrorsSavesIterationsNotAccuracy) {
     EXPECT_LT(TranslationError(stop->transform, truth, centre), 0.1);
     // As close to the truth as the longer run, within its noise (0.02-0.16 deg, 0.01-0.02 mm
     // at this map size).
-    EXPECT_LT(RotationError(stop->transform, truth), RotationError(stall->transform, truth) + 0.03 * kDeg);
+    EXPECT_LT(RotationError(stop->transform, truth),
+              RotationError(stall->transform, truth) + 0.03 * kDeg);
     EXPECT_LT(TranslationError(stop->transform, truth, centre),
               TranslationError(stall->transform, truth, centre) + 0.01);
     iterations_stop += stop->iterations;
@@ -208,7 +211,7 @@ TEST_F(Head, IterationCapKeepsTheLastStep) {
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_LE(r->iterations, one_pass.coarse_levels + 1);  // one pass per level that ran
   const Eigen::Vector3d centre = m * Eigen::Vector3d::Zero();
-  EXPECT_LT(RotationError(r->transform, m.inverse()) / kDeg, 2.5);  // started 3 deg off (1.7)
+  EXPECT_LT(RotationError(r->transform, m.inverse()) / kDeg, 2.5);      // started 3 deg off (1.7)
   EXPECT_LT(TranslationError(r->transform, m.inverse(), centre), 2.0);  // started ~5.4 mm off (0.5)
 }
 
@@ -242,8 +245,8 @@ TEST_F(Head, RecursiveRegistrationFollowsTheHead) {
     Result<DisplacementMap> registered =
         RemapDisplacementMap(maps[t], world_, r->ellipsoids[t], geometry_);
     ASSERT_TRUE(registered.ok());
-    Result<double> after = MapRmsDistance(*registered, r->ellipsoids[t], maps[0], world_,
-                                          geometry_, kSize / 2);
+    Result<double> after =
+        MapRmsDistance(*registered, r->ellipsoids[t], maps[0], world_, geometry_, kSize / 2);
     Result<double> before = MapRmsDistance(maps[t], world_, maps[0], world_, geometry_, kSize / 2);
     ASSERT_TRUE(after.ok() && before.ok());
     EXPECT_LT(*after, 0.3) << t;
@@ -276,8 +279,7 @@ TEST_F(Head, KdTreeBaselineRunsAndIsLessAccurate) {
   Result<Registration> kd = RegisterKdTreeIcp(p, world_, q, world_, geometry_);
   Result<Registration> maps = RegisterMaps(p, world_, q, world_, geometry_);
   ASSERT_TRUE(kd.ok() && maps.ok());
-  EXPECT_LT(RotationError(maps->transform, m.inverse()),
-            RotationError(kd->transform, m.inverse()));
+  EXPECT_LT(RotationError(maps->transform, m.inverse()), RotationError(kd->transform, m.inverse()));
   EXPECT_FALSE(RegisterKdTreeIcp(p, world_, DisplacementMap(kSize, kSize), world_, geometry_).ok());
 }
 
@@ -382,7 +384,8 @@ TEST(AnalysisMeshMapping, SharedFaceRegistersBack) {
   ASSERT_TRUE(p.ok());
   EXPECT_GT(p->ValidCount(), 128u * 128u / 3);
   Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
-  m.linear() = Eigen::AngleAxisd(5 * kDeg, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+  m.linear() =
+      Eigen::AngleAxisd(5 * kDeg, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
   m.translation() = e.centre - m.linear() * e.centre + Eigen::Vector3d(5, -4, 8);
   Result<DisplacementMap> q = MapMesh(*mesh, m, e, g);
   ASSERT_TRUE(q.ok());
@@ -465,7 +468,8 @@ TEST(AnalysisMeshMapping, ObjReaderGoodFile) {
   EXPECT_DOUBLE_EQ(mesh->uvs[2].x(), 1);
   EXPECT_DOUBLE_EQ(mesh->uvs[2].y(), 1);
   // Untextured faces (v and v//vn) give an untextured mesh.
-  const std::string plain = WriteTemp("facecast_obj_plain.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n");
+  const std::string plain =
+      WriteTemp("facecast_obj_plain.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n");
   Result<TriangleMesh> untextured = ReadObj(plain);
   ASSERT_TRUE(untextured.ok()) << untextured.status().message();
   EXPECT_FALSE(untextured->textured());
@@ -525,7 +529,8 @@ TEST(AnalysisMeshMapping, TexturedQuadGivesTheExpectedTexels) {
   const MapGeometry g = Geometry(32);  // the displacement map; the texture map is 48 x 40
   const Ellipsoid e = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 50, g.alpha);
   std::vector<uint8_t> covered;
-  Result<TextureMap> map = MapMeshTexture(quad, texture, Eigen::Isometry3d::Identity(), e, g, 48, 40, &covered);
+  Result<TextureMap> map =
+      MapMeshTexture(quad, texture, Eigen::Isometry3d::Identity(), e, g, 48, 40, &covered);
   ASSERT_TRUE(map.ok()) << map.status().message();
   ASSERT_EQ(map->width, 48);
   ASSERT_EQ(map->height, 40);
@@ -573,7 +578,8 @@ TEST(AnalysisMeshMapping, TexturedQuadGivesTheExpectedTexels) {
       if (!d->mask[n]) continue;
       const auto& t = quad.triangles[static_cast<size_t>(mesh_hits[n].triangle)];
       const Eigen::Vector3d x = (1.0 - mesh_hits[n].b1 - mesh_hits[n].b2) * quad.vertices[t[0]] +
-                                mesh_hits[n].b1 * quad.vertices[t[1]] + mesh_hits[n].b2 * quad.vertices[t[2]];
+                                mesh_hits[n].b1 * quad.vertices[t[1]] +
+                                mesh_hits[n].b2 * quad.vertices[t[2]];
       EXPECT_LT((x - e.Ray(g.Theta(i), g.Phi(j)) * d->distance_mm[n]).norm(), 1e-4);
       ++checked;
     }
@@ -594,7 +600,8 @@ TriangleMesh SyntheticFace() {
   for (int j = 0; j < ny; ++j)
     for (int i = 0; i < nx; ++i) {
       const double x = -60 + 2.0 * i, y = -100 + 2.0 * j;
-      const double z = 60 - x * x / 80 - y * y / 1000 + 20 * std::exp(-(x * x + (y + 20) * (y + 20)) / 100) -
+      const double z = 60 - x * x / 80 - y * y / 1000 +
+                       20 * std::exp(-(x * x + (y + 20) * (y + 20)) / 100) -
                        3 * std::exp(-(y + 56) * (y + 56) / 8);
       mesh.vertices.emplace_back(x, y, z);
     }
@@ -685,7 +692,8 @@ TEST(AnalysisFaceAnimation, SharedTexturedFaceOpensItsJaw) {
   ASSERT_TRUE(jaw.ok()) << jaw.status().message();
   // The stomion of this face lies 0.485 of the way from the nose tip to the chin (its
   // profile dips 1.2 mm there between the lips).
-  const double fraction = (jaw->nose_tip.y() - jaw->mouth_y_mm) / (jaw->nose_tip.y() - jaw->chin_y_mm);
+  const double fraction =
+      (jaw->nose_tip.y() - jaw->mouth_y_mm) / (jaw->nose_tip.y() - jaw->chin_y_mm);
   EXPECT_GT(fraction, 0.45);
   EXPECT_LT(fraction, 0.52);
   ExpectJawOpensChinOnly(*mesh, 6.0, 6.0);
@@ -707,11 +715,11 @@ TEST(AnalysisFaceAnimation, MotionIsSmoothAndWithinThesisLimits) {
     max_rotation = std::max(max_rotation, Eigen::AngleAxisd(b.linear()).angle() / kDeg);
     EXPECT_GE(motion.JawAngle(k), 0);
   }
-  EXPECT_LT(max_step_deg, 5);   // thesis §5.1.2: at most 5 deg
-  EXPECT_LT(max_step_mm, 15);   // and 15 mm per frame
-  EXPECT_LT(max_step_deg, 1.2); // the documented 0.65 deg per axis
-  EXPECT_LT(max_step_mm, 1.9);  // and 1.05 mm per axis
-  EXPECT_GT(max_rotation, 5);   // it does move
+  EXPECT_LT(max_step_deg, 5);    // thesis §5.1.2: at most 5 deg
+  EXPECT_LT(max_step_mm, 15);    // and 15 mm per frame
+  EXPECT_LT(max_step_deg, 1.2);  // the documented 0.65 deg per axis
+  EXPECT_LT(max_step_mm, 1.9);   // and 1.05 mm per axis
+  EXPECT_GT(max_rotation, 5);    // it does move
   EXPECT_NEAR(max_jaw, 12 * kDeg, 0.05 * kDeg);
   FaceMotion bad;
   bad.fps = 0;
@@ -751,9 +759,9 @@ TEST_F(Head, VectorisedSearchGivesTheScalarPairs) {
   const DisplacementMap p = Map(Eigen::Isometry3d::Identity());
   RegistrationOptions scalar;
   scalar.vectorised = false;
-  for (const Eigen::Isometry3d& m : {Motion(4, {1, -0.5, 0.2}, {-8, 6, 10}),
-                                     Motion(0.5, {0, 1, 0}, {1, 0, -0.5}),
-                                     Motion(12, {0.3, 1, 0}, {0, 0, 0})}) {
+  for (const Eigen::Isometry3d& m :
+       {Motion(4, {1, -0.5, 0.2}, {-8, 6, 10}), Motion(0.5, {0, 1, 0}, {1, 0, -0.5}),
+        Motion(12, {0.3, 1, 0}, {0, 0, 0})}) {
     const DisplacementMap q = Map(m, 0.4);  // mouth open: part of q without partner
     Result<Registration> a = RegisterMaps(p, world_, q, world_, geometry_, scalar);
     Result<Registration> b = RegisterMaps(p, world_, q, world_, geometry_);

@@ -48,7 +48,8 @@ TEST(CaptureMapGeometry, ColumnAndRowInvertThetaAndPhi) {
   for (double r = -0.5; r <= 70; r += 1.75) {
     EXPECT_NEAR(g.Row(g.Phi(r)), r, 1e-10);
   }
-  for (double theta = -1.0; theta <= 2.5; theta += 0.1) EXPECT_NEAR(g.Theta(g.Column(theta)), theta, 1e-12);
+  for (double theta = -1.0; theta <= 2.5; theta += 0.1)
+    EXPECT_NEAR(g.Theta(g.Column(theta)), theta, 1e-12);
   for (double phi = -0.4; phi <= 1.2; phi += 0.1) EXPECT_NEAR(g.Phi(g.Row(phi)), phi, 1e-12);
 }
 
@@ -65,8 +66,8 @@ TEST(CaptureMapGeometry, ValidateAcceptsDefaultsAndRejectsBadValues) {
   EXPECT_NE(rejected([](MapGeometry& g) { g.width = 1; }).find("map size"), std::string::npos);
   EXPECT_NE(rejected([](MapGeometry& g) { g.height = 0; }).find("map size"), std::string::npos);
   EXPECT_NE(rejected([](MapGeometry& g) { g.width = -5; }).find("map size"), std::string::npos);
-  EXPECT_NE(rejected([](MapGeometry& g) { g.width = MapGeometry::kMaxDimension + 1; })
-                .find("4096"), std::string::npos);
+  EXPECT_NE(rejected([](MapGeometry& g) { g.width = MapGeometry::kMaxDimension + 1; }).find("4096"),
+            std::string::npos);
   EXPECT_NE(rejected([](MapGeometry& g) { g.theta_min = g.theta_max; }).find("angles"),
             std::string::npos);
   rejected([](MapGeometry& g) { g.phi_min = 0.5, g.phi_max = 0.2; });
@@ -132,7 +133,8 @@ TEST(CaptureEllipsoid, AnglesInvertRay) {
 TEST(CaptureEllipsoid, TransformedMovesThePrimitiveRigidly) {
   const Ellipsoid base = Ellipsoid::AxisAligned(Eigen::Vector3d(1, 2, 3), 100.0, 1.5);
   Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-  t.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, 1, -0.4).normalized()).toRotationMatrix();
+  t.linear() =
+      Eigen::AngleAxisd(0.7, Eigen::Vector3d(0.2, 1, -0.4).normalized()).toRotationMatrix();
   t.translation() = Eigen::Vector3d(-40, 15, 9);
   const Ellipsoid moved = base.Transformed(t);
   EXPECT_TRUE(moved.Validate().ok());
@@ -178,8 +180,8 @@ TEST(CaptureEllipsoid, ValidateRejectsDegenerateAndSkewAxes) {
   rejected([](Ellipsoid& e) { e.centre.y() = std::numeric_limits<double>::infinity(); });
   rejected([](Ellipsoid& e) { e.axis1.x() = kNan; });
   rejected([](Ellipsoid& e) { e.axis3.z() = std::numeric_limits<double>::infinity(); });
-  EXPECT_NE(rejected([](Ellipsoid& e) { e.axis2 = Eigen::Vector3d(1, 100, 0); })
-                .find("orthogonal"), std::string::npos);
+  EXPECT_NE(rejected([](Ellipsoid& e) { e.axis2 = Eigen::Vector3d(1, 100, 0); }).find("orthogonal"),
+            std::string::npos);
   rejected([](Ellipsoid& e) { e.axis3 = Eigen::Vector3d(0, 1, 150); });
   rejected([](Ellipsoid& e) { e.axis3 = e.axis1; });
 }

@@ -43,8 +43,10 @@ TEST(CaptureProceduralHead, ValidateRejectsBadOptions) {
   rejected([](ProceduralHeadOptions& o) { o.frame_rate = std::nan(""); });
   rejected([](ProceduralHeadOptions& o) { o.motion_rotation_deg = -1; });
   // Motion that would exceed 5 deg / 15 mm between frames is refused.
-  EXPECT_NE(rejected([](ProceduralHeadOptions& o) { o.motion_rotation_deg = 500; })
-                .find("per-frame bound"), std::string::npos);
+  EXPECT_NE(rejected([](ProceduralHeadOptions& o) {
+              o.motion_rotation_deg = 500;
+            }).find("per-frame bound"),
+            std::string::npos);
   rejected([](ProceduralHeadOptions& o) { o.motion_translation_mm = 5000; });
   rejected([](ProceduralHeadOptions& o) { o.syllable_rate_hz = 11; });
 }
@@ -204,7 +206,8 @@ TEST(CaptureProceduralHead, WorldPointsFollowTheHeadPose) {
       if (!truth.mask[k]) continue;
       const Eigen::Vector3d world =
           frame.ellipsoid.centre + truth.distance_mm[k] * frame.ellipsoid.Ray(g.Theta(i), g.Phi(j));
-      const Eigen::Vector3d head_point = rest.centre + truth.distance_mm[k] * rest.Ray(g.Theta(i), g.Phi(j));
+      const Eigen::Vector3d head_point =
+          rest.centre + truth.distance_mm[k] * rest.Ray(g.Theta(i), g.Phi(j));
       EXPECT_LT((world - pose * head_point).norm(), 1e-9);
     }
   }

@@ -229,8 +229,7 @@ TEST_F(CaptureSequence, OpenRejectsPathTraversalNames) {
   const fs::path manifest = fs::path(folder) / "sequence.txt";
   const std::string original = ReadText(manifest);
   ASSERT_NE(original.find("\"displacement_000000.png\""), std::string::npos) << original;
-  for (const auto& [from, to] :
-       std::initializer_list<std::pair<std::string, std::string>>{
+  for (const auto& [from, to] : std::initializer_list<std::pair<std::string, std::string>>{
            {"\"displacement_000000.png\"", "\"../displacement_000000.png\""},
            {"\"texture_000000.png\"", "\"/etc/passwd\""},
            {"\"truth_000000.pfm\"", "\"sub/../../truth_000000.pfm\""},

@@ -86,9 +86,8 @@ TEST(Client, PublishesToSubscribers) {
   ASSERT_TRUE(server);
   Recorder a(Options(*server, "c", proto::ROLE_SUBSCRIBE));
   Recorder b(Options(*server, "c", proto::ROLE_SUBSCRIBE));
-  ASSERT_TRUE(WaitUntil([&] {
-    return MetricValue(server->MetricsText(), "facecast_subscribers") == 2;
-  }));
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server->MetricsText(), "facecast_subscribers") == 2; }));
   auto publisher = Publisher::Connect(Options(*server, "c", proto::ROLE_PUBLISH));
   ASSERT_TRUE(publisher.ok()) << publisher.status().message();
   ASSERT_TRUE((*publisher)->SendHeader(HeaderMessage().stream_header()).ok());
@@ -137,13 +136,12 @@ TEST(Client, GapTriggersKeyframeRequestAndSkipsToTheKeyframe) {
   RawClient publisher;
   ASSERT_TRUE(publisher.Connect(server->port()));
   proto::Envelope reply;
-  ASSERT_EQ(Handshake(&publisher, Token("gap", proto::ROLE_PUBLISH), "gap", proto::ROLE_PUBLISH,
-                      &reply),
-            ReadResult::kOk);
+  ASSERT_EQ(
+      Handshake(&publisher, Token("gap", proto::ROLE_PUBLISH), "gap", proto::ROLE_PUBLISH, &reply),
+      ReadResult::kOk);
   Recorder r(Options(*server, "gap", proto::ROLE_SUBSCRIBE));
-  ASSERT_TRUE(WaitUntil([&] {
-    return MetricValue(server->MetricsText(), "facecast_subscribers") == 1;
-  }));
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server->MetricsText(), "facecast_subscribers") == 1; }));
   ASSERT_TRUE(publisher.Send(HeaderMessage()));
   for (uint32_t i : {0u, 1u, 2u, 5u}) ASSERT_TRUE(publisher.Send(FrameMessageFor(i, i == 0)));
   proto::Envelope e;
@@ -169,9 +167,9 @@ TEST(Client, PublisherSeesForwardedKeyframeRequests) {
   RawClient subscriber;
   ASSERT_TRUE(subscriber.Connect(server->port()));
   proto::Envelope reply;
-  ASSERT_EQ(Handshake(&subscriber, Token("k", proto::ROLE_SUBSCRIBE), "k", proto::ROLE_SUBSCRIBE,
-                      &reply),
-            ReadResult::kOk);
+  ASSERT_EQ(
+      Handshake(&subscriber, Token("k", proto::ROLE_SUBSCRIBE), "k", proto::ROLE_SUBSCRIBE, &reply),
+      ReadResult::kOk);
   EXPECT_FALSE((*publisher)->TakeKeyframeRequest());
   proto::Envelope request;
   request.mutable_keyframe_request()->set_room("k");
@@ -193,10 +191,10 @@ TEST(Client, BothSidesReconnectAfterAServerRestartAndResumeAtAKeyframe) {
   auto publisher = Publisher::Connect(Options(*server, "re", proto::ROLE_PUBLISH));
   ASSERT_TRUE(publisher.ok());
   ASSERT_TRUE((*publisher)->SendHeader(HeaderMessage().stream_header()).ok());
-  ASSERT_TRUE(WaitUntil([&] {
-    return MetricValue(server->MetricsText(), "facecast_subscribers") == 1;
-  }));
-  for (uint32_t i = 0; i < 5; ++i) ASSERT_TRUE((*publisher)->SendFramePacket(Packet(i, i == 0)).ok());
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server->MetricsText(), "facecast_subscribers") == 1; }));
+  for (uint32_t i = 0; i < 5; ++i)
+    ASSERT_TRUE((*publisher)->SendFramePacket(Packet(i, i == 0)).ok());
   ASSERT_TRUE(WaitUntil([&] { return r.count() == 6; }));
 
   server->Stop();
@@ -208,13 +206,15 @@ TEST(Client, BothSidesReconnectAfterAServerRestartAndResumeAtAKeyframe) {
   // The publisher notices on its next sends, reconnects, re-sends the header and asks its
   // caller for a keyframe.
   uint32_t index = 5;
-  ASSERT_TRUE(WaitUntil([&] {
-    const bool keyframe = (*publisher)->TakeKeyframeRequest();
-    (void)(*publisher)->SendFramePacket(Packet(index++, keyframe));
-    return r.subscriber().stats().reconnects.load() >= 1 &&
-           MetricValue(server->MetricsText(), "facecast_subscribers") == 1 &&
-           (*publisher)->stats().reconnects >= 1;
-  }, 20000));
+  ASSERT_TRUE(WaitUntil(
+      [&] {
+        const bool keyframe = (*publisher)->TakeKeyframeRequest();
+        (void)(*publisher)->SendFramePacket(Packet(index++, keyframe));
+        return r.subscriber().stats().reconnects.load() >= 1 &&
+               MetricValue(server->MetricsText(), "facecast_subscribers") == 1 &&
+               (*publisher)->stats().reconnects >= 1;
+      },
+      20000));
   const uint32_t keyframe_index = index;
   ASSERT_TRUE((*publisher)->SendFramePacket(Packet(index++, true)).ok());
   ASSERT_TRUE((*publisher)->SendFramePacket(Packet(index++, false)).ok());

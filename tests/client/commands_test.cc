@@ -21,7 +21,7 @@ using namespace facecast::server::testing;  // NOLINT
 TEST(TokenCommand, PrintsAVerifiableToken) {
   ::testing::internal::CaptureStdout();
   const int rc = Invoke(RunTokenCommand, {"token", "--room", "demo", "--role", "subscribe", "--ttl",
-                                       "60", "--secret", kSecret});
+                                          "60", "--secret", kSecret});
   std::string out = ::testing::internal::GetCapturedStdout();
   ASSERT_EQ(rc, 0);
   ASSERT_FALSE(out.empty());
@@ -37,16 +37,21 @@ TEST(TokenCommand, PrintsAVerifiableToken) {
 TEST(TokenCommand, UsageErrors) {
   ::testing::internal::CaptureStdout();
   EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--help"}), 0);
-  EXPECT_NE(::testing::internal::GetCapturedStdout().find("usage: facecast token"), std::string::npos);
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "admin", "--ttl", "5",
-                                  "--secret", kSecret}), 2);
+  EXPECT_NE(::testing::internal::GetCapturedStdout().find("usage: facecast token"),
+            std::string::npos);
+  EXPECT_EQ(Invoke(RunTokenCommand,
+                   {"token", "--room", "r", "--role", "admin", "--ttl", "5", "--secret", kSecret}),
+            2);
   EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "-5",
-                                  "--secret", kSecret}), 2);
+                                     "--secret", kSecret}),
+            2);
   EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "5",
-                                  "--secret", "short"}), 2);
+                                     "--secret", "short"}),
+            2);
   EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--bogus"}), 2);
   ::unsetenv("FACECAST_SECRET");
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "5"}), 2);
+  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "5"}),
+            2);
 }
 
 TEST(PublishSubscribeCommands, HelpAndUsage) {
@@ -58,7 +63,8 @@ TEST(PublishSubscribeCommands, HelpAndUsage) {
   EXPECT_NE(out.find("usage: facecast subscribe"), std::string::npos);
   EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--room", "r"}), 2);
   EXPECT_EQ(Invoke(RunSubscribeCommand, {"subscribe", "--server", "127.0.0.1:1", "--room", "r",
-                                      "--token", "t", "--out", "a", "--stats"}), 2);
+                                         "--token", "t", "--out", "a", "--stats"}),
+            2);
 }
 
 class CommandsTest : public ::testing::Test {
@@ -76,12 +82,12 @@ class CommandsTest : public ::testing::Test {
 };
 
 TEST_F(CommandsTest, RefusedSubscribeExitsNonZero) {
-  EXPECT_EQ(Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "x", "--token",
-                                      "bad.token", "--seconds", "5"}),
+  EXPECT_EQ(Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "x",
+                                         "--token", "bad.token", "--seconds", "5"}),
             1);
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "x", "--token",
-                                    Token("x", proto::ROLE_SUBSCRIBE), "--source", "synth",
-                                    "--seconds", "1"}),
+  EXPECT_EQ(Invoke(RunPublishCommand,
+                   {"publish", "--server", address_, "--room", "x", "--token",
+                    Token("x", proto::ROLE_SUBSCRIBE), "--source", "synth", "--seconds", "1"}),
             1);
 }
 
@@ -89,34 +95,38 @@ TEST_F(CommandsTest, SynthPublishDecodesIntoMeshesAndArchive) {
   const std::filesystem::path dir =
       std::filesystem::path(::testing::TempDir()) / "facecast_subscribe_out";
   std::filesystem::remove_all(dir);
-  const std::string archive = (std::filesystem::path(::testing::TempDir()) / "facecast_live.mkv").string();
+  const std::string archive =
+      (std::filesystem::path(::testing::TempDir()) / "facecast_live.mkv").string();
   std::filesystem::remove(archive);
   int out_rc = -1, archive_rc = -1;
   std::thread meshes([&] {
     out_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live",
-                                       "--token", Token("live", proto::ROLE_SUBSCRIBE),
-                                       "--seconds", "30", "--until-end", "--out", dir.string()});
+                                          "--token", Token("live", proto::ROLE_SUBSCRIBE),
+                                          "--seconds", "30", "--until-end", "--out", dir.string()});
   });
   std::thread muxer([&] {
-    archive_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live",
-                                           "--token", Token("live", proto::ROLE_SUBSCRIBE),
-                                           "--seconds", "30", "--until-end", "--archive", archive});
+    archive_rc =
+        Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live", "--token",
+                                     Token("live", proto::ROLE_SUBSCRIBE), "--seconds", "30",
+                                     "--until-end", "--archive", archive});
   });
-  ASSERT_TRUE(WaitUntil([&] {
-    return MetricValue(server_->MetricsText(), "facecast_subscribers") == 2;
-  }));
-  const int publish_rc = Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "live",
-                                                 "--token", Token("live", proto::ROLE_PUBLISH),
-                                                 "--source", "synth", "--seconds", "1"});
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server_->MetricsText(), "facecast_subscribers") == 2; }));
+  const int publish_rc =
+      Invoke(RunPublishCommand,
+             {"publish", "--server", address_, "--room", "live", "--token",
+              Token("live", proto::ROLE_PUBLISH), "--source", "synth", "--seconds", "1"});
   EXPECT_EQ(publish_rc, 0);
   // Wait until both subscribers have everything the server sent, then end them.
   const double frames = 25;  // 1 s at 25 fps
   EXPECT_TRUE(WaitUntil([&] {
     return MetricValue(server_->MetricsText(), "facecast_received_frames_total") == frames;
   }));
-  EXPECT_TRUE(WaitUntil([&] {
-    return MetricValue(server_->MetricsText(), "facecast_sent_frames_total") == 2 * frames;
-  }, 60000));
+  EXPECT_TRUE(WaitUntil(
+      [&] {
+        return MetricValue(server_->MetricsText(), "facecast_sent_frames_total") == 2 * frames;
+      },
+      60000));
   // The publisher ends its stream; --until-end makes the subscribers exit then.
   meshes.join();
   muxer.join();
@@ -162,7 +172,8 @@ TEST_F(CommandsTest, ArchiveAudioTravelsWithTheFramesAndTheStreamEnds) {
   }
   ASSERT_EQ(frames.size(), 10u);
   std::vector<int16_t> pcm(16000 * 10 / 25);
-  for (size_t n = 0; n < pcm.size(); ++n) pcm[n] = static_cast<int16_t>(((n * 7919) % 2000) * 4 - 4000);
+  for (size_t n = 0; n < pcm.size(); ++n)
+    pcm[n] = static_cast<int16_t>(((n * 7919) % 2000) * 4 - 4000);
   proto::StreamHeader header = (*encoder)->header();
   auto packets = EncodeAudioClip(pcm.data(), pcm.size(), 16000, 1, {}, header.mutable_audio());
   ASSERT_TRUE(packets.ok()) << packets.status().message();
@@ -177,16 +188,16 @@ TEST_F(CommandsTest, ArchiveAudioTravelsWithTheFramesAndTheStreamEnds) {
   int subscribe_rc = -1;
   std::thread subscriber([&] {
     // No --seconds: it runs until the publisher ends the stream.
-    subscribe_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "audio",
-                                             "--token", Token("audio", proto::ROLE_SUBSCRIBE),
-                                             "--archive", received});
+    subscribe_rc = Invoke(RunSubscribeCommand,
+                          {"subscribe", "--server", address_, "--room", "audio", "--token",
+                           Token("audio", proto::ROLE_SUBSCRIBE), "--archive", received});
   });
-  ASSERT_TRUE(WaitUntil([&] {
-    return MetricValue(server_->MetricsText(), "facecast_subscribers") == 1;
-  }));
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "audio", "--token",
-                                    Token("audio", proto::ROLE_PUBLISH), "--source", source}),
-            0);
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server_->MetricsText(), "facecast_subscribers") == 1; }));
+  EXPECT_EQ(
+      Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "audio", "--token",
+                                 Token("audio", proto::ROLE_PUBLISH), "--source", source}),
+      0);
   subscriber.join();
   EXPECT_EQ(subscribe_rc, 0);
   auto reader = ArchiveReader::Open(received);

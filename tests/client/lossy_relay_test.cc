@@ -105,8 +105,8 @@ std::map<uint32_t, std::string> DecodeToPly(const proto::StreamHeader& header,
     EXPECT_TRUE(sent.ok()) << "frame " << coded.header.frame_index() << ": " << sent.message();
     EllipsoidFrame frame;
     while ((*decoder)->ReceiveFrame(&frame).ok()) {
-      Result<Mesh> mesh = TriangulateFrame(frame, params.map, DisplacementQuantiser(params.range_mm),
-                                           triangulation);
+      Result<Mesh> mesh = TriangulateFrame(frame, params.map,
+                                           DisplacementQuantiser(params.range_mm), triangulation);
       EXPECT_TRUE(mesh.ok()) << mesh.status().message();
       if (!mesh.ok()) continue;
       Result<std::string> ply = EncodePly(*mesh);
@@ -168,9 +168,9 @@ class LossyRelayTest : public ::testing::Test {
   // Subscribes until the publisher ends the stream (60 s at most, so a subscriber that
   // missed the stream fails the test instead of hanging it); `mode` is --archive or --out.
   int Subscribe(const std::string& room, const std::string& mode, const std::string& target) {
-    return Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", room, "--token",
-                                        Token(room, proto::ROLE_SUBSCRIBE), "--seconds", "60",
-                                        "--until-end", mode, target});
+    return Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", room,
+                                        "--token", Token(room, proto::ROLE_SUBSCRIBE), "--seconds",
+                                        "60", "--until-end", mode, target});
   }
 
   std::unique_ptr<server::Server> server_;
@@ -192,8 +192,10 @@ TEST_F(LossyRelayTest, PacketsAndMeshesSurviveTheRelay) {
   for (const EncodedFrame& f : published.frames) ASSERT_FALSE(f.mask.empty());
 
   int archive_rc = -1, meshes_rc = -1;
-  std::thread archive_subscriber([&] { archive_rc = Subscribe("lossy", "--archive", relayed_path); });
-  std::thread mesh_subscriber([&] { meshes_rc = Subscribe("lossy", "--out", meshes_dir.string()); });
+  std::thread archive_subscriber(
+      [&] { archive_rc = Subscribe("lossy", "--archive", relayed_path); });
+  std::thread mesh_subscriber(
+      [&] { meshes_rc = Subscribe("lossy", "--out", meshes_dir.string()); });
   ASSERT_TRUE(WaitUntil([&] { return Metric("facecast_subscribers") == 2; }));
   EXPECT_EQ(Publish("lossy", source), 0);
   archive_subscriber.join();  // both exit at the publisher's EndOfStream
@@ -250,7 +252,8 @@ TEST_F(LossyRelayTest, LateJoinerStartsAtAKeyframeAndDecodes) {
   const std::map<uint32_t, std::string> direct = DecodeToPly(published.header, published.frames);
   const std::map<uint32_t, std::string> from_late = DecodeToPly(late.header, late.frames);
   EXPECT_EQ(from_late.size(), late.frames.size());
-  for (const auto& [index, ply] : from_late) EXPECT_TRUE(ply == direct.at(index)) << "frame " << index;
+  for (const auto& [index, ply] : from_late)
+    EXPECT_TRUE(ply == direct.at(index)) << "frame " << index;
 
   // The decoding subscriber wrote every frame from its own first keyframe on.
   const std::map<uint32_t, std::string> received = PlyFiles(late_dir);
@@ -259,7 +262,8 @@ TEST_F(LossyRelayTest, LateJoinerStartsAtAKeyframeAndDecodes) {
   EXPECT_GT(mesh_first, 0u);
   EXPECT_EQ(mesh_first % kGop, 0u);
   EXPECT_EQ(received.size(), kFrames - mesh_first);
-  for (const auto& [index, ply] : received) EXPECT_TRUE(ply == direct.at(index)) << "frame " << index;
+  for (const auto& [index, ply] : received)
+    EXPECT_TRUE(ply == direct.at(index)) << "frame " << index;
 }
 
 }  // namespace

@@ -29,7 +29,7 @@ using server::ServerOptions;
 
 const TestCertificate& Certificate() { return SelfSignedCertificate(); }
 
-#define REQUIRE_CERTIFICATE()                                                  \
+#define REQUIRE_CERTIFICATE() \
   if (!Certificate().ok) GTEST_SKIP() << "openssl command-line tool missing or failed"
 
 /// A server with a stream and a WebSocket listener, with TLS on both when `tls`.
@@ -131,7 +131,8 @@ void RoundTrip(const Server& server, const std::string& room, const std::string&
 
   // Frame 12 is skipped: frame 13 (not a keyframe) is a gap for the subscriber.
   ASSERT_TRUE((*publisher)->SendFramePacket(FrameMessageFor(13, false).frame()).ok());
-  ASSERT_TRUE(WaitUntil([&] { return recorder.subscriber().stats().keyframe_requests.load() == 1; }));
+  ASSERT_TRUE(
+      WaitUntil([&] { return recorder.subscriber().stats().keyframe_requests.load() == 1; }));
   EXPECT_TRUE(WaitUntil([&] {
     if (!(*publisher)->Poll().ok()) return false;
     return (*publisher)->stats().keyframe_requests == 1;
@@ -207,9 +208,10 @@ TEST(ClientTransports, WebSocketCarriesTheStream) {
   std::unique_ptr<Server> server = StartServer(false);
   ASSERT_TRUE(server);
   ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "ws", Url("ws", server->ws_port()) + "/facecast",
-            Url("ws", server->ws_port()), ""));
+                                    Url("ws", server->ws_port()), ""));
   // The two transports share rooms: a ws publisher reaches a plain TCP subscriber.
-  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "ws-tcp", Url("ws", server->ws_port()), Url("tcp", server->port()), ""));
+  ASSERT_NO_FATAL_FAILURE(
+      RoundTrip(*server, "ws-tcp", Url("ws", server->ws_port()), Url("tcp", server->port()), ""));
   server->Stop();
 }
 
@@ -217,8 +219,8 @@ TEST(ClientTransports, TlsCarriesTheStream) {
   REQUIRE_CERTIFICATE();
   std::unique_ptr<Server> server = StartServer(true);
   ASSERT_TRUE(server);
-  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "tls", Url("tls", server->port()), Url("tls", server->port()),
-            Certificate().cert));
+  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "tls", Url("tls", server->port()),
+                                    Url("tls", server->port()), Certificate().cert));
   server->Stop();
 }
 
@@ -226,11 +228,11 @@ TEST(ClientTransports, WssCarriesTheStream) {
   REQUIRE_CERTIFICATE();
   std::unique_ptr<Server> server = StartServer(true);
   ASSERT_TRUE(server);
-  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "wss", Url("wss", server->ws_port()) + "/", Url("wss", server->ws_port()),
-            Certificate().cert));
+  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "wss", Url("wss", server->ws_port()) + "/",
+                                    Url("wss", server->ws_port()), Certificate().cert));
   // tls publisher, wss subscriber.
-  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "tls-wss", Url("tls", server->port()), Url("wss", server->ws_port()),
-            Certificate().cert));
+  ASSERT_NO_FATAL_FAILURE(RoundTrip(*server, "tls-wss", Url("tls", server->port()),
+                                    Url("wss", server->ws_port()), Certificate().cert));
   server->Stop();
 }
 
@@ -295,7 +297,12 @@ TEST(ClientTransports, UnreadableCaFileIsAClearError) {
       << publisher.status().message();
   // A file that is not PEM.
   const std::string junk = (std::filesystem::path(::testing::TempDir()) / "junk_ca.pem").string();
-  { std::FILE* f = std::fopen(junk.c_str(), "w"); ASSERT_TRUE(f); std::fputs("junk\n", f); std::fclose(f); }
+  {
+    std::FILE* f = std::fopen(junk.c_str(), "w");
+    ASSERT_TRUE(f);
+    std::fputs("junk\n", f);
+    std::fclose(f);
+  }
   o.tls_ca_file = junk;
   publisher = Publisher::Connect(o);
   ASSERT_FALSE(publisher.ok());
@@ -365,19 +372,17 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
   int subscribe_rc = -1;
   std::thread subscriber([&] {
     subscribe_rc = Invoke(RunSubscribeCommand,
-                          {"subscribe", "--server", Url("wss", server->ws_port()) + "/live",
-                           "--ca", ca, "--room", "cli", "--token",
-                           Token("cli", proto::ROLE_SUBSCRIBE), "--seconds", "60",
-                           "--until-end", "--out", dir.string()});
+                          {"subscribe", "--server", Url("wss", server->ws_port()) + "/live", "--ca",
+                           ca, "--room", "cli", "--token", Token("cli", proto::ROLE_SUBSCRIBE),
+                           "--seconds", "60", "--until-end", "--out", dir.string()});
   });
-  ASSERT_TRUE(WaitUntil([&] {
-    return MetricValue(server->MetricsText(), "facecast_subscribers") == 1;
-  }));
-  EXPECT_EQ(Invoke(RunPublishCommand,
-                   {"publish", "--server", Url("tls", server->port()), "--ca", ca, "--room", "cli",
-                    "--token", Token("cli", proto::ROLE_PUBLISH), "--source", "synth",
-                    "--seconds", "0.4"}),
-            0);
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server->MetricsText(), "facecast_subscribers") == 1; }));
+  EXPECT_EQ(
+      Invoke(RunPublishCommand, {"publish", "--server", Url("tls", server->port()), "--ca", ca,
+                                 "--room", "cli", "--token", Token("cli", proto::ROLE_PUBLISH),
+                                 "--source", "synth", "--seconds", "0.4"}),
+      0);
   subscriber.join();
   EXPECT_EQ(subscribe_rc, 0);
   size_t plys = 0;

@@ -52,7 +52,8 @@ const Shared& GetShared() {
     const ProceduralHead head(options);
     const std::vector<EllipsoidFrame> frames =
         testing::Render(head, static_cast<int>(std::ceil(training.back().end_s * 25)));
-    Result<VisemeLibrary> library = BuildVisemeLibrary(frames, training, options.range_mm, options.map);
+    Result<VisemeLibrary> library =
+        BuildVisemeLibrary(frames, training, options.range_mm, options.map);
     if (!library.ok()) {
       s->error = "library: " + library.status().message();
       return s;
@@ -96,7 +97,8 @@ const Shared& GetShared() {
 std::unique_ptr<VisemeStreamSource> MakeSource(bool with_audio = true) {
   VisemePerformance performance = GetShared().performance;
   if (!with_audio) performance.audio.samples.clear();  // the timing rule does not depend on it
-  Result<std::unique_ptr<VisemeStreamSource>> source = VisemeStreamSource::Create(std::move(performance));
+  Result<std::unique_ptr<VisemeStreamSource>> source =
+      VisemeStreamSource::Create(std::move(performance));
   EXPECT_TRUE(source.ok()) << source.status().message();
   return source.ok() ? std::move(*source) : nullptr;
 }
@@ -125,8 +127,10 @@ VisemeSynthesiser LocalSynthesiser(const VisemeReceiver& receiver) {
   return VisemeSynthesiser::Create(receiver.library(), SynthesisOptions{}).value();
 }
 
-EllipsoidFrame LocalFrame(VisemeSynthesiser* synthesiser, const VisemeTimeline& timeline, int index) {
-  return synthesiser->Frame(timeline, static_cast<uint32_t>(index), synthesiser->library().ellipsoid, Pose{})
+EllipsoidFrame LocalFrame(VisemeSynthesiser* synthesiser, const VisemeTimeline& timeline,
+                          int index) {
+  return synthesiser
+      ->Frame(timeline, static_cast<uint32_t>(index), synthesiser->library().ellipsoid, Pose{})
       .value();
 }
 
@@ -272,14 +276,16 @@ TEST(VisemeModeStream, BadPacketsAreRefusedAndTheReceiverRecovers) {
   auto full = VisemeReceiver::Create(source->header()).value();
   for (const proto::FramePacket& f : frames) ASSERT_TRUE(full->Accept(f, nullptr).ok());
   auto receiver = VisemeReceiver::Create(source->header()).value();
-  for (int f = 0; f < 5; ++f) ASSERT_TRUE(receiver->Accept(frames[static_cast<size_t>(f)], nullptr).ok());
+  for (int f = 0; f < 5; ++f)
+    ASSERT_TRUE(receiver->Accept(frames[static_cast<size_t>(f)], nullptr).ok());
   proto::FramePacket cut = frames[5];
   cut.set_visemes(cut.visemes().substr(0, cut.visemes().size() - 1));
   const Status truncated = receiver->Accept(cut, nullptr);
   EXPECT_EQ(truncated.code(), StatusCode::kInvalidData);
   EXPECT_NE(truncated.message().find("viseme packet"), std::string::npos) << truncated.message();
   for (int f = 6; f < 25; ++f)
-    EXPECT_EQ(receiver->Accept(frames[static_cast<size_t>(f)], nullptr).code(), StatusCode::kNeedMoreInput);
+    EXPECT_EQ(receiver->Accept(frames[static_cast<size_t>(f)], nullptr).code(),
+              StatusCode::kNeedMoreInput);
   proto::FramePacket empty = frames[25];  // a keyframe without its viseme packet
   empty.clear_visemes();
   EXPECT_EQ(receiver->Accept(empty, nullptr).code(), StatusCode::kInvalidData);
@@ -295,7 +301,8 @@ TEST(VisemeModeStream, BadPacketsAreRefusedAndTheReceiverRecovers) {
 
   std::mt19937 random(7);
   for (int trial = 0; trial < 2000; ++trial) {
-    proto::FramePacket packet = frames[static_cast<size_t>(trial % 3 == 0 ? 0 : trial % frames.size())];
+    proto::FramePacket packet =
+        frames[static_cast<size_t>(trial % 3 == 0 ? 0 : trial % frames.size())];
     std::string bytes = packet.visemes();
     if (trial % 2) {
       bytes.resize(random() % 40);
@@ -381,7 +388,8 @@ struct MapError {
 MapError Compare(const EllipsoidFrame& a, const EllipsoidFrame& video, double range_mm,
                  const std::vector<uint8_t>& map_mouth, const std::vector<uint8_t>& tex_mouth) {
   const DisplacementQuantiser quantiser(range_mm);
-  const DisplacementMap da = quantiser.Unpack(a.displacement), dv = quantiser.Unpack(video.displacement);
+  const DisplacementMap da = quantiser.Unpack(a.displacement),
+                        dv = quantiser.Unpack(video.displacement);
   double face = 0, mouth = 0, tex = 0, tex_m = 0;
   int64_t nf = 0, nm = 0, nt = 0, ntm = 0;
   for (size_t n = 0; n < da.mask.size(); ++n) {
@@ -396,7 +404,8 @@ MapError Compare(const EllipsoidFrame& a, const EllipsoidFrame& video, double ra
   }
   for (size_t n = 0; n < tex_mouth.size(); ++n)
     for (int c = 0; c < 3; ++c) {
-      const double e = static_cast<double>(a.texture.pixels[3 * n + c]) - video.texture.pixels[3 * n + c];
+      const double e =
+          static_cast<double>(a.texture.pixels[3 * n + c]) - video.texture.pixels[3 * n + c];
       tex += e * e;
       ++nt;
       if (tex_mouth[n]) {
@@ -423,12 +432,14 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   ASSERT_GT(n, 40);
   Received first, late;
   std::unique_ptr<Subscriber> first_sub, late_sub;
-  std::thread first_thread = RunSubscriber(Options("vis", proto::ROLE_SUBSCRIBE), &first, &first_sub);
+  std::thread first_thread =
+      RunSubscriber(Options("vis", proto::ROLE_SUBSCRIBE), &first, &first_sub);
   ASSERT_TRUE(WaitUntil([&] { return Metric("facecast_subscribers") == 1; }));
   auto publisher = Publisher::Connect(Options("vis", proto::ROLE_PUBLISH));
   ASSERT_TRUE(publisher.ok()) << publisher.status().message();
   ASSERT_TRUE((*publisher)->SendHeader(source->header()).ok());
-  for (int f = 0; f < 30; ++f) ASSERT_TRUE((*publisher)->SendFramePacket(source->Next().value()).ok());
+  for (int f = 0; f < 30; ++f)
+    ASSERT_TRUE((*publisher)->SendFramePacket(source->Next().value()).ok());
   ASSERT_TRUE(WaitUntil([&] { return Metric("facecast_received_frames_total") == 30; }));
   std::thread late_thread = RunSubscriber(Options("vis", proto::ROLE_SUBSCRIBE), &late, &late_sub);
   ASSERT_TRUE(WaitUntil([&] { return Metric("facecast_subscribers") == 2; }));
@@ -464,7 +475,8 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   ExpectSameTimeline((*receiver)->timeline(), source->timeline());
   VisemeSynthesiser local = LocalSynthesiser(**receiver);
   for (int f = 0; f < n; ++f)
-    EXPECT_TRUE(SameMaps(synthesised[static_cast<size_t>(f)], LocalFrame(&local, (*receiver)->timeline(), f)))
+    EXPECT_TRUE(SameMaps(synthesised[static_cast<size_t>(f)],
+                         LocalFrame(&local, (*receiver)->timeline(), f)))
         << "frame " << f;
 
   // The late joiner: the server's GOP cache starts it at the keyframe of frame 25.
@@ -476,7 +488,8 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   for (const proto::FramePacket& packet : late.frames) {
     VisemeFrameInfo info;
     ASSERT_TRUE(late_receiver->Accept(packet, &info).ok()) << packet.header().pts();
-    EXPECT_TRUE(SameMaps(late_receiver->Synthesise(info).value(), synthesised[static_cast<size_t>(info.pts)]))
+    EXPECT_TRUE(SameMaps(late_receiver->Synthesise(info).value(),
+                         synthesised[static_cast<size_t>(info.pts)]))
         << "late joiner, frame " << info.pts;
   }
 
@@ -496,10 +509,11 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   for (const proto::FramePacket& packet : first.frames) viseme_bytes += packet.visemes().size();
   const double audio_kbps = 8.0 * static_cast<double>(audio_bytes) / seconds / 1000.0;
   const double viseme_kbps = 8.0 * static_cast<double>(viseme_bytes) / seconds / 1000.0;
-  std::printf("viseme mode on the wire: library %zu bytes once, then %llu bytes in %d frames "
-              "(%.2f s): %.2f kbit/s = Opus %.2f + viseme packets %.2f + framing %.2f\n",
-              first.header.visemes().library().size(), static_cast<unsigned long long>(frame_bytes),
-              n, seconds, kbps, audio_kbps, viseme_kbps, kbps - audio_kbps - viseme_kbps);
+  std::printf(
+      "viseme mode on the wire: library %zu bytes once, then %llu bytes in %d frames "
+      "(%.2f s): %.2f kbit/s = Opus %.2f + viseme packets %.2f + framing %.2f\n",
+      first.header.visemes().library().size(), static_cast<unsigned long long>(frame_bytes), n,
+      seconds, kbps, audio_kbps, viseme_kbps, kbps - audio_kbps - viseme_kbps);
   RecordProperty("viseme_mode_kbit_per_s", std::to_string(kbps));
   EXPECT_LE(kbps, 32.0);
   EXPECT_GT(kbps, audio_kbps);
@@ -508,8 +522,8 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
   // with espeak-ng's true timing (what a lossless 3D video stream would deliver).
   const ProceduralHeadOptions head_options = testing::SmallTalkingHead(GetShared().truth);
   const ProceduralHead head(head_options);
-  const std::vector<uint8_t> map_mouth =
-      ProceduralHead::MouthRegion(head_options.map, head_options.map.width, head_options.map.height);
+  const std::vector<uint8_t> map_mouth = ProceduralHead::MouthRegion(
+      head_options.map, head_options.map.width, head_options.map.height);
   const std::vector<uint8_t> tex_mouth = ProceduralHead::MouthRegion(
       head_options.map, head_options.texture_width, head_options.texture_height);
   VisemeTimeline neutral = {{Viseme::kSilence, 0.0, n / 25.0}};
@@ -534,8 +548,9 @@ TEST_F(VisemeModeTest, RelayedThroughTheServer) {
                           "neutral face (V_0 held)"};
   const MapError* rows[3] = {&mode, &ideal, &still};
   for (int m = 0; m < 3; ++m)
-    std::printf("error vs full 3D video, %-34s face %.3f mm, mouth %.3f mm, PSNR %.2f dB, mouth %.2f dB\n",
-                names[m], rows[m]->face_mm, rows[m]->mouth_mm, rows[m]->psnr_db, rows[m]->mouth_psnr_db);
+    std::printf(
+        "error vs full 3D video, %-34s face %.3f mm, mouth %.3f mm, PSNR %.2f dB, mouth %.2f dB\n",
+        names[m], rows[m]->face_mm, rows[m]->mouth_mm, rows[m]->psnr_db, rows[m]->mouth_psnr_db);
   EXPECT_LT(mode.mouth_mm, still.mouth_mm);
   EXPECT_GT(mode.mouth_psnr_db, still.mouth_psnr_db);
 }
@@ -556,25 +571,25 @@ TEST_F(VisemeModeTest, PublishAndSubscribeCommands) {
   int rc[3] = {-1, -1, -1};
   ::testing::internal::CaptureStderr();
   std::thread meshes([&] {
-    rc[0] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd", "--token",
-                                         sub_token, "--out", dir.string()});
+    rc[0] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd",
+                                         "--token", sub_token, "--out", dir.string()});
   });
   std::thread muxer([&] {
-    rc[1] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd", "--token",
-                                         sub_token, "--archive", archive});
+    rc[1] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd",
+                                         "--token", sub_token, "--archive", archive});
   });
   std::thread stats([&] {
-    rc[2] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd", "--token",
-                                         sub_token, "--stats"});
+    rc[2] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd",
+                                         "--token", sub_token, "--stats"});
   });
   const bool all_there = WaitUntil([&] { return Metric("facecast_subscribers") == 3; });
   const int publish_rc =
-      all_there ? Invoke(RunPublishCommand,
-                         {"publish", "--server", address_, "--room", "cmd", "--token",
-                          Token("cmd", proto::ROLE_PUBLISH), "--source", "visemes", "--audio",
-                          GetShared().wav_path, "--library", GetShared().library_path,
-                          "--transcript", kSentence})
-                : -1;
+      all_there
+          ? Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "cmd", "--token",
+                                       Token("cmd", proto::ROLE_PUBLISH), "--source", "visemes",
+                                       "--audio", GetShared().wav_path, "--library",
+                                       GetShared().library_path, "--transcript", kSentence})
+          : -1;
   if (!all_there) server_->Stop();  // ends the subscribers
   meshes.join();
   muxer.join();
@@ -625,7 +640,8 @@ TEST_F(VisemeModeTest, PublishAndSubscribeCommands) {
     ASSERT_TRUE((*decoder)->SendFrame(coded).ok());
     EllipsoidFrame decoded;
     while ((*decoder)->ReceiveFrame(&decoded).ok()) {
-      same += SameMaps(decoded, LocalFrame(&local, source->timeline(), static_cast<int>(decoded.index)));
+      same += SameMaps(decoded,
+                       LocalFrame(&local, source->timeline(), static_cast<int>(decoded.index)));
       ++frames;
     }
   }
@@ -640,15 +656,17 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
   auto source = MakeSource();
   ASSERT_TRUE(source);
   const int n = source->frame_count();
-  const std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) / "facecast_viseme_bad";
+  const std::filesystem::path dir =
+      std::filesystem::path(::testing::TempDir()) / "facecast_viseme_bad";
   std::filesystem::remove_all(dir);
 
   // 0. The publisher checks its inputs before it connects.
   const std::string wav = GetShared().wav_path, lib = GetShared().library_path;
   ::testing::internal::CaptureStderr();
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
-                                       "t", "--source", "visemes", "--audio", wav, "--library", wav}),
-            1);
+  EXPECT_EQ(
+      Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token", "t",
+                                 "--source", "visemes", "--audio", wav, "--library", wav}),
+      1);
   EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
                                        "t", "--source", "visemes", "--audio", wav}),
             2);
@@ -664,9 +682,9 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
     int rc = -1;
     ::testing::internal::CaptureStderr();
     std::thread sub([&] {
-      rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "bad", "--token",
-                                        Token("bad", proto::ROLE_SUBSCRIBE), "--seconds", "30",
-                                        "--stats"});
+      rc = Invoke(RunSubscribeCommand,
+                  {"subscribe", "--server", address_, "--room", "bad", "--token",
+                   Token("bad", proto::ROLE_SUBSCRIBE), "--seconds", "30", "--stats"});
     });
     const bool there = WaitUntil([&] { return Metric("facecast_subscribers") == 1; });
     auto publisher = Publisher::Connect(Options("bad", proto::ROLE_PUBLISH));
@@ -713,7 +731,8 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
   EXPECT_EQ(rc, 0) << err;
   EXPECT_NE(err.find("frame 3 not decoded: viseme packet"), std::string::npos) << err;
   size_t plys = 0;
-  for (const auto& entry : std::filesystem::directory_iterator(dir)) plys += entry.path().extension() == ".ply";
+  for (const auto& entry : std::filesystem::directory_iterator(dir))
+    plys += entry.path().extension() == ".ply";
   EXPECT_EQ(static_cast<int>(plys), n - 22);
   EXPECT_FALSE(std::filesystem::exists(dir / "frame_000003.ply"));
   EXPECT_TRUE(std::filesystem::exists(dir / "frame_000025.ply"));

@@ -87,7 +87,8 @@ TEST_F(CodecArchive, WriteReadRoundTrip) {
   expected.mutable_texture()->clear_extradata();
   actual.mutable_texture()->clear_extradata();
   EXPECT_EQ(actual.SerializeAsString(), expected.SerializeAsString())
-      << actual.DebugString() << "\nvs\n" << expected.DebugString();
+      << actual.DebugString() << "\nvs\n"
+      << expected.DebugString();
 
   Status end;
   const std::vector<EncodedFrame> read = ReadAll(&r, &end);
@@ -119,7 +120,8 @@ TEST_F(CodecArchive, OpenMemoryReadsTheSameFrames) {
   ASSERT_TRUE(WriteArchive(path, header_, coded_).ok());
   const std::vector<uint8_t> bytes = ReadBytes(path);
   Result<std::unique_ptr<ArchiveReader>> file = ArchiveReader::Open(path);
-  Result<std::unique_ptr<ArchiveReader>> memory = ArchiveReader::OpenMemory(bytes.data(), bytes.size());
+  Result<std::unique_ptr<ArchiveReader>> memory =
+      ArchiveReader::OpenMemory(bytes.data(), bytes.size());
   ASSERT_TRUE(file.ok());
   ASSERT_TRUE(memory.ok()) << memory.status().message();
   EXPECT_EQ((*file)->header().SerializeAsString(), (*memory)->header().SerializeAsString());

@@ -70,7 +70,8 @@ double Correlation(const std::vector<double>& a, const std::vector<double>& b) {
   const double mb = std::accumulate(b.begin(), b.end(), 0.0) / b.size();
   double ab = 0, aa = 0, bb = 0;
   for (size_t k = 0; k < a.size(); ++k) {
-    ab += (a[k] - ma) * (b[k] - mb), aa += (a[k] - ma) * (a[k] - ma), bb += (b[k] - mb) * (b[k] - mb);
+    ab += (a[k] - ma) * (b[k] - mb), aa += (a[k] - ma) * (a[k] - ma),
+        bb += (b[k] - mb) * (b[k] - mb);
   }
   return ab / std::sqrt(std::max(aa * bb, 1e-12));
 }
@@ -112,8 +113,8 @@ TEST(CodecAudio, OpusRoundTripKeepsLevelTimingAndDuration) {
   const std::vector<double> in = Envelope(reference, 0, blocks);
   const std::vector<double> out = Envelope(decoded, static_cast<size_t>(std::max(lag, 0)), blocks);
   EXPECT_GT(Correlation(in, out), 0.9);
-  const double level = std::accumulate(out.begin(), out.end(), 0.0) /
-                       std::accumulate(in.begin(), in.end(), 0.0);
+  const double level =
+      std::accumulate(out.begin(), out.end(), 0.0) / std::accumulate(in.begin(), in.end(), 0.0);
   EXPECT_GT(level, 0.6);
   EXPECT_LT(level, 1.25);
 }

@@ -10,8 +10,8 @@
 #include <set>
 
 #include "codec_test_util.h"
-#include "facecast/codec/archive.h"
 #include "facecast/capture/proto_convert.h"
+#include "facecast/codec/archive.h"
 #include "facecast/codec/mesh.h"
 
 namespace facecast {
@@ -55,7 +55,6 @@ SmallArchive MakeArchive(VideoCodec displacement, VideoCodec texture, int count,
   a.bytes = ReadBytes(path);
   return a;
 }
-
 
 struct ReadOutcome {
   bool opened = false;
@@ -145,7 +144,8 @@ TEST(CodecBadInput, TruncationAtEveryOffsetGivesAnErrorOrAPrefixOfFrames) {
   size_t opened = 0, previous_frames = 0;
   std::set<size_t> frame_counts;
   for (size_t length = 0; length <= size; length += (length + 300 >= size ? 1 : stride)) {
-    const std::vector<uint8_t> prefix(a.bytes.begin(), a.bytes.begin() + static_cast<ptrdiff_t>(length));
+    const std::vector<uint8_t> prefix(a.bytes.begin(),
+                                      a.bytes.begin() + static_cast<ptrdiff_t>(length));
     const ReadOutcome cut = ReadBuffer(prefix);
     if (!cut.opened) {
       EXPECT_FALSE(cut.open_status.message().empty());
@@ -156,8 +156,10 @@ TEST(CodecBadInput, TruncationAtEveryOffsetGivesAnErrorOrAPrefixOfFrames) {
     EXPECT_EQ(cut.header.SerializeAsString(), full.header.SerializeAsString()) << length;
     ASSERT_LE(cut.frames.size(), 4u) << length;
     for (size_t k = 0; k < cut.frames.size(); ++k)
-      ASSERT_TRUE(SameCoded(cut.frames[k], full.frames[k])) << "prefix " << length << " frame " << k;
-    EXPECT_GE(cut.frames.size(), previous_frames) << "a longer prefix gave fewer frames: " << length;
+      ASSERT_TRUE(SameCoded(cut.frames[k], full.frames[k]))
+          << "prefix " << length << " frame " << k;
+    EXPECT_GE(cut.frames.size(), previous_frames)
+        << "a longer prefix gave fewer frames: " << length;
     previous_frames = cut.frames.size();
     frame_counts.insert(cut.frames.size());
   }
@@ -310,7 +312,8 @@ void FixMatroskaCrcs(std::vector<uint8_t>* bytes) {
     if (payload + size > b.size()) return;
     if (size >= 6 && b[payload] == 0xBF && b[payload + 1] == 0x84) {
       const uint32_t crc = Crc32(b.data() + payload + 6, size - 6);
-      for (int k = 0; k < 4; ++k) (*bytes)[payload + 2 + static_cast<size_t>(k)] = static_cast<uint8_t>(crc >> (8 * k));
+      for (int k = 0; k < 4; ++k)
+        (*bytes)[payload + 2 + static_cast<size_t>(k)] = static_cast<uint8_t>(crc >> (8 * k));
     }
     at = payload + size;
   }
@@ -323,13 +326,16 @@ std::vector<uint8_t> TamperedArchive(const std::function<void(proto::StreamHeade
   valid.set_encoder("facecast " + std::string(60, 'x'));
   proto::StreamHeader tampered = valid;
   mutate(&tampered);
-  const long diff = static_cast<long>(tampered.ByteSizeLong()) - static_cast<long>(valid.ByteSizeLong());
-  tampered.set_encoder(std::string(static_cast<size_t>(static_cast<long>(valid.encoder().size()) - diff), 'y'));
+  const long diff =
+      static_cast<long>(tampered.ByteSizeLong()) - static_cast<long>(valid.ByteSizeLong());
+  tampered.set_encoder(
+      std::string(static_cast<size_t>(static_cast<long>(valid.encoder().size()) - diff), 'y'));
   EXPECT_EQ(tampered.ByteSizeLong(), valid.ByteSizeLong());
   const SmallArchive written = MakeArchive(VideoCodec::kFfv1, VideoCodec::kFfv1, 2, 1, &valid);
   std::vector<uint8_t> bytes = written.bytes;
   const std::string from_text = valid.SerializeAsString(), to_text = tampered.SerializeAsString();
-  const std::vector<uint8_t> from(from_text.begin(), from_text.end()), to(to_text.begin(), to_text.end());
+  const std::vector<uint8_t> from(from_text.begin(), from_text.end()),
+      to(to_text.begin(), to_text.end());
   auto at = std::search(bytes.begin(), bytes.end(), from.begin(), from.end());
   EXPECT_NE(at, bytes.end()) << "stream header attachment not found in the file";
   if (at == bytes.end()) return {};
@@ -368,10 +374,12 @@ TEST(CodecBadInput, TamperedHeaderAbsurdMapDimensions) {
 }
 
 TEST(CodecBadInput, TamperedHeaderZeroFrameRate) {
-  ExpectRefused(TamperedArchive([](proto::StreamHeader* h) { h->mutable_frame_rate()->set_num(0); }),
-                {"frame rate"});
-  ExpectRefused(TamperedArchive([](proto::StreamHeader* h) { h->mutable_frame_rate()->set_den(0); }),
-                {"frame rate"});
+  ExpectRefused(
+      TamperedArchive([](proto::StreamHeader* h) { h->mutable_frame_rate()->set_num(0); }),
+      {"frame rate"});
+  ExpectRefused(
+      TamperedArchive([](proto::StreamHeader* h) { h->mutable_frame_rate()->set_den(0); }),
+      {"frame rate"});
 }
 
 TEST(CodecBadInput, TamperedHeaderUnknownCodec) {
@@ -407,7 +415,8 @@ TEST(CodecBadInput, PacketsAboveTheConfiguredCapAreRefused) {
   ASSERT_TRUE(outcome.opened);
   EXPECT_TRUE(outcome.frames.empty());
   EXPECT_EQ(outcome.end.code(), StatusCode::kInvalidData);
-  EXPECT_NE(outcome.end.message().find("accepted size"), std::string::npos) << outcome.end.message();
+  EXPECT_NE(outcome.end.message().find("accepted size"), std::string::npos)
+      << outcome.end.message();
 }
 
 proto::StreamHeader ValidHeader() {
@@ -426,7 +435,8 @@ void ExpectHeaderRefused(const std::function<void(proto::StreamHeader*)>& mutate
   const Status s = ValidateStreamHeader(header);
   ASSERT_FALSE(s.ok()) << header.DebugString();
   for (const std::string& word : words)
-    EXPECT_NE(s.message().find(word), std::string::npos) << "'" << s.message() << "' lacks '" << word << "'";
+    EXPECT_NE(s.message().find(word), std::string::npos)
+        << "'" << s.message() << "' lacks '" << word << "'";
   const Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create(header);
   ASSERT_FALSE(decoder.ok());
   EXPECT_EQ(decoder.status().message(), s.message());
@@ -437,18 +447,19 @@ TEST(CodecBadInput, HostileStreamHeaders) {
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->set_format_version(2); }, {"version 2"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->set_format_version(0); }, {"version 0"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->set_units("inch"); }, {"units"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) {
-    h->mutable_map()->set_width(100000);
-    h->mutable_map()->set_height(100000);
-  }, {"100000x100000"});
+  ExpectHeaderRefused(
+      [](proto::StreamHeader* h) {
+        h->mutable_map()->set_width(100000);
+        h->mutable_map()->set_height(100000);
+      },
+      {"100000x100000"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_map()->set_width(0xFFFFFFFFu); },
                       {"4294967295"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_map()->set_alpha(0); }, {"alpha"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_map()->set_theta_max_rad(NAN); },
                       {"angles"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) {
-    h->mutable_texture()->set_width(100000);
-  }, {"texture", "100000x128"});
+  ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_texture()->set_width(100000); },
+                      {"texture", "100000x128"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_displacement()->set_width(32); },
                       {"differs from the map"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_frame_rate()->set_num(0); },
@@ -458,21 +469,28 @@ TEST(CodecBadInput, HostileStreamHeaders) {
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_frame_rate()->set_num(1000000); },
                       {"frame rate"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->clear_frame_rate(); }, {"frame rate"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) {
-    h->mutable_texture()->set_codec(static_cast<proto::Codec>(99));
-  }, {"texture", "codec id 99"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_texture()->set_codec(proto::CODEC_AV1); },
-                      {"codec"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) {
-    h->mutable_displacement()->set_extradata(std::string(2u << 20, '\0'));
-  }, {"extradata", "1 MiB"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_texture()->set_pixel_format("yuv420p"); },
-                      {"pixel format"});
+  ExpectHeaderRefused(
+      [](proto::StreamHeader* h) {
+        h->mutable_texture()->set_codec(static_cast<proto::Codec>(99));
+      },
+      {"texture", "codec id 99"});
+  ExpectHeaderRefused(
+      [](proto::StreamHeader* h) { h->mutable_texture()->set_codec(proto::CODEC_AV1); }, {"codec"});
+  ExpectHeaderRefused(
+      [](proto::StreamHeader* h) {
+        h->mutable_displacement()->set_extradata(std::string(2u << 20, '\0'));
+      },
+      {"extradata", "1 MiB"});
+  ExpectHeaderRefused(
+      [](proto::StreamHeader* h) { h->mutable_texture()->set_pixel_format("yuv420p"); },
+      {"pixel format"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_texture()->set_lossless(false); },
                       {"lossless"});
-  ExpectHeaderRefused([](proto::StreamHeader* h) {
-    h->mutable_quantisation()->set_packing(proto::DISPLACEMENT_PACKING_UNSPECIFIED);
-  }, {"packing"});
+  ExpectHeaderRefused(
+      [](proto::StreamHeader* h) {
+        h->mutable_quantisation()->set_packing(proto::DISPLACEMENT_PACKING_UNSPECIFIED);
+      },
+      {"packing"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->mutable_quantisation()->set_range_mm(-1); },
                       {"range"});
   ExpectHeaderRefused([](proto::StreamHeader* h) { h->set_gop_size(0); }, {"GOP"});
@@ -572,7 +590,8 @@ TEST(CodecBadInput, FlippedByteInAnFfv1PacketIsRefused) {
   if (r.ok()) {
     EXPECT_TRUE(SameFrame(frames[1], out))
         << "a displacement packet with a CRC mismatch decoded to a wrong picture reported as "
-           "valid (SendFrame: '" << s.message() << "')";
+           "valid (SendFrame: '"
+        << s.message() << "')";
   }
 }
 
@@ -597,7 +616,8 @@ TEST(CodecBadInput, TruncatedPacketIsNotReturnedAsAValidPicture) {
     const Status r = (*decoder)->ReceiveFrame(&out);
     if (r.ok()) {
       EXPECT_TRUE(SameFrame(frames[0], out)) << "a truncated packet decoded to a wrong picture "
-                                                "reported as valid (send: " << s.message() << ")";
+                                                "reported as valid (send: "
+                                             << s.message() << ")";
     }
     // The intact keyframe, sent next, is what comes out: not a concealed picture left
     // behind by the truncated packet.

@@ -165,7 +165,8 @@ TEST(CodecOptions, ValidationAndParsing) {
   o.mesh_max_edge_mm = 0;
   EXPECT_FALSE(o.Validate().ok());
 
-  for (const char* name : {"ffv1", "x264rgb", "x265", "hevc", "x264"}) EXPECT_TRUE(ParseVideoCodec(name).ok());
+  for (const char* name : {"ffv1", "x264rgb", "x265", "hevc", "x264"})
+    EXPECT_TRUE(ParseVideoCodec(name).ok());
   const Result<VideoCodec> bad = ParseVideoCodec("mpeg2");
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("mpeg2"), std::string::npos);

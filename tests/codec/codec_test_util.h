@@ -45,7 +45,8 @@ inline std::vector<EllipsoidFrame> MakeFrames(const ProceduralHeadOptions& head,
                                               uint32_t first = 0) {
   const ProceduralHead generator(head);
   std::vector<EllipsoidFrame> frames;
-  for (int k = 0; k < count; ++k) frames.push_back(generator.Frame(first + static_cast<uint32_t>(k)));
+  for (int k = 0; k < count; ++k)
+    frames.push_back(generator.Frame(first + static_cast<uint32_t>(k)));
   return frames;
 }
 
@@ -131,8 +132,8 @@ inline ::testing::AssertionResult SameFrame(const EllipsoidFrame& expected,
       expected.pose.translation_mm != actual.pose.translation_mm)
     return ::testing::AssertionFailure() << "pose differs (frame " << expected.index << ")";
   if (expected.timestamp_us != actual.timestamp_us || expected.index != actual.index)
-    return ::testing::AssertionFailure() << "timestamp/index differ (frame " << expected.index
-                                         << " vs " << actual.index << ")";
+    return ::testing::AssertionFailure()
+           << "timestamp/index differ (frame " << expected.index << " vs " << actual.index << ")";
   return ::testing::AssertionSuccess();
 }
 
@@ -162,7 +163,8 @@ inline std::vector<uint8_t> ReadBytes(const std::string& path) {
 }
 inline void WriteBytes(const std::string& path, const std::vector<uint8_t>& bytes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
 }
 
 }  // namespace facecast::testing

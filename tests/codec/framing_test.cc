@@ -178,11 +178,11 @@ TEST(CodecFraming, OversizedLengthIsRefusedBeforeTheBodyArrives) {
 
 TEST(CodecFraming, GarbageBodyIsRefused) {
   for (const std::vector<uint8_t>& body :
-       {std::vector<uint8_t>{0x0A, 0x7F},            // field 1, length 127 past the end
-        std::vector<uint8_t>{0x0F, 0x00, 0x00},      // wire type 7 does not exist
-        std::vector<uint8_t>{0x22, 0x05, 0x08},      // stream_header cut short
+       {std::vector<uint8_t>{0x0A, 0x7F},        // field 1, length 127 past the end
+        std::vector<uint8_t>{0x0F, 0x00, 0x00},  // wire type 7 does not exist
+        std::vector<uint8_t>{0x22, 0x05, 0x08},  // stream_header cut short
         std::vector<uint8_t>{0x08, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF,
-                             0xFF}}) {                // over-long varint
+                             0xFF}}) {  // over-long varint
     std::vector<uint8_t> framed = {0, 0, 0, static_cast<uint8_t>(body.size())};
     framed.insert(framed.end(), body.begin(), body.end());
     EnvelopeParser parser;

@@ -73,9 +73,8 @@ class MeshIoTest : public ::testing::Test {
  protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::path(::testing::TempDir()) /
-           (std::string("facecast_mesh_io_") + info->name() + "_" +
-            std::to_string(static_cast<long>(::getpid())));
+    dir_ = fs::path(::testing::TempDir()) / (std::string("facecast_mesh_io_") + info->name() + "_" +
+                                             std::to_string(static_cast<long>(::getpid())));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
@@ -186,8 +185,7 @@ TEST_F(MeshIoTest, WritersRejectBadMeshesAndPaths) {
   EXPECT_EQ(EncodeDraco(Mesh(), DracoOptions()).status().code(), StatusCode::kInvalidArgument);
   Mesh nan_mesh = MakeGrid(3, 10.f);
   nan_mesh.positions[2][1] = NAN;
-  EXPECT_EQ(EncodeDraco(nan_mesh, DracoOptions()).status().code(),
-            StatusCode::kInvalidArgument);
+  EXPECT_EQ(EncodeDraco(nan_mesh, DracoOptions()).status().code(), StatusCode::kInvalidArgument);
 
   const Mesh good = MakeGrid(3, 10.f);
   EXPECT_EQ(WritePly((dir_ / "missing" / "x.ply").string(), good).code(), StatusCode::kIoError);
@@ -212,8 +210,7 @@ TEST(DracoOptionsTest, Validate) {
 }
 
 // Maps each decoded vertex to the nearest original vertex (brute force; meshes are small).
-std::vector<uint32_t> MatchVertices(const Mesh& decoded, const Mesh& original,
-                                    double* max_error) {
+std::vector<uint32_t> MatchVertices(const Mesh& decoded, const Mesh& original, double* max_error) {
   std::vector<uint32_t> match(decoded.positions.size());
   *max_error = 0;
   for (size_t k = 0; k < decoded.positions.size(); ++k) {
@@ -221,8 +218,8 @@ std::vector<uint32_t> MatchVertices(const Mesh& decoded, const Mesh& original,
     for (size_t m = 0; m < original.positions.size(); ++m) {
       double e = 0;
       for (int c = 0; c < 3; ++c)
-        e = std::max(e, std::abs(static_cast<double>(decoded.positions[k][c]) -
-                                 original.positions[m][c]));
+        e = std::max(
+            e, std::abs(static_cast<double>(decoded.positions[k][c]) - original.positions[m][c]));
       if (e < best) {
         best = e;
         match[k] = static_cast<uint32_t>(m);
@@ -334,8 +331,8 @@ TEST_F(MeshIoTest, DracoDecoderCliReadsDrc) {
   const fs::path drc = dir_ / "grid.drc";
   const fs::path ply = dir_ / "from_cli.ply";
   ASSERT_TRUE(WriteDrc(drc.string(), mesh, DracoOptions()).ok());
-  const std::string command = std::string(cli) + " -i '" + drc.string() + "' -o '" +
-                              ply.string() + "' > /dev/null 2>&1";
+  const std::string command =
+      std::string(cli) + " -i '" + drc.string() + "' -o '" + ply.string() + "' > /dev/null 2>&1";
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
   const std::string out = ReadAll(ply);
   EXPECT_NE(out.find("element vertex 100"), std::string::npos);
@@ -418,8 +415,8 @@ TEST(RenderTest, NearerSurfaceWins) {
 TEST(RenderTest, EmptyMeshGivesBackgroundAndBadSizesGiveEmptyImage) {
   const ImageRgb8 image = RenderMesh(Mesh(), RenderView(), 32, 24);
   ASSERT_EQ(image.pixels.size(), 32u * 24 * 3);
-  EXPECT_TRUE(std::all_of(image.pixels.begin(), image.pixels.end(),
-                          [](uint8_t b) { return b == 64; }));
+  EXPECT_TRUE(
+      std::all_of(image.pixels.begin(), image.pixels.end(), [](uint8_t b) { return b == 64; }));
   EXPECT_TRUE(RenderMesh(MakeGrid(2, 10.f), RenderView(), 0, 10).empty());
   EXPECT_TRUE(RenderMesh(MakeGrid(2, 10.f), RenderView(), 10, -1).empty());
   // Out-of-range indices and non-finite positions are skipped, not dereferenced.

@@ -59,7 +59,8 @@ std::vector<uint32_t> ReferenceFill(const ImageRgb8& packed, const DisplacementQ
         for (int m = 0; m < k; ++m) values[m] = values[k];
       } else {
         for (int m = previous + 1; m < k; ++m)
-          values[m] = values[previous] + (values[k] - values[previous]) * (m - previous) / (k - previous);
+          values[m] =
+              values[previous] + (values[k] - values[previous]) * (m - previous) / (k - previous);
       }
       previous = k;
     }
@@ -72,7 +73,8 @@ std::vector<uint32_t> ReferenceFill(const ImageRgb8& packed, const DisplacementQ
   for (int x = 0; x < w; ++x) {
     std::vector<double> column(static_cast<size_t>(h));
     for (int y = 0; y < h; ++y) column[y] = codes[static_cast<size_t>(y) * w + x];
-    if (!fill(column.data(), row_done.data(), h)) std::fill(column.begin(), column.end(), max_code / 2.0);
+    if (!fill(column.data(), row_done.data(), h))
+      std::fill(column.begin(), column.end(), max_code / 2.0);
     for (int y = 0; y < h; ++y)
       if (!row_done[y]) codes[static_cast<size_t>(y) * w + x] = column[y];
   }
@@ -99,7 +101,8 @@ std::vector<ImageRgb8> TestMaps(const DisplacementQuantiser& q, int w, int h) {
     for (int y = 0; y < h; ++y) {
       for (int x = 0; x < w; ++x) {
         const uint32_t u = next();
-        const bool empty_row = variant >= 1 && (y == 0 || y == h / 2 || y == h / 2 + 1 || y == h - 1);
+        const bool empty_row =
+            variant >= 1 && (y == 0 || y == h / 2 || y == h / 2 + 1 || y == h - 1);
         const bool hole = variant == 3 || empty_row || u % 5 == 0;
         SetCode(&map, x, y, hole ? 0 : q.Code(80.0 + (u % 10000) * 0.01));  // 80..180 mm
       }
@@ -111,8 +114,9 @@ std::vector<ImageRgb8> TestMaps(const DisplacementQuantiser& q, int w, int h) {
 
 TEST(CodecPictures, WindowedFillEqualsTheReference) {
   const DisplacementQuantiser q;
-  for (const auto& [format, bits] : {std::pair{AV_PIX_FMT_GRAY8, 8}, std::pair{AV_PIX_FMT_GRAY10LE, 10},
-                                     std::pair{AV_PIX_FMT_GRAY12LE, 12}}) {
+  for (const auto& [format, bits] :
+       {std::pair{AV_PIX_FMT_GRAY8, 8}, std::pair{AV_PIX_FMT_GRAY10LE, 10},
+        std::pair{AV_PIX_FMT_GRAY12LE, 12}}) {
     const DisplacementWindow window{90.0, 170.0, bits};  // some codes fall outside
     for (const ImageRgb8& map : TestMaps(q, 37, 23)) {
       Frame frame = MakeFrame(format, map.width, map.height);
@@ -147,7 +151,8 @@ TEST(CodecPictures, PackWindowedDisplacementFollowsTheMask) {
       const uint32_t s = static_cast<uint32_t>((x * 131 + y * 71) % 1024);
       d->data[0][y * d->linesize[0] + 2 * x] = static_cast<uint8_t>(s);
       d->data[0][y * d->linesize[0] + 2 * x + 1] = static_cast<uint8_t>(s >> 8);
-      m->data[0][y * m->linesize[0] + x] = static_cast<uint8_t>((x + y) % 3 == 0 ? 0 : (x % 2 ? 255 : 130));
+      m->data[0][y * m->linesize[0] + x] =
+          static_cast<uint8_t>((x + y) % 3 == 0 ? 0 : (x % 2 ? 255 : 130));
     }
   }
   ImageRgb8 packed;
@@ -156,19 +161,21 @@ TEST(CodecPictures, PackWindowedDisplacementFollowsTheMask) {
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const bool valid = m->data[0][y * m->linesize[0] + x] >= 128;
-      const uint32_t expected = valid ? q.Code(window.min_mm + Sample(d.get(), x, y) * window.step_mm()) : 0;
+      const uint32_t expected =
+          valid ? q.Code(window.min_mm + Sample(d.get(), x, y) * window.step_mm()) : 0;
       ASSERT_EQ(PackedCode(packed.At(x, y)), expected) << x << "," << y;
     }
   // A picture whose depth differs from the stream's window is refused.
   Frame wrong = MakeFrame(AV_PIX_FMT_GRAY8, w, h);
-  EXPECT_EQ(PackWindowedDisplacement(wrong.get(), m.get(), table, &packed).code(), StatusCode::kInvalidData);
+  EXPECT_EQ(PackWindowedDisplacement(wrong.get(), m.get(), table, &packed).code(),
+            StatusCode::kInvalidData);
 }
 
 // sws_scale itself, as the converter called it before the tables.
 ImageRgb8 SwsRgb(const AVFrame* frame) {
-  SwsContext* context = sws_getContext(frame->width, frame->height, AV_PIX_FMT_YUV420P, frame->width,
-                                       frame->height, AV_PIX_FMT_RGB24, kColourSwsFlags, nullptr,
-                                       nullptr, nullptr);
+  SwsContext* context =
+      sws_getContext(frame->width, frame->height, AV_PIX_FMT_YUV420P, frame->width, frame->height,
+                     AV_PIX_FMT_RGB24, kColourSwsFlags, nullptr, nullptr, nullptr);
   ImageRgb8 image(frame->width, frame->height);
   uint8_t* destination[1] = {image.pixels.data()};
   const int stride[1] = {image.width * 3};
@@ -182,7 +189,8 @@ TEST(CodecPictures, YuvToRgbEqualsSwsScale) {
   // at the texture sizes of the codec and odd multiples of the SIMD width.
   uint32_t state = 5;
   auto next = [&] { return static_cast<uint8_t>((state = state * 1664525u + 1013904223u) >> 24); };
-  for (const auto& [w, h] : {std::pair{512, 512}, std::pair{128, 128}, std::pair{198, 90}, std::pair{64, 8}}) {
+  for (const auto& [w, h] :
+       {std::pair{512, 512}, std::pair{128, 128}, std::pair{198, 90}, std::pair{64, 8}}) {
     ColourConverter converter;
     ASSERT_TRUE(converter.PrepareFrameToRgb(w, h).ok());
     if (w == 512 && !converter.uses_tables())
@@ -197,7 +205,8 @@ TEST(CodecPictures, YuvToRgbEqualsSwsScale) {
         for (int y = 0; y < ph; ++y)
           for (int x = 0; x < pw; ++x) {
             uint8_t value = next();
-            if (variant == 1) value = static_cast<uint8_t>(128 + 100 * std::sin(0.05 * x + 0.03 * y + plane));
+            if (variant == 1)
+              value = static_cast<uint8_t>(128 + 100 * std::sin(0.05 * x + 0.03 * y + plane));
             if (variant == 2 && plane) value = ((x / 3 + y / 2) % 2) ? 255 : 0;
             if (variant == 3 && plane) value = (y % 2) ? 250 : 3;
             frame->data[plane][y * frame->linesize[plane] + x] = value;

@@ -76,10 +76,12 @@ Coded CodeAndMeasure(const EncoderOptions& options, int frame_count = 50) {
   }
   result.psnr_db = 10 * std::log10(255.0 * 255.0 * samples / std::max(squared, 1e-9));
   result.rms_mm = std::sqrt(geometric / std::max<int64_t>(valid, 1));
-  std::printf("target %lld bit/s share %.2f psnr target %.1f: total %.1f kbit/s (disp %.1f, tex %.1f), "
-              "PSNR %.2f dB, RMS %.3f mm\n", static_cast<long long>(options.bitrate_bps),
-              options.displacement_share, options.texture_psnr_db, result.total_kbps,
-              result.displacement_kbps, result.texture_kbps, result.psnr_db, result.rms_mm);
+  std::printf(
+      "target %lld bit/s share %.2f psnr target %.1f: total %.1f kbit/s (disp %.1f, tex %.1f), "
+      "PSNR %.2f dB, RMS %.3f mm\n",
+      static_cast<long long>(options.bitrate_bps), options.displacement_share,
+      options.texture_psnr_db, result.total_kbps, result.displacement_kbps, result.texture_kbps,
+      result.psnr_db, result.rms_mm);
   return result;
 }
 

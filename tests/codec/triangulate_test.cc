@@ -183,12 +183,13 @@ TEST(CodecTriangulate, MovingEllipsoidGivesTheMeshOfAFreshCache) {
 
 // The triangulation as first written (scalar, one pass per stage): the optimised code
 // (ray tables in SIMD, edge lengths per block row) must give exactly this mesh.
-Mesh ReferenceMesh(const EllipsoidFrame& frame, const MapGeometry& g, const DisplacementQuantiser& q,
-                   double max_edge_mm) {
+Mesh ReferenceMesh(const EllipsoidFrame& frame, const MapGeometry& g,
+                   const DisplacementQuantiser& q, double max_edge_mm) {
   Mesh mesh;
   const Ellipsoid& e = frame.ellipsoid;
   const double lengths[3] = {e.axis1.norm(), e.axis2.norm(), e.axis3.norm()};
-  const Eigen::Vector3d u1 = e.axis1 / lengths[0], u2 = e.axis2 / lengths[1], u3 = e.axis3 / lengths[2];
+  const Eigen::Vector3d u1 = e.axis1 / lengths[0], u2 = e.axis2 / lengths[1],
+                        u3 = e.axis3 / lengths[2];
   const int w = g.width, h = g.height;
   constexpr uint32_t kNone = UINT32_MAX;
   std::vector<uint32_t> vertex_of(static_cast<size_t>(w) * h, kNone);
@@ -198,16 +199,17 @@ Mesh ReferenceMesh(const EllipsoidFrame& frame, const MapGeometry& g, const Disp
       const uint32_t code = PackedCode(frame.displacement.pixels.data() + 3 * k);
       if (code == 0) continue;
       const double phi = g.Phi(j), theta = g.Theta(i);
-      const double f[3] = {std::cos(phi) * std::sin(theta), std::sin(phi), std::cos(phi) * std::cos(theta)};
+      const double f[3] = {std::cos(phi) * std::sin(theta), std::sin(phi),
+                           std::cos(phi) * std::cos(theta)};
       const double x[3] = {f[0] * lengths[0], f[1] * lengths[1], f[2] * lengths[2]};
       const double norm = std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
       const double l[3] = {x[0] / norm, x[1] / norm, x[2] / norm};
       const double d = code * q.step_mm();
       vertex_of[k] = static_cast<uint32_t>(mesh.positions.size());
-      mesh.positions.push_back({
-          static_cast<float>(e.centre.x() + d * (l[0] * u1.x() + l[1] * u2.x() + l[2] * u3.x())),
-          static_cast<float>(e.centre.y() + d * (l[0] * u1.y() + l[1] * u2.y() + l[2] * u3.y())),
-          static_cast<float>(e.centre.z() + d * (l[0] * u1.z() + l[1] * u2.z() + l[2] * u3.z()))});
+      mesh.positions.push_back(
+          {static_cast<float>(e.centre.x() + d * (l[0] * u1.x() + l[1] * u2.x() + l[2] * u3.x())),
+           static_cast<float>(e.centre.y() + d * (l[0] * u1.y() + l[1] * u2.y() + l[2] * u3.y())),
+           static_cast<float>(e.centre.z() + d * (l[0] * u1.z() + l[1] * u2.z() + l[2] * u3.z()))});
       mesh.uvs.push_back({(i + 0.5f) * (1.0f / w), (j + 0.5f) * (1.0f / h)});
     }
   }
@@ -217,14 +219,18 @@ Mesh ReferenceMesh(const EllipsoidFrame& frame, const MapGeometry& g, const Disp
     return x * x + y * y + z * z;
   };
   const float max2 = static_cast<float>(max_edge_mm * max_edge_mm);
-  auto close = [&](uint32_t a, uint32_t b) { return a != kNone && b != kNone && squared(a, b) < max2; };
+  auto close = [&](uint32_t a, uint32_t b) {
+    return a != kNone && b != kNone && squared(a, b) < max2;
+  };
   for (int j = 0; j + 1 < h; ++j) {
     for (int i = 0; i + 1 < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
-      const uint32_t a = vertex_of[k], b = vertex_of[k + w], c = vertex_of[k + 1], d = vertex_of[k + w + 1];
+      const uint32_t a = vertex_of[k], b = vertex_of[k + w], c = vertex_of[k + 1],
+                     d = vertex_of[k + w + 1];
       const bool ab = close(a, b), ac = close(a, c), bd = close(b, d), cd = close(c, d);
       if (!((ab && ac) || (bd && cd) || (ab && bd) || (cd && ac))) continue;
-      const bool split_bc = a == kNone || d == kNone || (b != kNone && c != kNone && squared(b, c) <= squared(a, d));
+      const bool split_bc =
+          a == kNone || d == kNone || (b != kNone && c != kNone && squared(b, c) <= squared(a, d));
       if (split_bc) {
         if (!close(b, c)) continue;
         if (ab && ac) mesh.faces.push_back({a, b, c});
@@ -256,7 +262,9 @@ TEST(CodecTriangulate, EqualsTheScalarReferenceBitForBit) {
     for (int trial = 0; trial < 3; ++trial) {
       EllipsoidFrame frame = ConstantFrame(g, q, 100.0);
       frame.ellipsoid = Ellipsoid::AxisAligned(Eigen::Vector3d(3, -7, 11), 90.0 + trial, 1.5);
-      const Eigen::Matrix3d r = Eigen::AngleAxisd(0.1 + 0.3 * trial, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+      const Eigen::Matrix3d r =
+          Eigen::AngleAxisd(0.1 + 0.3 * trial, Eigen::Vector3d(1, 2, 3).normalized())
+              .toRotationMatrix();
       frame.ellipsoid.axis1 = r * frame.ellipsoid.axis1;
       frame.ellipsoid.axis2 = r * frame.ellipsoid.axis2;
       frame.ellipsoid.axis3 = r * frame.ellipsoid.axis3;

@@ -11,8 +11,8 @@
 #include "facecast/codec/options.h"
 
 namespace {
-constexpr int kMaxFrames = 48;   // frames read per input
-constexpr int kMaxMeshes = 3;    // frames triangulated per input
+constexpr int kMaxFrames = 48;  // frames read per input
+constexpr int kMaxMeshes = 3;   // frames triangulated per input
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

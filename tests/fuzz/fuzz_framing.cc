@@ -58,8 +58,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
           EnvelopeParser again(kMaxMessageBytes);
           again.Feed(framed.data(), framed.size());
           proto::Envelope copy;
-          if (!again.Next(&copy).ok() ||
-              copy.SerializeAsString() != envelope.SerializeAsString())
+          if (!again.Next(&copy).ok() || copy.SerializeAsString() != envelope.SerializeAsString())
             __builtin_trap();
           break;
         }

@@ -39,8 +39,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (result.code != proto::Error::CODE_UNSPECIFIED || result.auth_failure) __builtin_trap();
       break;
     case HandshakeParse::State::kFailed:
-      if (result.code == proto::Error::CODE_UNSPECIFIED || result.message.empty())
-        __builtin_trap();
+      if (result.code == proto::Error::CODE_UNSPECIFIED || result.message.empty()) __builtin_trap();
       // Only the token check reports auth failures, and only when it runs.
       if (result.auth_failure &&
           (policy.allow_anonymous || (result.code != proto::Error::CODE_UNAUTHORIZED &&

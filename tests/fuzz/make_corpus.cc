@@ -33,7 +33,8 @@ bool Fail(const std::string& what, const Status& status) {
 
 void WriteFile(const fs::path& path, const std::vector<uint8_t>& bytes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
   std::printf("%s (%zu bytes)\n", path.c_str(), bytes.size());
 }
 std::vector<uint8_t> ReadFile(const fs::path& path) {
@@ -46,8 +47,8 @@ struct Stream {
   std::vector<EncodedFrame> frames;
 };
 
-bool EncodeStream(VideoCodec displacement, VideoCodec texture, int map, int tex, int count,
-                  int gop, Stream* out) {
+bool EncodeStream(VideoCodec displacement, VideoCodec texture, int map, int tex, int count, int gop,
+                  Stream* out) {
   ProceduralHeadOptions head;
   head.map.width = head.map.height = map;
   head.texture_width = head.texture_height = tex;
@@ -79,7 +80,8 @@ bool EncodeStream(VideoCodec displacement, VideoCodec texture, int map, int tex,
 // Writes an archive; with `close` false the bytes are taken while the writer is still open.
 bool WriteArchive(const fs::path& path, const Stream& stream, bool close) {
   const fs::path temporary = path.string() + ".tmp";
-  Result<std::unique_ptr<ArchiveWriter>> writer = ArchiveWriter::Open(temporary.string(), stream.header);
+  Result<std::unique_ptr<ArchiveWriter>> writer =
+      ArchiveWriter::Open(temporary.string(), stream.header);
   if (!writer.ok()) return Fail("archive", writer.status());
   for (const EncodedFrame& frame : stream.frames)
     if (Status s = (*writer)->Write(frame); !s.ok()) return Fail("write", s);
@@ -152,10 +154,10 @@ bool WriteHandshakeSeeds(const fs::path& dir) {
   seeds.push_back({"publish_valid.bin",
                    stream(kChecked, {Hello(publish), Join("demo", proto::ROLE_PUBLISH)}),
                    State::kJoined, proto::Error::CODE_UNSPECIFIED});
-  seeds.push_back({"subscribe_valid_then_request.bin",
-                   stream(kChecked, {Hello(subscribe), Join("demo", proto::ROLE_SUBSCRIBE),
-                                     request}),
-                   State::kJoined, proto::Error::CODE_UNSPECIFIED});
+  seeds.push_back(
+      {"subscribe_valid_then_request.bin",
+       stream(kChecked, {Hello(subscribe), Join("demo", proto::ROLE_SUBSCRIBE), request}),
+       State::kJoined, proto::Error::CODE_UNSPECIFIED});
   seeds.push_back({"anonymous.bin",
                    stream(kAnonymous, {Hello(""), Join("room-1.a_b", proto::ROLE_SUBSCRIBE)}),
                    State::kJoined, proto::Error::CODE_UNSPECIFIED});
@@ -206,11 +208,13 @@ bool WriteHandshakeSeeds(const fs::path& dir) {
     std::vector<uint8_t> bytes =
         stream(kChecked, {Hello(publish), Join("demo", proto::ROLE_PUBLISH)});
     bytes.resize(bytes.size() - 5);
-    seeds.push_back({"truncated_join.bin", bytes, State::kNeedMoreInput,
-                     proto::Error::CODE_UNSPECIFIED});
+    seeds.push_back(
+        {"truncated_join.bin", bytes, State::kNeedMoreInput, proto::Error::CODE_UNSPECIFIED});
   }
-  seeds.push_back({"garbage_body.bin", {kChecked, 0x00, 0x00, 0x00, 0x03, 0x0A, 0x7F, 0xFF},
-                   State::kFailed, proto::Error::CODE_BAD_MESSAGE});
+  seeds.push_back({"garbage_body.bin",
+                   {kChecked, 0x00, 0x00, 0x00, 0x03, 0x0A, 0x7F, 0xFF},
+                   State::kFailed,
+                   proto::Error::CODE_BAD_MESSAGE});
 
   fs::create_directories(dir);
   bool ok = true;
@@ -257,12 +261,12 @@ int main(int argc, char** argv) {
       !WriteArchive(archive / "x264rgb_3frames_unclosed.mkv", h264, false))
     return 1;
   const std::vector<uint8_t> full = ReadFile(archive / "x264rgb_3frames.mkv");
-  for (const auto& [name, length] :
-       std::initializer_list<std::pair<const char*, size_t>>{
+  for (const auto& [name, length] : std::initializer_list<std::pair<const char*, size_t>>{
            {"x264rgb_cut_header.mkv", full.size() / 8},
            {"x264rgb_cut_half.mkv", full.size() / 2},
            {"x264rgb_cut_end.mkv", full.size() - 7}})
-    WriteFile(archive / name, std::vector<uint8_t>(full.begin(), full.begin() + static_cast<ptrdiff_t>(length)));
+    WriteFile(archive / name,
+              std::vector<uint8_t>(full.begin(), full.begin() + static_cast<ptrdiff_t>(length)));
 
   const fs::path framing = out / "framing";
   {

@@ -40,7 +40,8 @@ int main(int argc, char** argv) {
   }
   for (const fs::path& input : inputs) {
     std::ifstream in(input, std::ios::binary);
-    const std::vector<char> bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+    const std::vector<char> bytes{std::istreambuf_iterator<char>(in),
+                                  std::istreambuf_iterator<char>()};
     // An exactly sized heap copy, so sanitizers catch reads past the end.
     std::unique_ptr<uint8_t[]> copy(new uint8_t[std::max<size_t>(bytes.size(), 1)]);
     std::copy(bytes.begin(), bytes.end(), copy.get());

@@ -1,8 +1,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Dense>
 #include <gtest/gtest.h>
+#include <Eigen/Dense>
 
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/reconstruction.h"
@@ -28,7 +28,9 @@ TEST(EllipsoidalMapping, SphereAroundTheCentreMapsToItsRadius) {
   TriangleMesh two = MakeSphere(Eigen::Vector3d(5, -3, 2), 60, 60);
   const size_t offset = two.vertices.size();
   for (const auto& v : sphere.vertices) two.vertices.push_back(v);
-  for (auto f : sphere.faces) two.faces.push_back({f[0] + uint32_t(offset), f[1] + uint32_t(offset), f[2] + uint32_t(offset)});
+  for (auto f : sphere.faces)
+    two.faces.push_back(
+        {f[0] + uint32_t(offset), f[1] + uint32_t(offset), f[2] + uint32_t(offset)});
   const ViewMap both = MapMeshToEllipsoid(two, e, geometry);
   EXPECT_GT(both.non_injective, 0);
   // Away from the poles, where the coarse inner sphere's triangles span too wide a theta.
@@ -88,7 +90,8 @@ TEST(HoleFilling, MovingLeastSquaresRestoresAQuadratic) {
 int64_t ReferenceFillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
   const int W = map->width, H = map->height;
   const std::vector<uint8_t>& m = map->mask;
-  const std::vector<uint8_t> mc = Erode(Dilate(m, W, H, options.closing_size), W, H, options.closing_size);
+  const std::vector<uint8_t> mc =
+      Erode(Dilate(m, W, H, options.closing_size), W, H, options.closing_size);
   std::vector<uint8_t> mh(m.size());
   for (size_t k = 0; k < m.size(); ++k) mh[k] = mc[k] && !m[k];
   std::vector<uint8_t> mn = Dilate(mh, W, H, options.neighbourhood_size);
@@ -135,7 +138,8 @@ TEST(HoleFilling, FastFitIsBitIdenticalToTheStraightforwardOne) {
   DisplacementMap map(90, 70);
   for (int j = 0; j < 70; ++j)
     for (int i = 0; i < 90; ++i) {
-      map.distance_mm[map.Index(i, j)] = 100 + 0.2 * i + 8 * std::sin(0.1 * j) + 0.01 * (rng() % 100);
+      map.distance_mm[map.Index(i, j)] =
+          100 + 0.2 * i + 8 * std::sin(0.1 * j) + 0.01 * (rng() % 100);
       map.mask[map.Index(i, j)] = (i - 45) * (i - 45) + (j - 35) * (j - 35) < 900 && rng() % 7 != 0;
     }
   for (int j = 30; j < 34; ++j)
@@ -183,7 +187,9 @@ TEST(Reconstructor, ProceduralHeadAtHalfResolution) {
   for (int j = 0; j < 64; ++j)
     for (int i = 0; i < 64; ++i) {
       const size_t k = truth.Index(i, j);
-      if (!truth.mask[k] || std::abs(options.map.Theta(i)) > 1.0 || std::abs(options.map.Phi(j)) > 1.0) continue;
+      if (!truth.mask[k] || std::abs(options.map.Theta(i)) > 1.0 ||
+          std::abs(options.map.Phi(j)) > 1.0)
+        continue;
       ++face;
       if (!rec->fused.mask[k]) continue;
       se += std::pow(rec->fused.distance_mm[k] - truth.distance_mm[k], 2);
@@ -228,9 +234,11 @@ TEST(Morphology, DilateAndErodeMatchTheBruteForceDefinition) {
   const int W = 37, H = 23;
   for (int density : {2, 20, 60, 95}) {
     std::vector<uint8_t> mask(static_cast<size_t>(W) * H);
-    for (auto& v : mask) v = static_cast<int>(rng() % 100) < density ? static_cast<uint8_t>(1 + rng() % 3) : 0;
+    for (auto& v : mask)
+      v = static_cast<int>(rng() % 100) < density ? static_cast<uint8_t>(1 + rng() % 3) : 0;
     for (int size : {1, 3, 5, 9, 13}) {
-      EXPECT_EQ(Dilate(mask, W, H, size), ReferenceDilate(mask, W, H, size)) << density << " " << size;
+      EXPECT_EQ(Dilate(mask, W, H, size), ReferenceDilate(mask, W, H, size))
+          << density << " " << size;
       std::vector<uint8_t> inverse(mask.size());
       for (size_t k = 0; k < mask.size(); ++k) inverse[k] = !mask[k];
       std::vector<uint8_t> expected = ReferenceDilate(inverse, W, H, size);
@@ -255,7 +263,8 @@ TEST(Triangulation, OnePassMeshEqualsRangeImageThenMesh) {
       const size_t k = static_cast<size_t>(y) * rect->width + x;
       if (rng() % 10 == 0) continue;  // holes
       // A smooth surface with a step (some faces dropped by the edge constraint).
-      disparity.values[k] = d0 + 0.01f * x + (x > rect->width / 2 ? 3.0f : 0.0f) + 0.001f * (rng() % 100);
+      disparity.values[k] =
+          d0 + 0.01f * x + (x > rect->width / 2 ? 3.0f : 0.0f) + 0.001f * (rng() % 100);
       score.values[k] = 0.5f + 0.001f * (rng() % 400);
     }
   const MeshingOptions options;
@@ -267,7 +276,8 @@ TEST(Triangulation, OnePassMeshEqualsRangeImageThenMesh) {
   ASSERT_TRUE(mesh.ok());
   ASSERT_GT(expected.faces.size(), 1000u);
   ASSERT_EQ(mesh->vertices.size(), expected.vertices.size());
-  for (size_t v = 0; v < expected.vertices.size(); ++v) ASSERT_EQ(mesh->vertices[v], expected.vertices[v]) << v;
+  for (size_t v = 0; v < expected.vertices.size(); ++v)
+    ASSERT_EQ(mesh->vertices[v], expected.vertices[v]) << v;
   EXPECT_EQ(mesh->confidence, expected.confidence);
   EXPECT_EQ(mesh->faces, expected.faces);
   EXPECT_FALSE(TriangulateAndMesh(FloatImage(8, 8), score, *rect, options).ok());

@@ -68,8 +68,9 @@ TEST(Rig, RendersPlaneWithPatternShadowsAndDepth) {
   // Ground-truth depth at the image centre: distance along the optical axis to z = 100.
   const CameraModel& cam = (*rig)->units()[1].left;
   const Eigen::Vector3d axis = cam.R.row(2).transpose();
-  const double expected = (Eigen::Vector3d(0, 0, 100) - cam.Centre()).dot(Eigen::Vector3d::UnitZ()) /
-                          axis.dot(Eigen::Vector3d::UnitZ());
+  const double expected =
+      (Eigen::Vector3d(0, 0, 100) - cam.Centre()).dot(Eigen::Vector3d::UnitZ()) /
+      axis.dot(Eigen::Vector3d::UnitZ());
   const double centre_depth = unit.left_depth.At(96, 72);
   EXPECT_NEAR(centre_depth, std::abs(expected), 2.0);
   // Textured where the plane is: grey-level spread from the dots.
@@ -108,7 +109,8 @@ TEST(Calibration, SimulatedChartsReprojectBelowThreeTenthsPixel) {
   EXPECT_NEAR(calibration->right.t.norm(), 200.0, 2.0);
   EXPECT_NEAR(calibration->left.K(0, 0), unit.left.K(0, 0), unit.left.K(0, 0) * 0.02);
   // Save and load.
-  const std::string path = (std::filesystem::temp_directory_path() / "facecast_calibration_test.txt").string();
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "facecast_calibration_test.txt").string();
   ASSERT_TRUE(SaveCalibration(path, {*calibration}).ok());
   auto loaded = LoadCalibration(path);
   ASSERT_TRUE(loaded.ok());

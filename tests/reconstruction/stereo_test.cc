@@ -36,7 +36,8 @@ Pair RenderPair(const TriangleMesh& mesh, double scale) {
 }
 
 TEST(Stereo, PlaneDisparitiesMatchGroundTruth) {
-  const Pair pair = RenderPair(MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 30), 0.5);
+  const Pair pair =
+      RenderPair(MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 30), 0.5);
   StereoOptions options;
   options.min_disparity = static_cast<int>(pair.rect.DisparityAtDepth(900));
   options.max_disparity = static_cast<int>(pair.rect.DisparityAtDepth(550)) + 1;
@@ -95,7 +96,8 @@ TEST(Triangulation, TwoProjectionMatricesRecoverThePoint) {
   double depth;
   ASSERT_TRUE(unit.left.Project(x, &ul, &depth));
   ASSERT_TRUE(unit.right.Project(x, &ur, &depth));
-  const Eigen::Vector3d back = TriangulatePoint(unit.left.Projection(), unit.right.Projection(), ul, ur);
+  const Eigen::Vector3d back =
+      TriangulatePoint(unit.left.Projection(), unit.right.Projection(), ul, ur);
   EXPECT_LT((back - x).norm(), 1e-6);
 }
 
@@ -132,7 +134,8 @@ TEST(Stereo, FastSweepIsBitIdenticalToTheReference) {
     int guided, threads;
     bool adaptive;
   };
-  for (const Variant v : {Variant{0, 1, true}, Variant{6, 1, true}, Variant{3, 2, true}, Variant{0, 2, false}}) {
+  for (const Variant v :
+       {Variant{0, 1, true}, Variant{6, 1, true}, Variant{3, 2, true}, Variant{0, 2, false}}) {
     StereoOptions o = options;
     o.guided_radius = v.guided;
     o.threads = v.threads;
@@ -147,7 +150,8 @@ TEST(Stereo, FastSweepIsBitIdenticalToTheReference) {
     EXPECT_EQ(fast->stats.valid, reference->stats.valid);
     EXPECT_EQ(fast->stats.seeds, reference->stats.seeds);
     EXPECT_EQ(fast->stats.mean_best, reference->stats.mean_best);
-    EXPECT_EQ(fast->disparity.values, reference->disparity.values) << "guided " << v.guided << " threads " << v.threads;
+    EXPECT_EQ(fast->disparity.values, reference->disparity.values)
+        << "guided " << v.guided << " threads " << v.threads;
     EXPECT_EQ(fast->score.values, reference->score.values);
     EXPECT_EQ(again->disparity.values, reference->disparity.values);
   }
@@ -183,7 +187,8 @@ SlantedPair MakeSlantedPair(int width, int height, double d0, double g) {
   }
   auto texture = [&](double x, double y) {
     double s = 0;
-    for (size_t k = 0; k < fx.size(); ++k) s += amp[k] * std::sin(2 * 3.14159265358979 * (fx[k] * x + fy[k] * y) + phase[k]);
+    for (size_t k = 0; k < fx.size(); ++k)
+      s += amp[k] * std::sin(2 * 3.14159265358979 * (fx[k] * x + fy[k] * y) + phase[k]);
     return std::clamp(128 + 14 * s, 0.0, 255.0);
   };
   SlantedPair pair{GrayImage(width, height), GrayImage(width, height), d0, g};
@@ -224,9 +229,11 @@ TEST(StereoRefinement, SlantedWindowBeatsTheParabolaOnAForeshortenedPair) {
   int64_t n_parabola = 0, n_refined = 0;
   const double rms_parabola = DisparityRms(parabola->disparity, pair, &n_parabola);
   const double rms_refined = DisparityRms(refined->disparity, pair, &n_refined);
-  std::printf("slanted pair g = 0.25: parabola %.4f px (%lld px), refined %.4f px (%lld px, %lld refined)\n",
-              rms_parabola, static_cast<long long>(n_parabola), rms_refined, static_cast<long long>(n_refined),
-              static_cast<long long>(refined->stats.refined));
+  std::printf(
+      "slanted pair g = 0.25: parabola %.4f px (%lld px), refined %.4f px (%lld px, %lld "
+      "refined)\n",
+      rms_parabola, static_cast<long long>(n_parabola), rms_refined,
+      static_cast<long long>(n_refined), static_cast<long long>(refined->stats.refined));
   EXPECT_GT(n_parabola, 5000);
   EXPECT_GT(n_refined, n_parabola * 9 / 10);
   EXPECT_GT(refined->stats.refined, n_refined / 2);

@@ -22,10 +22,10 @@ TEST(Base64Url, MatchesRfc4648Vectors) {
   EXPECT_EQ(out, "foobar");
   ASSERT_TRUE(Base64UrlDecode("-_8", &out));
   EXPECT_EQ(out, "\xfb\xff");
-  EXPECT_FALSE(Base64UrlDecode("Zm9v=", &out));   // padding
-  EXPECT_FALSE(Base64UrlDecode("Zm+v", &out));    // standard alphabet
-  EXPECT_FALSE(Base64UrlDecode("Z", &out));       // impossible length
-  EXPECT_FALSE(Base64UrlDecode("Zh", &out));      // non-zero trailing bits
+  EXPECT_FALSE(Base64UrlDecode("Zm9v=", &out));  // padding
+  EXPECT_FALSE(Base64UrlDecode("Zm+v", &out));   // standard alphabet
+  EXPECT_FALSE(Base64UrlDecode("Z", &out));      // impossible length
+  EXPECT_FALSE(Base64UrlDecode("Zh", &out));     // non-zero trailing bits
 }
 
 TEST(Token, RoundTrips) {
@@ -64,7 +64,8 @@ TEST(Token, RefusesForgedExpiredAndMalformed) {
   EXPECT_EQ(VerifyToken("a.b.c", kSecret, 0).error, TokenError::kMalformed);
   EXPECT_EQ(VerifyToken(std::string(2000, 'a') + ".b", kSecret, 0).error, TokenError::kMalformed);
   // Any change of the payload breaks the signature.
-  std::string altered = Base64UrlEncode("room|subscribe|9999999999") + token.substr(token.find('.'));
+  std::string altered =
+      Base64UrlEncode("room|subscribe|9999999999") + token.substr(token.find('.'));
   EXPECT_EQ(VerifyToken(altered, kSecret, 0).error, TokenError::kForged);
   for (size_t i = 0; i < token.size(); ++i) {
     std::string t = token;

@@ -41,7 +41,8 @@ Child Spawn(const std::vector<std::string>& args, const std::vector<std::string>
   for (std::string& e : env_storage) envp.push_back(e.data());
   envp.push_back(nullptr);
   Child child;
-  if (posix_spawn(&child.pid, FACECAST_SERVER_EXE, &actions, nullptr, argv.data(), envp.data()) != 0)
+  if (posix_spawn(&child.pid, FACECAST_SERVER_EXE, &actions, nullptr, argv.data(), envp.data()) !=
+      0)
     child.pid = -1;
   posix_spawn_file_actions_destroy(&actions);
   close(pipe_fds[1]);
@@ -122,8 +123,8 @@ TEST(ServerCli, ServesAndStopsOnSigterm) {
   ASSERT_GT(child.pid, 0);
   std::string err;
   std::smatch m;
-  ASSERT_TRUE(ReadUntil(child, std::regex("event=listening port=(\\d+) metrics_port=(\\d+)"),
-                        &err, &m))
+  ASSERT_TRUE(
+      ReadUntil(child, std::regex("event=listening port=(\\d+) metrics_port=(\\d+)"), &err, &m))
       << err;
   const uint16_t port = static_cast<uint16_t>(std::stoi(m[1]));
   const uint16_t metrics_port = static_cast<uint16_t>(std::stoi(m[2]));

@@ -62,11 +62,13 @@ TEST_F(ServerTest, FanOutIsByteIdenticalForEverySubscriber) {
   RawClient publisher;
   ASSERT_NO_FATAL_FAILURE(Join(&publisher, "room1", proto::ROLE_PUBLISH));
   std::vector<RawClient> subscribers(3);
-  for (RawClient& s : subscribers) ASSERT_NO_FATAL_FAILURE(Join(&s, "room1", proto::ROLE_SUBSCRIBE));
+  for (RawClient& s : subscribers)
+    ASSERT_NO_FATAL_FAILURE(Join(&s, "room1", proto::ROLE_SUBSCRIBE));
 
   std::vector<std::vector<uint8_t>> sent;
   sent.push_back(FrameMessage(HeaderMessage()));
-  for (uint32_t i = 0; i < 40; ++i) sent.push_back(FrameMessage(FrameMessageFor(i, i % 10 == 0, 1000 + i)));
+  for (uint32_t i = 0; i < 40; ++i)
+    sent.push_back(FrameMessage(FrameMessageFor(i, i % 10 == 0, 1000 + i)));
   for (const auto& bytes : sent) ASSERT_TRUE(publisher.SendBytes(bytes));
 
   for (RawClient& s : subscribers) {
@@ -161,9 +163,8 @@ TEST_F(ServerTest, StalledSubscriberIsCutWhileFastOneGetsEveryFrame) {
   for (uint32_t i = 0; i < kFrames; ++i) EXPECT_EQ(received[i], frames[i]) << "frame " << i;
 
   // The stalled one is disconnected as too slow; everyone else is unaffected.
-  EXPECT_TRUE(WaitUntil([&] {
-    return Metric("facecast_errors_sent_total{code=\"too_slow\"}") == 1;
-  }));
+  EXPECT_TRUE(
+      WaitUntil([&] { return Metric("facecast_errors_sent_total{code=\"too_slow\"}") == 1; }));
   EXPECT_TRUE(stalled.WaitClosed());
   EXPECT_EQ(Metric("facecast_subscribers"), 1);
   ASSERT_TRUE(publisher.Send(FrameMessageFor(kFrames, true)));
@@ -230,9 +231,8 @@ TEST_F(ServerTest, KeyframeRequestsAreForwardedAndThrottled) {
   ASSERT_TRUE(e.has_keyframe_request());
   EXPECT_EQ(e.keyframe_request().room(), "kf");
   EXPECT_EQ(e.keyframe_request().reason(), "gap");
-  EXPECT_TRUE(WaitUntil([&] {
-    return Metric("facecast_keyframe_requests_total{outcome=\"throttled\"}") == 4;
-  }));
+  EXPECT_TRUE(WaitUntil(
+      [&] { return Metric("facecast_keyframe_requests_total{outcome=\"throttled\"}") == 4; }));
   EXPECT_EQ(Metric("facecast_keyframe_requests_total{outcome=\"forwarded\"}"), 1);
   EXPECT_EQ(publisher.Read(&e, 200), ReadResult::kTimeout);
 }
@@ -332,7 +332,8 @@ TEST_F(ServerTest, GarbageBytesEndOnlyThatConnection) {
     for (uint8_t& b : garbage) b = static_cast<uint8_t>(rng());
     if (round % 2 == 0) {  // a plausible length with a garbage body
       const uint32_t n = static_cast<uint32_t>(garbage.size() - 1);
-      garbage.insert(garbage.begin(), {0, 0, static_cast<uint8_t>(n >> 8), static_cast<uint8_t>(n)});
+      garbage.insert(garbage.begin(),
+                     {0, 0, static_cast<uint8_t>(n >> 8), static_cast<uint8_t>(n)});
       garbage.resize(4 + n);
     }
     ASSERT_TRUE(bad.SendBytes(garbage));

@@ -291,8 +291,8 @@ inline const TestCertificate& SelfSignedCertificate() {
     c.key = (dir / "key.pem").string();
     const std::string command =
         "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 "
-        "-subj /CN=127.0.0.1 -addext subjectAltName=IP:127.0.0.1 -keyout " + c.key +
-        " -out " + c.cert + " >/dev/null 2>&1";
+        "-subj /CN=127.0.0.1 -addext subjectAltName=IP:127.0.0.1 -keyout " +
+        c.key + " -out " + c.cert + " >/dev/null 2>&1";
     c.ok = std::system(command.c_str()) == 0;
     return c;
   }();

@@ -76,8 +76,7 @@ class StreamClient {
   }
 
  private:
-  static constexpr bool kWebSocket =
-      !std::is_same_v<Stream, asio::ssl::stream<tcp::socket>>;
+  static constexpr bool kWebSocket = !std::is_same_v<Stream, asio::ssl::stream<tcp::socket>>;
   Stream stream_;
 };
 

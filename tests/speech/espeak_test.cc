@@ -23,11 +23,12 @@ TEST(EspeakTest, MappingTable) {
   EXPECT_TRUE(ArpabetForEspeak("Q!", "", &known).empty());
   EXPECT_FALSE(known);
   // Every ARPAbet phoneme the table produces has a viseme.
-  for (const char* m : {"p", "b", "t", "t#", "t2", "d", "k", "g", "x", "?", "f", "v", "T", "D",
-                        "s", "z", "S", "Z", "tS", "dZ", "h", "m", "n", "n-", "N", "l", "r", "r-",
-                        "w", "j", "@", "@2", "a#", "3", "3:", "a", "aa", "A:", "0", "V", "E",
-                        "I", "I2", "i", "i:", "O", "O2", "O:", "U", "u:", "eI", "aI", "aU",
-                        "OI", "oU", "aI3", "i@", "i@3", "e@", "O@", "o@", "U@"}) {
+  for (const char* m :
+       {"p",  "b",  "t",  "t#",  "t2", "d",   "k",  "g",  "x",  "?", "f",  "v",  "T",
+        "D",  "s",  "z",  "S",   "Z",  "tS",  "dZ", "h",  "m",  "n", "n-", "N",  "l",
+        "r",  "r-", "w",  "j",   "@",  "@2",  "a#", "3",  "3:", "a", "aa", "A:", "0",
+        "V",  "E",  "I",  "I2",  "i",  "i:",  "O",  "O2", "O:", "U", "u:", "eI", "aI",
+        "aU", "OI", "oU", "aI3", "i@", "i@3", "e@", "O@", "o@", "U@"}) {
     const auto arpabet = ArpabetForEspeak(m, "", &known);
     EXPECT_TRUE(known) << m;
     ASSERT_FALSE(arpabet.empty()) << m;

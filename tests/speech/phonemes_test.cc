@@ -35,8 +35,8 @@ double MeanStartErrorMs(const std::vector<TimedPhoneme>& truth,
   return *compared ? 1000 * sum / *compared : 1e9;
 }
 
-double VisemeAccuracy(const std::vector<TimedPhoneme>& truth,
-                      const std::vector<TimedPhoneme>& hyp, double duration) {
+double VisemeAccuracy(const std::vector<TimedPhoneme>& truth, const std::vector<TimedPhoneme>& hyp,
+                      double duration) {
   auto at = [](const std::vector<TimedPhoneme>& p, double t) {
     for (const auto& x : p)
       if (t < x.end_s) return VisemeForPhoneme(x.phoneme).value_or(Viseme::kSilence);
@@ -168,7 +168,8 @@ TEST(PhonemesTest, MismatchedTranscriptIsFlaggedOrRefused) {
 TEST(PhonemesTest, ShortWrongTranscriptOnLongSpeechIsFlagged) {
   Result<SpokenText> spoken = SpeakText(kThesisSentence);
   ASSERT_TRUE(spoken.ok());
-  Result<PhonemeAnalysis> a = AnalyzePhonemes(spoken->audio, "Rice is often served in round bowls.");
+  Result<PhonemeAnalysis> a =
+      AnalyzePhonemes(spoken->audio, "Rice is often served in round bowls.");
   ASSERT_TRUE(a.ok()) << a.status().message();
   EXPECT_TRUE(a->low_confidence);
   ASSERT_FALSE(a->warnings.empty());

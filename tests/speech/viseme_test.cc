@@ -12,14 +12,22 @@ namespace {
 
 TEST(VisemeTest, EveryRowOfTable61) {
   const std::vector<std::pair<std::vector<const char*>, Viseme>> table = {
-      {{"sil", "#"}, Viseme::kSilence},  {{"p", "b", "m"}, Viseme::kPBM},
-      {{"f", "v"}, Viseme::kFV},         {{"th", "dh"}, Viseme::kTh},
-      {{"t", "d"}, Viseme::kTD},         {{"k", "g"}, Viseme::kKG},
-      {{"ch", "jh", "sh"}, Viseme::kChJhSh}, {{"s", "z"}, Viseme::kSZ},
-      {{"n", "l"}, Viseme::kNL},         {{"r"}, Viseme::kR},
-      {{"aa", "ae", "ah"}, Viseme::kA},  {{"eh", "ax"}, Viseme::kE},
-      {{"ih", "iy"}, Viseme::kI},        {{"aw", "uh", "uw"}, Viseme::kU},
-      {{"er"}, Viseme::kEr},             {{"w"}, Viseme::kW},
+      {{"sil", "#"}, Viseme::kSilence},
+      {{"p", "b", "m"}, Viseme::kPBM},
+      {{"f", "v"}, Viseme::kFV},
+      {{"th", "dh"}, Viseme::kTh},
+      {{"t", "d"}, Viseme::kTD},
+      {{"k", "g"}, Viseme::kKG},
+      {{"ch", "jh", "sh"}, Viseme::kChJhSh},
+      {{"s", "z"}, Viseme::kSZ},
+      {{"n", "l"}, Viseme::kNL},
+      {{"r"}, Viseme::kR},
+      {{"aa", "ae", "ah"}, Viseme::kA},
+      {{"eh", "ax"}, Viseme::kE},
+      {{"ih", "iy"}, Viseme::kI},
+      {{"aw", "uh", "uw"}, Viseme::kU},
+      {{"er"}, Viseme::kEr},
+      {{"w"}, Viseme::kW},
       {{"oh", "ow", "oy"}, Viseme::kO},
   };
   std::set<Viseme> seen;

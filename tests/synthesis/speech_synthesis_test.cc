@@ -41,7 +41,8 @@ class SynthesisBlend : public ::testing::Test {
     const ProceduralHead head(train);
     const std::vector<EllipsoidFrame> frames =
         Render(head, static_cast<int>(training_.back().end_s * 25) + 1);
-    Result<VisemeLibrary> library = BuildVisemeLibrary(frames, training_, train.range_mm, train.map);
+    Result<VisemeLibrary> library =
+        BuildVisemeLibrary(frames, training_, train.range_mm, train.map);
     ASSERT_TRUE(library.ok()) << library.status().message();
     library_ = std::move(*library);
     options_ = train;
@@ -68,7 +69,8 @@ TEST_F(SynthesisBlend, KeyframesReproduceTheLibrary) {
     const DisplacementMap& du = library_.Find(Viseme::kU)->displacement;
     double worst = 0;
     for (size_t n = 0; n < d.mask.size(); ++n)
-      if (d.mask[n] && du.mask[n]) worst = std::max(worst, std::abs(d.distance_mm[n] - du.distance_mm[n]));
+      if (d.mask[n] && du.mask[n])
+        worst = std::max(worst, std::abs(d.distance_mm[n] - du.distance_mm[n]));
     EXPECT_LT(worst, 1e-3);
   }
 }
@@ -76,8 +78,10 @@ TEST_F(SynthesisBlend, KeyframesReproduceTheLibrary) {
 TEST_F(SynthesisBlend, SamplesFollowTheTimeline) {
   Result<VisemeSynthesiser> synth = VisemeSynthesiser::Create(library_, {});
   ASSERT_TRUE(synth.ok());
-  const VisemeTimeline timeline = {{Viseme::kSilence, 0.0, 0.2}, {Viseme::kA, 0.2, 0.4},
-                                   {Viseme::kU, 0.4, 0.6}, {Viseme::kSilence, 0.6, 0.8}};
+  const VisemeTimeline timeline = {{Viseme::kSilence, 0.0, 0.2},
+                                   {Viseme::kA, 0.2, 0.4},
+                                   {Viseme::kU, 0.4, 0.6},
+                                   {Viseme::kSilence, 0.6, 0.8}};
   EXPECT_EQ(synth->FrameCount(timeline), 20);  // 25 fps x t^e_{n-1} = 0.8 s
   SynthesisSample s = synth->Sample(timeline, 0.05);
   EXPECT_EQ(s.from, Viseme::kSilence);
@@ -109,7 +113,8 @@ TEST_F(SynthesisBlend, FlowAlignmentBeatsCrossFadeMidTransition) {
   mid.teeth = lerp(a.teeth, u.teeth);
   const ProceduralHead head(options_);
   const EllipsoidFrame truth = head.FrameWithMouth(0, mid, nullptr);
-  const auto region = ProceduralHead::MouthRegion(options_.map, truth.texture.width, truth.texture.height);
+  const auto region =
+      ProceduralHead::MouthRegion(options_.map, truth.texture.width, truth.texture.height);
   double error[2] = {};
   for (int m = 0; m < 2; ++m) {
     SynthesisOptions o;
@@ -123,7 +128,8 @@ TEST_F(SynthesisBlend, FlowAlignmentBeatsCrossFadeMidTransition) {
     int count = 0;
     for (size_t n = 0; n < region.size(); ++n) {
       if (!region[n]) continue;
-      for (int c = 0; c < 3; ++c) sum += std::pow(double(t.pixels[3 * n + c]) - truth.texture.pixels[3 * n + c], 2);
+      for (int c = 0; c < 3; ++c)
+        sum += std::pow(double(t.pixels[3 * n + c]) - truth.texture.pixels[3 * n + c], 2);
       count += 3;
     }
     error[m] = std::sqrt(sum / count);

@@ -120,8 +120,10 @@ TEST(SynthesisVisemeHead, LipsCloseForPBMInContext) {
 }
 
 TEST(SynthesisVisemeHead, CoarticulationIsSmoothAndReachesTargets) {
-  VisemeTimeline timeline = {{Viseme::kSilence, 0.0, 0.3}, {Viseme::kU, 0.3, 0.5},
-                             {Viseme::kI, 0.5, 0.7}, {Viseme::kSilence, 0.7, 1.0}};
+  VisemeTimeline timeline = {{Viseme::kSilence, 0.0, 0.3},
+                             {Viseme::kU, 0.3, 0.5},
+                             {Viseme::kI, 0.5, 0.7},
+                             {Viseme::kSilence, 0.7, 1.0}};
   // Sampled at 1 ms, no parameter jumps by more than 0.03 per ms (smooth transitions).
   MouthShape previous = CoarticulatedMouthShape(timeline, 0);
   for (int ms = 1; ms <= 1000; ++ms) {
@@ -132,8 +134,10 @@ TEST(SynthesisVisemeHead, CoarticulationIsSmoothAndReachesTargets) {
     previous = m;
   }
   // At the viseme middles the targets are nearly reached (within 15%).
-  EXPECT_GT(CoarticulatedMouthShape(timeline, 0.4).rounding, 0.85 * VisemeMouthShape(Viseme::kU).rounding);
-  EXPECT_GT(CoarticulatedMouthShape(timeline, 0.6).spreading, 0.85 * VisemeMouthShape(Viseme::kI).spreading);
+  EXPECT_GT(CoarticulatedMouthShape(timeline, 0.4).rounding,
+            0.85 * VisemeMouthShape(Viseme::kU).rounding);
+  EXPECT_GT(CoarticulatedMouthShape(timeline, 0.6).spreading,
+            0.85 * VisemeMouthShape(Viseme::kI).spreading);
   EXPECT_LT(CoarticulatedMouthShape(timeline, 0.05).Gap(), 0.01);
 }
 

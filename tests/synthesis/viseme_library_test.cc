@@ -37,7 +37,8 @@ TEST_F(SynthesisLibrary, PicksEachVisemeAtItsMiddle) {
     // The longest occurrence; for /A/ (twice, same length) the first.
     const TimedViseme* source = nullptr;
     for (const TimedViseme& v : timeline_)
-      if (v.viseme == e.viseme && (!source || v.end_s - v.start_s > source->end_s - source->start_s))
+      if (v.viseme == e.viseme &&
+          (!source || v.end_s - v.start_s > source->end_s - source->start_s))
         source = &v;
     ASSERT_NE(source, nullptr);
     EXPECT_DOUBLE_EQ(e.source_time_s, source->Middle());
@@ -103,7 +104,8 @@ TEST_F(SynthesisLibrary, RejectsBadBytes) {
   ASSERT_TRUE(bytes.ok());
   const std::vector<uint8_t>& good = *bytes;
   // Every truncation fails cleanly.
-  for (size_t cut : {size_t{0}, size_t{3}, size_t{10}, size_t{70}, good.size() / 2, good.size() - 1}) {
+  for (size_t cut :
+       {size_t{0}, size_t{3}, size_t{10}, size_t{70}, good.size() / 2, good.size() - 1}) {
     EXPECT_FALSE(DecodeVisemeLibrary(good.data(), cut).ok()) << cut;
   }
   auto with = [&](size_t offset, uint8_t value) {
@@ -111,11 +113,11 @@ TEST_F(SynthesisLibrary, RejectsBadBytes) {
     b[offset] = value;
     return DecodeVisemeLibrary(b.data(), b.size());
   };
-  EXPECT_EQ(with(0, 'X').status().code(), StatusCode::kInvalidData);        // magic
-  EXPECT_EQ(with(4, 9).status().code(), StatusCode::kUnsupported);          // version
-  EXPECT_FALSE(with(6, 200).ok());                                          // entry count
-  EXPECT_FALSE(with(11, 0x7f).ok());                                        // huge width
-  EXPECT_FALSE(with(good.size() - 5, good[good.size() - 5] ^ 0x55).ok());   // deflate data
+  EXPECT_EQ(with(0, 'X').status().code(), StatusCode::kInvalidData);       // magic
+  EXPECT_EQ(with(4, 9).status().code(), StatusCode::kUnsupported);         // version
+  EXPECT_FALSE(with(6, 200).ok());                                         // entry count
+  EXPECT_FALSE(with(11, 0x7f).ok());                                       // huge width
+  EXPECT_FALSE(with(good.size() - 5, good[good.size() - 5] ^ 0x55).ok());  // deflate data
   std::vector<uint8_t> longer = good;
   longer.push_back(0);
   EXPECT_FALSE(DecodeVisemeLibrary(longer.data(), longer.size()).ok());

@@ -3,10 +3,10 @@
 #include <unistd.h>
 
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <iostream>
 #include <sstream>
 
@@ -14,8 +14,10 @@ namespace facecast::tools {
 
 Args::Args(std::string command, std::string usage, std::string description,
            std::vector<FlagSpec> flags)
-    : command_(std::move(command)), usage_(std::move(usage)),
-      description_(std::move(description)), flags_(std::move(flags)) {}
+    : command_(std::move(command)),
+      usage_(std::move(usage)),
+      description_(std::move(description)),
+      flags_(std::move(flags)) {}
 
 const FlagSpec* Args::Find(const std::string& name) const {
   for (const FlagSpec& f : flags_)
@@ -81,8 +83,10 @@ std::string Args::Help() const {
   if (!flags_.empty()) out << "\noptions:\n";
   for (const FlagSpec& f : flags_) {
     std::string left = "  --" + f.name + (f.value_name.empty() ? "" : " " + f.value_name);
-    if (left.size() < 26) left.resize(26, ' ');
-    else left += "\n" + std::string(26, ' ');
+    if (left.size() < 26)
+      left.resize(26, ' ');
+    else
+      left += "\n" + std::string(26, ' ');
     out << left << f.help;
     if (!f.default_value.empty()) out << " (default: " << f.default_value << ")";
     out << "\n";
@@ -185,10 +189,18 @@ std::string JsonEscape(const std::string& text) {
   std::string out;
   for (char ch : text) {
     switch (ch) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(ch) < 0x20) {
           char buffer[8];

@@ -12,8 +12,8 @@
 namespace facecast::tools {
 
 struct FlagSpec {
-  std::string name;         ///< without dashes, e.g. "out"
-  std::string value_name;   ///< e.g. "DIR"; empty for a boolean switch
+  std::string name;        ///< without dashes, e.g. "out"
+  std::string value_name;  ///< e.g. "DIR"; empty for a boolean switch
   std::string help;
   std::string default_value;
 };
@@ -58,9 +58,13 @@ class JsonObject {
  public:
   JsonObject& Add(const std::string& key, double value);
   JsonObject& Add(const std::string& key, int64_t value);
-  JsonObject& Add(const std::string& key, int value) { return Add(key, static_cast<int64_t>(value)); }
+  JsonObject& Add(const std::string& key, int value) {
+    return Add(key, static_cast<int64_t>(value));
+  }
   JsonObject& Add(const std::string& key, const std::string& value);
-  JsonObject& Add(const std::string& key, const char* value) { return Add(key, std::string(value)); }
+  JsonObject& Add(const std::string& key, const char* value) {
+    return Add(key, std::string(value));
+  }
   JsonObject& Add(const std::string& key, bool value);
   JsonObject& AddRaw(const std::string& key, const std::string& json);
   std::string str() const { return "{" + body_ + "}"; }

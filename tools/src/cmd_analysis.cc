@@ -9,8 +9,8 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
-#include <random>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -51,13 +51,15 @@ void AddNoise(DisplacementMap* map, double rms_mm, double correlation_px, std::m
   for (int j = 0; j < h; ++j)
     for (int i = 0; i < w; ++i) {
       double s = 0;
-      for (int k = -half; k <= half; ++k) s += taps[k + half] * white[map->Index(std::clamp(i + k, 0, w - 1), j)];
+      for (int k = -half; k <= half; ++k)
+        s += taps[k + half] * white[map->Index(std::clamp(i + k, 0, w - 1), j)];
       tmp[map->Index(i, j)] = s;
     }
   for (int j = 0; j < h; ++j)
     for (int i = 0; i < w; ++i) {
       double s = 0;
-      for (int k = -half; k <= half; ++k) s += taps[k + half] * tmp[map->Index(i, std::clamp(j + k, 0, h - 1))];
+      for (int k = -half; k <= half; ++k)
+        s += taps[k + half] * tmp[map->Index(i, std::clamp(j + k, 0, h - 1))];
       blurred[map->Index(i, j)] = s;
     }
   double sum = 0;
@@ -75,7 +77,8 @@ void AddNoise(DisplacementMap* map, double rms_mm, double correlation_px, std::m
 std::vector<Eigen::Vector3d> Rays(const Ellipsoid& e, const MapGeometry& g) {
   std::vector<Eigen::Vector3d> rays(static_cast<size_t>(g.width) * g.height);
   for (int j = 0; j < g.height; ++j)
-    for (int i = 0; i < g.width; ++i) rays[static_cast<size_t>(j) * g.width + i] = e.Ray(g.Theta(i), g.Phi(j));
+    for (int i = 0; i < g.width; ++i)
+      rays[static_cast<size_t>(j) * g.width + i] = e.Ray(g.Theta(i), g.Phi(j));
   return rays;
 }
 
@@ -88,7 +91,8 @@ struct FitError {
 
 /// Least-squares sphere fit (algebraic, |x|^2 + a.x + b = 0) to the measured points and the
 /// RMS / max of the radial residuals: the thesis's "RMS error of the fit".
-FitError SphereFit(const DisplacementMap& d, const Ellipsoid& e, const std::vector<Eigen::Vector3d>& rays) {
+FitError SphereFit(const DisplacementMap& d, const Ellipsoid& e,
+                   const std::vector<Eigen::Vector3d>& rays) {
   std::vector<Eigen::Vector3d> points;
   for (size_t k = 0; k < d.distance_mm.size(); ++k)
     if (d.mask[k]) points.push_back(e.centre + d.distance_mm[k] * rays[k]);
@@ -123,10 +127,10 @@ struct TableRow {
   double thesis_rms, thesis_max;
 };
 constexpr TableRow kTable52[] = {
-    {0, 0, 1.036, 5.238}, {2, 0, 0.972, 5.043}, {4, 0, 0.614, 4.087}, {6, 0, 0.603, 3.625},
-    {8, 0, 0.738, 2.923}, {10, 0, 0.947, 2.438}, {0, 2, 0.834, 5.123}, {0, 4, 0.584, 4.774},
-    {0, 6, 0.323, 4.429}, {0, 8, 0.318, 4.198}, {0, 10, 0.316, 3.463}, {0, 12, 0.317, 3.192},
-    {0, 14, 0.318, 3.243}, {0, 16, 0.317, 3.238}, {4, 8, 0.315, 3.731}, {4, 10, 0.312, 2.967},
+    {0, 0, 1.036, 5.238},  {2, 0, 0.972, 5.043},  {4, 0, 0.614, 4.087},  {6, 0, 0.603, 3.625},
+    {8, 0, 0.738, 2.923},  {10, 0, 0.947, 2.438}, {0, 2, 0.834, 5.123},  {0, 4, 0.584, 4.774},
+    {0, 6, 0.323, 4.429},  {0, 8, 0.318, 4.198},  {0, 10, 0.316, 3.463}, {0, 12, 0.317, 3.192},
+    {0, 14, 0.318, 3.243}, {0, 16, 0.317, 3.238}, {4, 8, 0.315, 3.731},  {4, 10, 0.312, 2.967},
     {4, 12, 0.314, 2.872}};
 
 int EvalFilter(int argc, char** argv) {
@@ -154,7 +158,8 @@ int EvalFilter(int argc, char** argv) {
   Result<double> noise = args.GetDouble("noise", 0, 20);
   Result<double> corr = args.GetDouble("correlation", 0.1, 10);
   Result<int> seed = args.GetInt("seed", 0, 1 << 30);
-  for (const Status& s : {size.status(), frames.status(), noise.status(), corr.status(), seed.status()})
+  for (const Status& s :
+       {size.status(), frames.status(), noise.status(), corr.status(), seed.status()})
     if (!s.ok()) return Fail("eval filter", s);
   const bool json = args.Has("json");
   std::mt19937 rng(static_cast<uint32_t>(*seed));
@@ -172,7 +177,8 @@ int EvalFilter(int argc, char** argv) {
       if (std::abs(g.Theta(i)) > 1.0 || std::abs(g.Phi(j)) > 1.0) continue;  // the visible cap
       const Eigen::Vector3d& r = rays[truth.Index(i, j)];
       const double b = r.dot(ball);
-      truth.distance_mm[truth.Index(i, j)] = b + std::sqrt(b * b - ball.squaredNorm() + radius * radius);
+      truth.distance_mm[truth.Index(i, j)] =
+          b + std::sqrt(b * b - ball.squaredNorm() + radius * radius);
       truth.mask[truth.Index(i, j)] = 1;
     }
   std::vector<DisplacementMap> noisy(*frames, truth);
@@ -229,7 +235,8 @@ int EvalFilter(int argc, char** argv) {
   SpatioTemporalFilterOptions adaptive;
   std::vector<int> sizes;
   Result<std::vector<DisplacementMap>> head_fixed = FilterSequence(head_noisy, fixed);
-  Result<std::vector<DisplacementMap>> head_adaptive = FilterSequence(head_noisy, adaptive, nullptr, &sizes);
+  Result<std::vector<DisplacementMap>> head_adaptive =
+      FilterSequence(head_noisy, adaptive, nullptr, &sizes);
   if (!head_fixed.ok()) return Fail("eval filter", head_fixed.status());
   if (!head_adaptive.ok()) return Fail("eval filter", head_adaptive.status());
   struct RegionError {
@@ -245,7 +252,8 @@ int EvalFilter(int argc, char** argv) {
         (mouth[k] ? sm : sr) += e * e;
         ++(mouth[k] ? cm : cr);
       }
-    return RegionError{std::sqrt(sm / std::max<size_t>(cm, 1)), std::sqrt(sr / std::max<size_t>(cr, 1))};
+    return RegionError{std::sqrt(sm / std::max<size_t>(cm, 1)),
+                       std::sqrt(sr / std::max<size_t>(cr, 1))};
   };
   const RegionError e_none = region_error(head_noisy), e_fixed = region_error(*head_fixed),
                     e_adaptive = region_error(*head_adaptive);
@@ -288,22 +296,27 @@ int EvalFilter(int argc, char** argv) {
               << "\n";
     return 0;
   }
-  std::printf("Table 5.2: RMS error of a sphere fitted to the filtered surface, sigma_s = sigma_t = 5\n"
-              "(%dx%d maps, %d frames, noise %.3f mm RMS, correlation %.1f px)\n\n",
-              *size, *size, *frames, *noise, *corr);
+  std::printf(
+      "Table 5.2: RMS error of a sphere fitted to the filtered surface, sigma_s = sigma_t = 5\n"
+      "(%dx%d maps, %d frames, noise %.3f mm RMS, correlation %.1f px)\n\n",
+      *size, *size, *frames, *noise, *corr);
   std::printf("%6s %6s | %12s %12s | %12s %12s\n", "m,n", "g", "thesis RMS", "thesis max", "RMS mm",
               "max mm");
   for (const Measured& m : table)
     std::printf("%6d %6d | %12.3f %12.3f | %12.3f %12.3f\n", m.row.spatial, m.row.temporal,
                 m.row.thesis_rms, m.row.thesis_max, m.fit.rms_mm, m.fit.max_mm);
-  std::printf("\nFig. 5.20: talking procedural head, error against the exact surface (mm RMS)\n"
-              "(mouth = %zu pixels whose exact surface moves > 0.5 mm RMS; thesis: the adaptive\n"
-              "filter's error in the mouth area is smaller)\n\n", c_mouth);
+  std::printf(
+      "\nFig. 5.20: talking procedural head, error against the exact surface (mm RMS)\n"
+      "(mouth = %zu pixels whose exact surface moves > 0.5 mm RMS; thesis: the adaptive\n"
+      "filter's error in the mouth area is smaller)\n\n",
+      c_mouth);
   std::printf("%-28s %12s %12s\n", "", "mouth", "rigid part");
   std::printf("%-28s %12.3f %12.3f\n", "no filtering", e_none.mouth, e_none.rigid);
   std::printf("%-28s %12.3f %12.3f\n", "fixed g = 10, m,n = 4", e_fixed.mouth, e_fixed.rigid);
-  std::printf("%-28s %12.3f %12.3f\n", "adaptive gmax = 10, m,n = 4", e_adaptive.mouth, e_adaptive.rigid);
-  std::printf("adaptive g: mean %.2f frames in the mouth, %.2f on the rigid part\n", g_mouth, g_rigid);
+  std::printf("%-28s %12.3f %12.3f\n", "adaptive gmax = 10, m,n = 4", e_adaptive.mouth,
+              e_adaptive.rigid);
+  std::printf("adaptive g: mean %.2f frames in the mouth, %.2f on the rigid part\n", g_mouth,
+              g_rigid);
   return 0;
 }
 
@@ -333,7 +346,8 @@ Eigen::Vector3d FeatureDirection(const LipFeature& f, double opening) {
 
 /// Texture pixel (continuous) of a head-frame direction.
 Eigen::Vector2d TexturePixel(const Eigen::Vector3d& d, const MapGeometry& texture_grid) {
-  const Ellipsoid head_frame = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, texture_grid.alpha);
+  const Ellipsoid head_frame =
+      Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, texture_grid.alpha);
   double theta = 0, phi = 0;
   (void)head_frame.Angles(d * 100.0, &theta, &phi);
   return {texture_grid.Column(theta), texture_grid.Row(phi)};
@@ -348,10 +362,12 @@ struct DenseTruth {
   FlowField flow;
   std::vector<uint8_t> valid;
 };
-DenseTruth TrueFlowToFirst(double opening, const MapGeometry& texture_grid, const AlignmentOptions& region) {
+DenseTruth TrueFlowToFirst(double opening, const MapGeometry& texture_grid,
+                           const AlignmentOptions& region) {
   const int w = texture_grid.width, h = texture_grid.height;
   DenseTruth truth{FlowField(w, h), std::vector<uint8_t>(static_cast<size_t>(w) * h, 0)};
-  const Ellipsoid head_frame = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, texture_grid.alpha);
+  const Ellipsoid head_frame =
+      Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, texture_grid.alpha);
   const int x0 = static_cast<int>(std::floor(region.region_left * w));
   const int x1 = static_cast<int>(std::ceil(region.region_right * w));
   const int y0 = static_cast<int>(std::floor(region.region_top * h));
@@ -364,11 +380,13 @@ DenseTruth TrueFlowToFirst(double opening, const MapGeometry& texture_grid, cons
       double lat0 = lat;
       if (opening > 0 && lat < kLipSeamLat) {
         const double t = std::clamp((lat + 1.3) / 0.4, 0.0, 1.0);  // SmoothStep(-1.3, -0.9, lat)
-        const double shift = kJawDropRad * opening * std::exp(-std::pow(lon / 0.55, 2)) * t * t * (3 - 2 * t);
+        const double shift =
+            kJawDropRad * opening * std::exp(-std::pow(lon / 0.55, 2)) * t * t * (3 - 2 * t);
         if (lat >= kLipSeamLat - shift) continue;  // inside the open mouth
         lat0 = lat + shift;
       }
-      const Eigen::Vector3d d0(std::cos(lat0) * std::sin(lon), std::sin(lat0), std::cos(lat0) * std::cos(lon));
+      const Eigen::Vector3d d0(std::cos(lat0) * std::sin(lon), std::sin(lat0),
+                               std::cos(lat0) * std::cos(lon));
       const Eigen::Vector2d x_0 = TexturePixel(d0, texture_grid);
       const size_t k = truth.flow.Index(x, y);
       truth.flow.dx[k] = static_cast<float>(x_0.x() - x);
@@ -407,24 +425,25 @@ struct MethodResult {
 };
 
 int EvalAlignment(int argc, char** argv) {
-  Args args("eval alignment", "[--json] [options]",
-            "Non-rigid alignment as thesis §5.3.4 on the talking procedural head: every frame is\n"
-            "aligned to frame 0 (closed mouth) and four lip-outline features, whose exact position\n"
-            "in every frame follows from the head's jaw model, are carried to frame 0 by the flow\n"
-            "F(t,0); the error is their distance from the features' frame-0 position (RMS over\n"
-            "features and frames; thesis: 4.267 px before, 0.735 px after, manual ground truth).\n"
-            "Side by side on the same grey textures: OpenCV Farneback and DIS optical flow,\n"
-            "directly t -> 0 and chained frame to frame like §5.3.3. Dense measure: mean\n"
-            "end-point error of F(t,0) against the head's exact flow over the lower-face window\n"
-            "(open-mouth pixels left out), over all pixels and over those moving > 1 px.",
-            {{"json", "", "print JSON instead of tables", ""},
-             {"frames", "N", "frames (25 fps; 3 syllables/s)", "10"},
-             {"texture", "N", "texture width and height (px; the thesis's 512)", "512"},
-             {"seed", "N", "procedural head seed", "1"},
-             {"smoothness", "A", "variational smoothness alpha of the refined rows", "15"},
-             {"shape-weight", "B", "variational shape weight of the refined rows", "0"},
-             {"thesis-only", "", "only the thesis configuration and the baselines (faster)", ""},
-             {"quick", "", "only the thesis, the refined default and the baselines", ""}});
+  Args args(
+      "eval alignment", "[--json] [options]",
+      "Non-rigid alignment as thesis §5.3.4 on the talking procedural head: every frame is\n"
+      "aligned to frame 0 (closed mouth) and four lip-outline features, whose exact position\n"
+      "in every frame follows from the head's jaw model, are carried to frame 0 by the flow\n"
+      "F(t,0); the error is their distance from the features' frame-0 position (RMS over\n"
+      "features and frames; thesis: 4.267 px before, 0.735 px after, manual ground truth).\n"
+      "Side by side on the same grey textures: OpenCV Farneback and DIS optical flow,\n"
+      "directly t -> 0 and chained frame to frame like §5.3.3. Dense measure: mean\n"
+      "end-point error of F(t,0) against the head's exact flow over the lower-face window\n"
+      "(open-mouth pixels left out), over all pixels and over those moving > 1 px.",
+      {{"json", "", "print JSON instead of tables", ""},
+       {"frames", "N", "frames (25 fps; 3 syllables/s)", "10"},
+       {"texture", "N", "texture width and height (px; the thesis's 512)", "512"},
+       {"seed", "N", "procedural head seed", "1"},
+       {"smoothness", "A", "variational smoothness alpha of the refined rows", "15"},
+       {"shape-weight", "B", "variational shape weight of the refined rows", "0"},
+       {"thesis-only", "", "only the thesis configuration and the baselines (faster)", ""},
+       {"quick", "", "only the thesis, the refined default and the baselines", ""}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -453,7 +472,7 @@ int EvalAlignment(int argc, char** argv) {
   std::vector<TextureMap> textures;
   std::vector<DisplacementMap> maps;
   std::vector<std::vector<Eigen::Vector2d>> truth;  // [t][feature]
-  std::vector<DenseTruth> dense;                     // [t]
+  std::vector<DenseTruth> dense;                    // [t]
   double model_check = 0;  // colour mismatch at the tracked features (grey levels)
   for (int t = 0; t < *frames; ++t) {
     DisplacementMap gt;
@@ -468,12 +487,14 @@ int EvalAlignment(int argc, char** argv) {
       uint8_t now[3], closed[3];
       head.SurfaceColour(d, opening, now);
       head.SurfaceColour(FeatureDirection(f, 0), 0, closed);
-      for (int c = 0; c < 3; ++c) model_check = std::max(model_check, std::abs(double(now[c]) - closed[c]));
+      for (int c = 0; c < 3; ++c)
+        model_check = std::max(model_check, std::abs(double(now[c]) - closed[c]));
     }
     truth.push_back(std::move(features));
     dense.push_back(TrueFlowToFirst(opening, texture_grid, AlignmentOptions()));
   }
-  auto score = [&](const std::string& name, const std::vector<FlowField>& to_first, double seconds) {
+  auto score = [&](const std::string& name, const std::vector<FlowField>& to_first,
+                   double seconds) {
     MethodResult r;
     r.name = name;
     r.seconds = seconds;
@@ -599,16 +620,19 @@ int EvalAlignment(int argc, char** argv) {
       std::vector<FlowField> to_first = {FlowField(*texture, *texture)};
       for (int t = 1; t < *frames; ++t) {
         if (chained && t > 1) {
-          const FlowField step = method == 0 ? farneback(grey[t], grey[t - 1]) : dis_flow(grey[t], grey[t - 1]);
+          const FlowField step =
+              method == 0 ? farneback(grey[t], grey[t - 1]) : dis_flow(grey[t], grey[t - 1]);
           Result<FlowField> joined = ComposeFlows(step, to_first[t - 1]);
           if (!joined.ok()) return Fail("eval alignment", joined.status());
           to_first.push_back(std::move(*joined));
         } else {
-          to_first.push_back(method == 0 ? farneback(grey[t], grey[0]) : dis_flow(grey[t], grey[0]));
+          to_first.push_back(method == 0 ? farneback(grey[t], grey[0])
+                                         : dis_flow(grey[t], grey[0]));
         }
       }
-      const std::string name = std::string(method == 0 ? "OpenCV Farneback" : "OpenCV DIS (medium)") +
-                               (chained ? ", chained" : ", direct");
+      const std::string name =
+          std::string(method == 0 ? "OpenCV Farneback" : "OpenCV DIS (medium)") +
+          (chained ? ", chained" : ", direct");
       results.push_back(score(name, to_first, ThreadCpuSeconds() - start));
     }
   }
@@ -639,16 +663,18 @@ int EvalAlignment(int argc, char** argv) {
               << "\n";
     return 0;
   }
-  std::printf("Lip-feature alignment error, %d frames of %dx%d textures (thesis: 4.267 px before,\n"
-              "0.735 px after alignment; target <= 0.7 px). Jaw-model check: colour at the tracked\n"
-              "features differs from frame 0 by at most %.0f grey levels.\n\n",
-              *frames, *texture, *texture, model_check);
-  std::printf("%-52s %8s %8s %8s %8s %8s |", "method", "RMS px", "max px", "EPE px", "EPE mov", "CPU s");
+  std::printf(
+      "Lip-feature alignment error, %d frames of %dx%d textures (thesis: 4.267 px before,\n"
+      "0.735 px after alignment; target <= 0.7 px). Jaw-model check: colour at the tracked\n"
+      "features differs from frame 0 by at most %.0f grey levels.\n\n",
+      *frames, *texture, *texture, model_check);
+  std::printf("%-52s %8s %8s %8s %8s %8s |", "method", "RMS px", "max px", "EPE px", "EPE mov",
+              "CPU s");
   for (const LipFeature& f : kLipFeatures) std::printf(" %16s", f.name);
   std::printf("\n");
   for (const MethodResult& r : results) {
-    std::printf("%-52s %8.3f %8.3f %8.3f %8.3f %8.2f |", r.name.c_str(), r.rms_px, r.max_px, r.epe_px,
-                r.epe_moving_px, r.seconds);
+    std::printf("%-52s %8.3f %8.3f %8.3f %8.3f %8.2f |", r.name.c_str(), r.rms_px, r.max_px,
+                r.epe_px, r.epe_moving_px, r.seconds);
     for (double v : r.per_feature_rms) std::printf(" %16.3f", v);
     std::printf("\n");
   }
@@ -692,7 +718,9 @@ int BenchFilterAlign(int argc, char** argv) {
     if (!f.ok()) return Fail("bench filter", f.status());
     const double fps = *frames / std::max(seconds, 1e-9);
     if (args.Has("json"))
-      std::cout << JsonObject().Add("map_size", o.map.width).Add("frames", *frames).Add("fps", fps).str() << "\n";
+      std::cout
+          << JsonObject().Add("map_size", o.map.width).Add("frames", *frames).Add("fps", fps).str()
+          << "\n";
     else
       std::printf("adaptive filter 4x4x10, %dx%d maps, %d frames: %.1f frames/s\n", o.map.width,
                   o.map.height, *frames, fps);
@@ -727,17 +755,20 @@ int BenchFilterAlign(int argc, char** argv) {
   for (const Case& c : cases) {
     const double start = ThreadCpuSeconds();
     for (int t = 1; t < *frames; ++t) {
-      Result<FlowField> f = EstimateFlow(textures[t], maps[t], textures[t - 1], maps[t - 1], c.options);
+      Result<FlowField> f =
+          EstimateFlow(textures[t], maps[t], textures[t - 1], maps[t - 1], c.options);
       if (!f.ok()) return Fail("bench alignment", f.status());
     }
     const double fps = (*frames - 1) / std::max(ThreadCpuSeconds() - start, 1e-9);
     if (args.Has("json"))
       rows.push_back(JsonObject().Add("options", c.name).Add("flows_per_second", fps).str());
     else
-      std::printf("flow estimation %dx%d, %s: %.2f frames/s\n", o.texture_width, o.texture_height, c.name, fps);
+      std::printf("flow estimation %dx%d, %s: %.2f frames/s\n", o.texture_width, o.texture_height,
+                  c.name, fps);
   }
   if (args.Has("json"))
-    std::cout << JsonObject().Add("texture", o.texture_width).AddRaw("rows", JsonArray(rows)).str() << "\n";
+    std::cout << JsonObject().Add("texture", o.texture_width).AddRaw("rows", JsonArray(rows)).str()
+              << "\n";
   return 0;
 }
 
@@ -852,14 +883,16 @@ TextureMap RemapTexture(const TextureMap& texture, const Ellipsoid& from, const 
       if (!from.Angles(point, &theta, &phi)) continue;
       const double sx = std::clamp(tg.Column(theta), 0.0, texture.width - 1.0);
       const double sy = std::clamp(tg.Row(phi), 0.0, texture.height - 1.0);
-      const int a0 = std::min(static_cast<int>(sx), texture.width - 1), b0 = std::min(static_cast<int>(sy), texture.height - 1);
+      const int a0 = std::min(static_cast<int>(sx), texture.width - 1),
+                b0 = std::min(static_cast<int>(sy), texture.height - 1);
       const int a1 = std::min(a0 + 1, texture.width - 1), b1 = std::min(b0 + 1, texture.height - 1);
       const double gx = sx - a0, gy = sy - b0;
       uint8_t* o = out.At(i, j);
       for (int c = 0; c < 3; ++c) {
         const double top = texture.At(a0, b0)[c] * (1 - gx) + texture.At(a1, b0)[c] * gx;
         const double bottom = texture.At(a0, b1)[c] * (1 - gx) + texture.At(a1, b1)[c] * gx;
-        o[c] = static_cast<uint8_t>(std::clamp(std::lround(top * (1 - gy) + bottom * gy), 0L, 255L));
+        o[c] =
+            static_cast<uint8_t>(std::clamp(std::lround(top * (1 - gy) + bottom * gy), 0L, 255L));
       }
     }
   }
@@ -929,7 +962,8 @@ int RunRegister(int argc, char** argv) {
   for (size_t t = 1; t < seq->frames.size(); ++t) {
     Result<DisplacementMap> remapped =
         RemapDisplacementMap(seq->maps[t], ellipsoids[t], reg->ellipsoids[t], seq->params.map);
-    if (!remapped.ok()) return Fail("register", remapped.status().WithContext("frame " + std::to_string(t)));
+    if (!remapped.ok())
+      return Fail("register", remapped.status().WithContext("frame " + std::to_string(t)));
     seq->frames[t].texture = RemapTexture(seq->frames[t].texture, ellipsoids[t], reg->ellipsoids[t],
                                           *remapped, seq->params.map);
     seq->maps[t] = std::move(*remapped);
@@ -941,7 +975,8 @@ int RunRegister(int argc, char** argv) {
   if (!written.ok()) return Fail("register", written);
   const int64_t before = ArchiveBytes(in);
   const int64_t after = stats.displacement_bytes + stats.texture_bytes;
-  const double seconds = seq->frames.size() / (seq->params.frame_rate_num / static_cast<double>(seq->params.frame_rate_den));
+  const double seconds = seq->frames.size() / (seq->params.frame_rate_num /
+                                               static_cast<double>(seq->params.frame_rate_den));
   auto kbps = [seconds](int64_t bytes) { return bytes * 8 / seconds / 1000; };
   // Bit rate with and without registration at the same encoder settings (issue 6).
   EncodeStats base_stats;
@@ -969,9 +1004,9 @@ int RunRegister(int argc, char** argv) {
     }
     JsonObject json;
     json.Add("frames", static_cast<int>(seq->frames.size()))
-                     .Add("input_map_kbps", before * 8 / seconds / 1000)
-                     .Add("output_map_kbps", after * 8 / seconds / 1000)
-                     .AddRaw("poses", JsonArray(poses));
+        .Add("input_map_kbps", before * 8 / seconds / 1000)
+        .Add("output_map_kbps", after * 8 / seconds / 1000)
+        .AddRaw("poses", JsonArray(poses));
     if (original) {
       auto rates = [&](const EncodeStats& st, double rms) {
         return JsonObject()
@@ -993,8 +1028,9 @@ int RunRegister(int argc, char** argv) {
                 p.rotation.norm() * 180 / 3.14159265358979323846, p.translation_mm.norm(),
                 t ? reg->refinements[t].rms_mm : 0.0);
   }
-  std::printf("register: %zu frames -> %s; displacement+texture %.1f kbit/s before, %.1f kbit/s after\n",
-              seq->frames.size(), out.c_str(), before * 8 / seconds / 1000, after * 8 / seconds / 1000);
+  std::printf(
+      "register: %zu frames -> %s; displacement+texture %.1f kbit/s before, %.1f kbit/s after\n",
+      seq->frames.size(), out.c_str(), before * 8 / seconds / 1000, after * 8 / seconds / 1000);
   if (original) {
     std::printf("%-14s %18s %10s %13s %15s\n", "same settings", "displacement kb/s", "mask kb/s",
                 "texture kb/s", "coding RMS mm");
@@ -1039,7 +1075,11 @@ int RunFilter(int argc, char** argv) {
   if (!written.ok()) return Fail("filter", written);
   const double fps = seq->frames.size() / std::max(seconds, 1e-9);
   if (args.Has("json"))
-    std::cout << JsonObject().Add("frames", static_cast<int>(seq->frames.size())).Add("filter_fps", fps).str() << "\n";
+    std::cout << JsonObject()
+                     .Add("frames", static_cast<int>(seq->frames.size()))
+                     .Add("filter_fps", fps)
+                     .str()
+              << "\n";
   else
     std::printf("filter: %zu frames -> %s (%.1f frames/s filtering)\n", seq->frames.size(),
                 args.Get("output").c_str(), fps);
@@ -1054,7 +1094,8 @@ int RunAlign(int argc, char** argv) {
             "are written to OUT.mkv and, with --flows, every F(t,0) as a Middlebury .flo file\n"
             "(float32 u, v per texture pixel).",
             ArchiveFlags({{"flows", "DIR", "folder for the flow fields (flow_NNNNN.flo)", ""},
-                          {"thesis", "", "thesis block matching alone (integer, no median or refinement)", ""}}));
+                          {"thesis", "",
+                           "thesis block matching alone (integer, no median or refinement)", ""}}));
   bool done = false;
   const int code = ParseArchiveCommand(&args, argc, argv, "align", &done);
   if (done) return code;
@@ -1103,7 +1144,11 @@ int RunAlign(int argc, char** argv) {
   if (!written.ok()) return Fail("align", written);
   const double fps = (seq->frames.size() - 1) / std::max(seconds, 1e-9);
   if (args.Has("json"))
-    std::cout << JsonObject().Add("frames", static_cast<int>(seq->frames.size())).Add("align_fps", fps).str() << "\n";
+    std::cout << JsonObject()
+                     .Add("frames", static_cast<int>(seq->frames.size()))
+                     .Add("align_fps", fps)
+                     .str()
+              << "\n";
   else
     std::printf("align: %zu frames -> %s (%.2f frames/s alignment)\n", seq->frames.size(),
                 args.Get("output").c_str(), fps);

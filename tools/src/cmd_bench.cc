@@ -25,8 +25,7 @@ struct CodecRow {
 };
 
 Result<CodecRow> MeasureCodec(const std::vector<EllipsoidFrame>& frames, const StreamParams& params,
-                              VideoCodec displacement, VideoCodec texture, double fps,
-                              int repeat) {
+                              VideoCodec displacement, VideoCodec texture, double fps, int repeat) {
   EncoderOptions options;
   options.displacement_codec = displacement;
   options.texture_codec = texture;
@@ -119,7 +118,8 @@ int RunBench(int argc, char** argv) {
   // Other benchmarks live beside the code they measure.
   if (argc >= 2 && (!std::strcmp(argv[1], "rig") || !std::strcmp(argv[1], "stereo")))
     return RunBenchCapture(argc - 1, argv + 1);
-  if (argc >= 2 && !std::strcmp(argv[1], "registration")) return RunBenchAnalysis(argc - 1, argv + 1);
+  if (argc >= 2 && !std::strcmp(argv[1], "registration"))
+    return RunBenchAnalysis(argc - 1, argv + 1);
   if (argc >= 2 && !std::strcmp(argv[1], "rd")) return RunBenchRd(argc - 1, argv + 1);
   if (argc >= 2 && (!std::strcmp(argv[1], "filter") || !std::strcmp(argv[1], "alignment")))
     return RunBenchFilterAlign(argc - 1, argv + 1);
@@ -243,10 +243,11 @@ int RunBench(int argc, char** argv) {
                              .str());
   }
   const CodecRow& best = rows.front();
-  std::printf("\ndefault (%s + %s): encode %.0f fps (target >= 100), decode+triangulate %.0f fps "
-              "(target >= 200); displacement %.0f kbit/s lossless vs Draco qp 11 %.0f kbit/s\n",
-              best.displacement_codec.c_str(), best.texture_codec.c_str(), best.encode_fps,
-              best.decode_triangulate_fps, best.displacement_kbps, draco_rows[0].kbps);
+  std::printf(
+      "\ndefault (%s + %s): encode %.0f fps (target >= 100), decode+triangulate %.0f fps "
+      "(target >= 200); displacement %.0f kbit/s lossless vs Draco qp 11 %.0f kbit/s\n",
+      best.displacement_codec.c_str(), best.texture_codec.c_str(), best.encode_fps,
+      best.decode_triangulate_fps, best.displacement_kbps, draco_rows[0].kbps);
   if (args.Has("out")) {
     std::ofstream out(args.Get("out"));
     out << JsonObject()

@@ -43,7 +43,8 @@ class SurfaceGrid {
       lo_ = lo_.cwiseMin(v);
       hi = hi.cwiseMax(v);
     }
-    for (int a = 0; a < 3; ++a) size_[a] = std::max(1, static_cast<int>(std::ceil((hi[a] - lo_[a]) / kCell)) + 1);
+    for (int a = 0; a < 3; ++a)
+      size_[a] = std::max(1, static_cast<int>(std::ceil((hi[a] - lo_[a]) / kCell)) + 1);
     const size_t cells = static_cast<size_t>(size_[0]) * size_[1] * size_[2];
     start_.assign(cells + 1, 0);
     // Two passes: count, then fill (CSR layout).
@@ -61,8 +62,10 @@ class SurfaceGrid {
           for (int y = a[1]; y <= b[1]; ++y)
             for (int x = a[0]; x <= b[0]; ++x) {
               const size_t c = Cell(x, y, z);
-              if (pass == 0) ++start_[c + 1];
-              else items_[fill[c]++] = t;
+              if (pass == 0)
+                ++start_[c + 1];
+              else
+                items_[fill[c]++] = t;
             }
       }
     }
@@ -83,9 +86,11 @@ class SurfaceGrid {
       for (int z = centre[2] - r; z <= centre[2] + r; ++z)
         for (int y = centre[1] - r; y <= centre[1] + r; ++y)
           for (int x = centre[0] - r; x <= centre[0] + r; ++x) {
-            if (std::max({std::abs(x - centre[0]), std::abs(y - centre[1]), std::abs(z - centre[2])}) != r)
+            if (std::max({std::abs(x - centre[0]), std::abs(y - centre[1]),
+                          std::abs(z - centre[2])}) != r)
               continue;  // inner cells were searched in earlier rings
-            if (x < 0 || y < 0 || z < 0 || x >= size_[0] || y >= size_[1] || z >= size_[2]) continue;
+            if (x < 0 || y < 0 || z < 0 || x >= size_[0] || y >= size_[1] || z >= size_[2])
+              continue;
             const size_t c = Cell(x, y, z);
             for (uint32_t k = start_[c]; k < start_[c + 1]; ++k)
               best = std::min(best, SquaredDistance(p, items_[k]));
@@ -112,8 +117,10 @@ class SurfaceGrid {
         lo = std::min(lo, mesh_.vertices[tri[k]][axis]);
         hi = std::max(hi, mesh_.vertices[tri[k]][axis]);
       }
-      (*a)[axis] = std::clamp(static_cast<int>(std::floor((lo - lo_[axis]) / kCell)), 0, size_[axis] - 1);
-      (*b)[axis] = std::clamp(static_cast<int>(std::floor((hi - lo_[axis]) / kCell)), 0, size_[axis] - 1);
+      (*a)[axis] =
+          std::clamp(static_cast<int>(std::floor((lo - lo_[axis]) / kCell)), 0, size_[axis] - 1);
+      (*b)[axis] =
+          std::clamp(static_cast<int>(std::floor((hi - lo_[axis]) / kCell)), 0, size_[axis] - 1);
     }
   }
   // Squared distance from p to triangle t (closest point by Voronoi regions).
@@ -184,7 +191,8 @@ void AccumulateSurfaceError(const Sequence& seq, size_t k, const DisplacementMap
     for (int i = 0; i < map.width; ++i) {
       const size_t n = map.Index(i, j);
       if (!map.mask[n]) continue;
-      const Eigen::Vector3d world = ellipsoid.centre + map.distance_mm[n] * ellipsoid.Ray(g.Theta(i), g.Phi(j));
+      const Eigen::Vector3d world =
+          ellipsoid.centre + map.distance_mm[n] * ellipsoid.Ray(g.Theta(i), g.Phi(j));
       error->Add(seq.surfaces[k]->Distance(to_head * world));
     }
 }
@@ -244,7 +252,8 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
   double encode_seconds = 0, latency = 0;
   for (size_t k = 0; k <= seq.frames.size(); ++k) {
     const double start = ThreadCpuSeconds();
-    FACECAST_RETURN_IF_ERROR((*encoder)->SendFrame(k < seq.frames.size() ? &seq.frames[k] : nullptr));
+    FACECAST_RETURN_IF_ERROR(
+        (*encoder)->SendFrame(k < seq.frames.size() ? &seq.frames[k] : nullptr));
     EncodedFrame out;
     while ((*encoder)->ReceiveFrame(&out).ok()) coded.push_back(std::move(out));
     const double elapsed = ThreadCpuSeconds() - start;
@@ -312,7 +321,8 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
       ++samples;
     }
     if (k % 10 == 0) {
-      ssim += Ssim(decoded[k].texture, seq.frames[k].texture, covered ? *covered : std::vector<uint8_t>{});
+      ssim += Ssim(decoded[k].texture, seq.frames[k].texture,
+                   covered ? *covered : std::vector<uint8_t>{});
       ++ssim_frames;
     }
   }
@@ -360,7 +370,8 @@ double NearestRms(const Mesh& original, const Mesh& decoded) {
           auto range = grid.equal_range(key(p, dx, dy, dz));
           for (auto it = range.first; it != range.second; ++it) {
             const auto& q = original.positions[it->second];
-            const double e = std::pow(p[0] - q[0], 2) + std::pow(p[1] - q[1], 2) + std::pow(p[2] - q[2], 2);
+            const double e =
+                std::pow(p[0] - q[0], 2) + std::pow(p[1] - q[1], 2) + std::pow(p[2] - q[2], 2);
             best = std::min(best, e);
           }
         }
@@ -393,7 +404,8 @@ Result<std::vector<DracoPoint>> MeasureDraco(const Sequence& seq, int count) {
   const DisplacementQuantiser quantiser(seq.params.range_mm);
   std::vector<Mesh> meshes;
   for (int k = 0; k < count && k < static_cast<int>(seq.frames.size()); ++k) {
-    Result<Mesh> mesh = TriangulateFrame(seq.frames[k], seq.params.map, quantiser, TriangulationOptions{});
+    Result<Mesh> mesh =
+        TriangulateFrame(seq.frames[k], seq.params.map, quantiser, TriangulationOptions{});
     if (!mesh.ok()) return mesh.status();
     mesh->uvs.clear();
     mesh->texture = TextureMap();
@@ -439,7 +451,8 @@ std::vector<FaceSource> FaceSources(const std::string& folder, int limit) {
   std::sort(plys.begin(), plys.end());
   for (const std::string& path : plys)
     sources.push_back({std::filesystem::path(path).stem().string(), path, ""});
-  if (limit >= 0 && static_cast<int>(sources.size()) > limit) sources.resize(static_cast<size_t>(limit));
+  if (limit >= 0 && static_cast<int>(sources.size()) > limit)
+    sources.resize(static_cast<size_t>(limit));
   return sources;
 }
 
@@ -498,7 +511,8 @@ Result<Sequence> BuildFaceSequence(const std::string& name, const TriangleMesh& 
     }
     seq.frames.push_back(std::move(frame));
     seq.poses.push_back(pose);
-    seq.surfaces.push_back(k % surface_every == 0 ? std::make_shared<const SurfaceGrid>(moved) : nullptr);
+    seq.surfaces.push_back(k % surface_every == 0 ? std::make_shared<const SurfaceGrid>(moved)
+                                                  : nullptr);
   }
   info->source = name;
   info->frames = count;
@@ -520,9 +534,9 @@ Result<Sequence> BuildFaceSequence(const std::string& name, const TriangleMesh& 
 }
 
 cv::Scalar SourceColour(size_t index) {
-  static const cv::Scalar kColours[] = {{200, 90, 20},  {40, 160, 40},  {180, 40, 160}, {20, 150, 200},
-                                        {120, 120, 0},  {0, 90, 180},   {150, 60, 60},  {90, 90, 90},
-                                        {0, 160, 120},  {60, 60, 230}};
+  static const cv::Scalar kColours[] = {
+      {200, 90, 20}, {40, 160, 40}, {180, 40, 160}, {20, 150, 200}, {120, 120, 0},
+      {0, 90, 180},  {150, 60, 60}, {90, 90, 90},   {0, 160, 120},  {60, 60, 230}};
   return kColours[index % (sizeof(kColours) / sizeof(kColours[0]))];
 }
 
@@ -532,7 +546,8 @@ void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco,
           const std::vector<std::string>& sources, const std::string& path) {
   const int w = 1000, h = 650, left = 90, bottom = 70, top = 40, right = 230;
   cv::Mat image(h, w, CV_8UC3, cv::Scalar(255, 255, 255));
-  const double x0 = std::log10(10), x1 = std::log10(100000), y0 = std::log10(0.001), y1 = std::log10(5);
+  const double x0 = std::log10(10), x1 = std::log10(100000), y0 = std::log10(0.001),
+               y1 = std::log10(5);
   auto px = [&](double kbps, double rms) {
     const double x = (std::log10(std::clamp(kbps, 10.0, 100000.0)) - x0) / (x1 - x0);
     const double y = (std::log10(std::clamp(rms, 0.001, 5.0)) - y0) / (y1 - y0);
@@ -554,8 +569,8 @@ void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco,
   }
   cv::putText(image, "geometry kbit/s at 25 fps (displacement + mask; Draco: positions)",
               cv::Point(left + 40, h - 25), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0));
-  cv::putText(image, "RMS mm vs uncompressed", cv::Point(10, top - 12), cv::FONT_HERSHEY_SIMPLEX, 0.5,
-              cv::Scalar(0, 0, 0));
+  cv::putText(image, "RMS mm vs uncompressed", cv::Point(10, top - 12), cv::FONT_HERSHEY_SIMPLEX,
+              0.5, cv::Scalar(0, 0, 0));
   for (size_t s = 0; s < sources.size(); ++s) {
     const cv::Scalar colour = SourceColour(s);
     std::vector<DracoPoint> d;
@@ -564,27 +579,33 @@ void Plot(const std::vector<RdRow>& rows, const std::vector<DracoPoint>& draco,
     for (size_t k = 0; k + 1 < d.size(); ++k)
       cv::line(image, px(d[k].kbps, d[k].rms), px(d[k + 1].kbps, d[k + 1].rms), colour, 1);
     for (const DracoPoint& p : d)
-      cv::rectangle(image, px(p.kbps, p.rms) - cv::Point(4, 4), px(p.kbps, p.rms) + cv::Point(4, 4), colour, 1);
+      cv::rectangle(image, px(p.kbps, p.rms) - cv::Point(4, 4), px(p.kbps, p.rms) + cv::Point(4, 4),
+                    colour, 1);
     std::vector<cv::Point> curve;
     for (const RdRow& r : rows) {
       if (r.source != sources[s]) continue;
       const cv::Point p = px(r.displacement_kbps + r.mask_kbps, r.rms_vs_input);
       cv::circle(image, p, 5, colour, -1);
-      if (r.name.rfind("x264 ", 0) == 0 && r.name.find("max-error") == std::string::npos) curve.push_back(p);
+      if (r.name.rfind("x264 ", 0) == 0 && r.name.find("max-error") == std::string::npos)
+        curve.push_back(p);
     }
-    std::sort(curve.begin(), curve.end(), [](const cv::Point& a, const cv::Point& b) { return a.x < b.x; });
-    for (size_t k = 0; k + 1 < curve.size(); ++k) cv::line(image, curve[k], curve[k + 1], colour, 2);
+    std::sort(curve.begin(), curve.end(),
+              [](const cv::Point& a, const cv::Point& b) { return a.x < b.x; });
+    for (size_t k = 0; k + 1 < curve.size(); ++k)
+      cv::line(image, curve[k], curve[k + 1], colour, 2);
     const cv::Point legend(w - right + 15, top + 20 + static_cast<int>(s) * 24);
     cv::circle(image, legend, 5, colour, -1);
-    cv::putText(image, sources[s], legend + cv::Point(12, 5), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1);
+    cv::putText(image, sources[s], legend + cv::Point(12, 5), cv::FONT_HERSHEY_SIMPLEX, 0.5, colour,
+                1);
   }
   const int y = top + 40 + static_cast<int>(sources.size()) * 24;
   cv::circle(image, cv::Point(w - right + 15, y), 5, cv::Scalar(0, 0, 0), -1);
-  cv::putText(image, "facecast lossy", cv::Point(w - right + 27, y + 5), cv::FONT_HERSHEY_SIMPLEX, 0.45,
-              cv::Scalar(0, 0, 0));
-  cv::rectangle(image, cv::Point(w - right + 11, y + 20), cv::Point(w - right + 19, y + 28), cv::Scalar(0, 0, 0), 1);
-  cv::putText(image, "Draco per frame, qp 5..16", cv::Point(w - right + 27, y + 29), cv::FONT_HERSHEY_SIMPLEX,
+  cv::putText(image, "facecast lossy", cv::Point(w - right + 27, y + 5), cv::FONT_HERSHEY_SIMPLEX,
               0.45, cv::Scalar(0, 0, 0));
+  cv::rectangle(image, cv::Point(w - right + 11, y + 20), cv::Point(w - right + 19, y + 28),
+                cv::Scalar(0, 0, 0), 1);
+  cv::putText(image, "Draco per frame, qp 5..16", cv::Point(w - right + 27, y + 29),
+              cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0));
   ImageRgb8 rgb(w, h);
   for (int yy = 0; yy < h; ++yy)
     for (int x = 0; x < w; ++x) {
@@ -602,27 +623,30 @@ std::string FacesFolderDefault() { return "../shared/data/faces"; }
 }  // namespace
 
 int RunBenchRd(int argc, char** argv) {
-  std::vector<FlagSpec> flags = {{"out", "FILE.json", "write the table as JSON", ""},
-                                 {"plot", "FILE.png", "write the rate-distortion plot", ""},
-                                 {"frames", "N", "frames per setting (procedural head)", "100"},
-                                 {"gop", "N", "keyframe interval of the lossy settings", "100"},
-                                 {"preset", "NAME", "x264/x265 preset of the lossy settings", "veryfast"},
-                                 {"faces", "DIR", "folder of the shared face meshes (textured_face.obj, *.ply)",
-                                  FacesFolderDefault()},
-                                 {"max-faces", "N", "how many face sources to use, textured_face first (-1 = all, 0 = none)", "3"},
-                                 {"face-frames", "N", "frames per setting on each face", "25"},
-                                 {"repeat", "N", "decode+triangulate passes per setting, fastest kept", "3"}};
+  std::vector<FlagSpec> flags = {
+      {"out", "FILE.json", "write the table as JSON", ""},
+      {"plot", "FILE.png", "write the rate-distortion plot", ""},
+      {"frames", "N", "frames per setting (procedural head)", "100"},
+      {"gop", "N", "keyframe interval of the lossy settings", "100"},
+      {"preset", "NAME", "x264/x265 preset of the lossy settings", "veryfast"},
+      {"faces", "DIR", "folder of the shared face meshes (textured_face.obj, *.ply)",
+       FacesFolderDefault()},
+      {"max-faces", "N", "how many face sources to use, textured_face first (-1 = all, 0 = none)",
+       "3"},
+      {"face-frames", "N", "frames per setting on each face", "25"},
+      {"repeat", "N", "decode+triangulate passes per setting, fastest kept", "3"}};
   AppendHeadFlags(&flags);
-  Args args("bench", "rd --out FILE.json [--plot FILE.png] [options]",
-            "Rate-distortion benchmark of the lossy modes on the procedural head and on the shared\n"
-            "faces (animated with a rigid motion and a moving jaw): per setting kbit/s per track\n"
-            "and in total, geometric RMS and max error in mm against the uncompressed maps and\n"
-            "against the exact geometry (procedural: the exact maps; faces: distance from each\n"
-            "decoded vertex to the animated mesh), texture PSNR and SSIM, encode and\n"
-            "decode+triangulate fps (one thread; decoding is timed --repeat times, fastest\n"
-            "pass kept); the naive 24-bit packing through lossy H.264;\n"
-            "and Draco on the same meshes frame by frame, compared at matched RMS error.",
-            flags);
+  Args args(
+      "bench", "rd --out FILE.json [--plot FILE.png] [options]",
+      "Rate-distortion benchmark of the lossy modes on the procedural head and on the shared\n"
+      "faces (animated with a rigid motion and a moving jaw): per setting kbit/s per track\n"
+      "and in total, geometric RMS and max error in mm against the uncompressed maps and\n"
+      "against the exact geometry (procedural: the exact maps; faces: distance from each\n"
+      "decoded vertex to the animated mesh), texture PSNR and SSIM, encode and\n"
+      "decode+triangulate fps (one thread; decoding is timed --repeat times, fastest\n"
+      "pass kept); the naive 24-bit packing through lossy H.264;\n"
+      "and Draco on the same meshes frame by frame, compared at matched RMS error.",
+      flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -665,7 +689,8 @@ int RunBenchRd(int argc, char** argv) {
     return o;
   };
   for (int64_t rate : {100000, 200000, 300000, 500000, 1000000}) {
-    settings.emplace_back("x264 " + std::to_string(rate / 1000) + "k", lossy(rate, VideoCodec::kH264, 0));
+    settings.emplace_back("x264 " + std::to_string(rate / 1000) + "k",
+                          lossy(rate, VideoCodec::kH264, 0));
     face_settings.push_back(settings.back());
   }
   // The split: automatic (above) against fixed shares under the same closed loop.
@@ -689,13 +714,15 @@ int RunBenchRd(int argc, char** argv) {
 
   // The naive path: 24-bit packing straight through lossy H.264 RGB.
   std::vector<std::string> naive_json;
-  std::printf("naive 24-bit RGB packing through lossy H.264 (libx264rgb, 4:4:4), procedural head:\n");
+  std::printf(
+      "naive 24-bit RGB packing through lossy H.264 (libx264rgb, 4:4:4), procedural head:\n");
   std::vector<ImageRgb8> packed;
   for (const EllipsoidFrame& f : seq.frames) packed.push_back(f.displacement);
   const DisplacementQuantiser quantiser(seq.params.range_mm);
   for (double crf : {0.0, 10.0, 20.0}) {
     int64_t bytes = 0;
-    Result<std::vector<ImageRgb8>> decoded = CodeNaivePacked(packed, static_cast<int>(seq.fps), crf, &bytes);
+    Result<std::vector<ImageRgb8>> decoded =
+        CodeNaivePacked(packed, static_cast<int>(seq.fps), crf, &bytes);
     if (!decoded.ok()) return Fail("bench", decoded.status());
     MapError error;
     for (size_t k = 0; k < decoded->size(); ++k)
@@ -703,9 +730,15 @@ int RunBenchRd(int argc, char** argv) {
     error.Finish();
     const double kbps = bytes * 8 * seq.fps / packed.size() / 1000;
     std::printf("  crf %4.0f: %8.0f kbit/s, RMS %9.3f mm, max %9.3f mm, %lld holes appear/vanish\n",
-                crf, kbps, error.rms_mm, error.max_mm, static_cast<long long>(error.mask_mismatches));
-    naive_json.push_back(JsonObject().Add("crf", crf).Add("kbit_per_s", kbps).Add("rms_mm", error.rms_mm)
-                             .Add("max_mm", error.max_mm).Add("mask_mismatches", error.mask_mismatches).str());
+                crf, kbps, error.rms_mm, error.max_mm,
+                static_cast<long long>(error.mask_mismatches));
+    naive_json.push_back(JsonObject()
+                             .Add("crf", crf)
+                             .Add("kbit_per_s", kbps)
+                             .Add("rms_mm", error.rms_mm)
+                             .Add("max_mm", error.max_mm)
+                             .Add("mask_mismatches", error.mask_mismatches)
+                             .str());
   }
 
   // Draco on the uncompressed meshes, geometry only, per source.
@@ -722,8 +755,8 @@ int RunBenchRd(int argc, char** argv) {
   std::vector<FaceInfo> faces;
   std::string faces_note;
   const std::string folder = args.Get("faces");
-  const std::vector<FaceSource> face_sources = *max_faces == 0 ? std::vector<FaceSource>{}
-                                                                : FaceSources(folder, *max_faces);
+  const std::vector<FaceSource> face_sources =
+      *max_faces == 0 ? std::vector<FaceSource>{} : FaceSources(folder, *max_faces);
   if (face_sources.empty() && *max_faces != 0) {
     faces_note = "no face meshes in " + folder + ": skipped the shared faces";
     std::fprintf(stderr, "bench rd: %s\n", faces_note.c_str());
@@ -731,7 +764,8 @@ int RunBenchRd(int argc, char** argv) {
   std::shared_ptr<const TriangleMesh> template_mesh;
   ImageRgb8 template_texture;
   for (const FaceSource& source : face_sources) {
-    Result<TriangleMesh> mesh = source.texture_path.empty() ? ReadPly(source.mesh_path) : ReadObj(source.mesh_path);
+    Result<TriangleMesh> mesh =
+        source.texture_path.empty() ? ReadPly(source.mesh_path) : ReadObj(source.mesh_path);
     if (!mesh.ok()) return Fail("bench", mesh.status());
     std::string texture_note = "none (texture metrics null)";
     const ImageRgb8* texture = nullptr;
@@ -749,10 +783,11 @@ int RunBenchRd(int argc, char** argv) {
       texture = &template_texture;
       texture_note = "textured_face's vt + PNG (same template topology)";
     }
-    std::fprintf(stderr, "bench rd: %s: mapping %d frames ...\n", source.name.c_str(), *face_frames);
+    std::fprintf(stderr, "bench rd: %s: mapping %d frames ...\n", source.name.c_str(),
+                 *face_frames);
     FaceInfo info;
-    Result<Sequence> face = BuildFaceSequence(source.name, *mesh, texture, seq.params, *face_frames,
-                                              5, &info);
+    Result<Sequence> face =
+        BuildFaceSequence(source.name, *mesh, texture, seq.params, *face_frames, 5, &info);
     if (!face.ok()) return Fail("bench", face.status().WithContext(source.name));
     info.texture = texture_note;
     faces.push_back(info);
@@ -770,9 +805,9 @@ int RunBenchRd(int argc, char** argv) {
     draco.insert(draco.end(), d->begin(), d->end());
   }
 
-  std::printf("\n%-14s %-24s %6s %7s %5s %5s %6s %7s %7s %7s %7s %6s %6s %6s %6s %6s %8s\n", "source",
-              "setting", "disp", "texture", "mask", "hdrs", "total", "RMS in", "max in", "RMS gt",
-              "max gt", "PSNR", "SSIM", "enc/s", "dec/s", "lat ms", "Draco/us");
+  std::printf("\n%-14s %-24s %6s %7s %5s %5s %6s %7s %7s %7s %7s %6s %6s %6s %6s %6s %8s\n",
+              "source", "setting", "disp", "texture", "mask", "hdrs", "total", "RMS in", "max in",
+              "RMS gt", "max gt", "PSNR", "SSIM", "enc/s", "dec/s", "lat ms", "Draco/us");
   std::vector<std::string> row_json;
   for (const RdRow& r : rows) {
     std::vector<DracoPoint> d;
@@ -780,11 +815,13 @@ int RunBenchRd(int argc, char** argv) {
       if (p.source == r.source) d.push_back(p);
     const double geometry = r.displacement_kbps + r.mask_kbps;
     const double draco_rate = DracoRateAt(d, r.rms_vs_input);
-    std::printf("%-14s %-24s %6.0f %7.0f %5.1f %5.1f %6.0f %7.3f %7.2f %7.3f %7.2f %6.2f %6.3f %6.0f %6.0f %6.2f %8.1f\n",
-                r.source.c_str(), r.name.c_str(), r.displacement_kbps, r.texture_kbps, r.mask_kbps,
-                r.metadata_kbps, r.total_kbps, r.rms_vs_input, r.max_vs_input, r.rms_vs_truth,
-                r.max_vs_truth, r.psnr, r.ssim, r.encode_fps, r.decode_fps, r.latency_ms,
-                draco_rate / geometry);
+    std::printf(
+        "%-14s %-24s %6.0f %7.0f %5.1f %5.1f %6.0f %7.3f %7.2f %7.3f %7.2f %6.2f %6.3f %6.0f %6.0f "
+        "%6.2f %8.1f\n",
+        r.source.c_str(), r.name.c_str(), r.displacement_kbps, r.texture_kbps, r.mask_kbps,
+        r.metadata_kbps, r.total_kbps, r.rms_vs_input, r.max_vs_input, r.rms_vs_truth,
+        r.max_vs_truth, r.psnr, r.ssim, r.encode_fps, r.decode_fps, r.latency_ms,
+        draco_rate / geometry);
     row_json.push_back(JsonObject()
                            .Add("source", r.source)
                            .Add("setting", r.name)
@@ -808,16 +845,23 @@ int RunBenchRd(int argc, char** argv) {
                            .Add("draco_to_facecast_geometry_rate", draco_rate / geometry)
                            .str());
   }
-  std::printf("\nRMS/max in: against the uncompressed maps. RMS/max gt: procedural, against the exact maps;\n"
-              "faces, distance from each decoded vertex to the animated mesh (every 5th frame).\n"
-              "Faces: texture PSNR/SSIM over the texture pixels that see the face.\n");
+  std::printf(
+      "\nRMS/max in: against the uncompressed maps. RMS/max gt: procedural, against the exact "
+      "maps;\n"
+      "faces, distance from each decoded vertex to the animated mesh (every 5th frame).\n"
+      "Faces: texture PSNR/SSIM over the texture pixels that see the face.\n");
   std::vector<std::string> face_json;
-  if (!faces.empty()) std::printf("\nface sequences (rigid motion + jaw; uncompressed maps vs mesh = 24-bit packing only):\n");
+  if (!faces.empty())
+    std::printf(
+        "\nface sequences (rigid motion + jaw; uncompressed maps vs mesh = 24-bit packing "
+        "only):\n");
   for (const FaceInfo& f : faces) {
-    std::printf("  %-14s %d frames, %zu vertices, %zu triangles, %.0f%% of the map valid, mouth line y %.1f mm,"
-                " input vs mesh RMS %.5f max %.5f mm, mapping %.2f s; texture: %s\n",
-                f.source.c_str(), f.frames, f.vertices, f.triangles, 100 * f.valid_fraction, f.mouth_y,
-                f.input_rms_vs_surface, f.input_max_vs_surface, f.map_seconds, f.texture.c_str());
+    std::printf(
+        "  %-14s %d frames, %zu vertices, %zu triangles, %.0f%% of the map valid, mouth line y "
+        "%.1f mm,"
+        " input vs mesh RMS %.5f max %.5f mm, mapping %.2f s; texture: %s\n",
+        f.source.c_str(), f.frames, f.vertices, f.triangles, 100 * f.valid_fraction, f.mouth_y,
+        f.input_rms_vs_surface, f.input_max_vs_surface, f.map_seconds, f.texture.c_str());
     face_json.push_back(JsonObject()
                             .Add("source", f.source)
                             .Add("frames", f.frames)
@@ -834,13 +878,20 @@ int RunBenchRd(int argc, char** argv) {
   std::printf("\nDraco, same meshes, geometry only (RMS to the nearest input vertex):\n");
   std::vector<std::string> draco_json;
   for (const DracoPoint& p : draco) {
-    std::printf("  %-14s qp %2d: %9.0f kbit/s, RMS %.4f mm\n", p.source.c_str(), p.bits, p.kbps, p.rms);
-    draco_json.push_back(JsonObject().Add("source", p.source).Add("position_bits", p.bits)
-                             .Add("kbit_per_s", p.kbps).Add("rms_mm", p.rms).str());
+    std::printf("  %-14s qp %2d: %9.0f kbit/s, RMS %.4f mm\n", p.source.c_str(), p.bits, p.kbps,
+                p.rms);
+    draco_json.push_back(JsonObject()
+                             .Add("source", p.source)
+                             .Add("position_bits", p.bits)
+                             .Add("kbit_per_s", p.kbps)
+                             .Add("rms_mm", p.rms)
+                             .str());
   }
   if (!faces_note.empty()) std::printf("\nnote: %s\n", faces_note.c_str());
-  std::printf("targets: total <= 300 kbit/s with RMS <= 0.3 mm and PSNR >= 38 dB; geometry <= 1/20 of "
-              "Draco's rate at equal RMS (Draco/us >= 20); encode >= 100 fps, decode+triangulate >= 200 fps\n");
+  std::printf(
+      "targets: total <= 300 kbit/s with RMS <= 0.3 mm and PSNR >= 38 dB; geometry <= 1/20 of "
+      "Draco's rate at equal RMS (Draco/us >= 20); encode >= 100 fps, decode+triangulate >= 200 "
+      "fps\n");
   if (args.Has("out")) {
     std::ofstream out(args.Get("out"));
     JsonObject json;

@@ -93,15 +93,16 @@ Result<Digest> DigestArchive(const std::string& path) {
           const EllipsoidFrame source = head.Frame(frame.index);
           error.Accumulate(decoded, quantiser.Unpack(source.displacement));
           for (size_t n = 0; n < frame.texture.pixels.size(); ++n) {
-            const double e = static_cast<double>(frame.texture.pixels[n]) - source.texture.pixels[n];
+            const double e =
+                static_cast<double>(frame.texture.pixels[n]) - source.texture.pixels[n];
             squared += e * e;
           }
           samples += static_cast<int64_t>(frame.texture.pixels.size());
         }
         TriangulationOptions options;
         options.max_edge_mm = header.mesh().max_edge_mm();
-        Result<Mesh> mesh = TriangulateFrame(frame, params.map,
-                                             DisplacementQuantiser(params.range_mm), options);
+        Result<Mesh> mesh =
+            TriangulateFrame(frame, params.map, DisplacementQuantiser(params.range_mm), options);
         if (!mesh.ok()) return mesh.status();
         Result<std::string> ply = EncodePly(*mesh);
         if (!ply.ok()) return ply.status();
@@ -272,13 +273,20 @@ int RunConformance(int argc, char** argv) {
     if (!args.Has("json"))
       std::printf("%s %s%s%s\n", verdict.c_str(), file.c_str(), detail.empty() ? "" : ": ",
                   detail.c_str());
-    results.push_back(JsonObject().Add("vector", file).Add("pass", verdict == "PASS")
-                          .Add("detail", detail).str());
+    results.push_back(JsonObject()
+                          .Add("vector", file)
+                          .Add("pass", verdict == "PASS")
+                          .Add("detail", detail)
+                          .str());
   }
   if (checked == 0) return Fail("conformance", InvalidData(dir + "/vectors.txt lists no vector"));
   if (args.Has("json"))
-    std::cout << JsonObject().Add("checked", checked).Add("failed", failed)
-                     .AddRaw("vectors", JsonArray(results)).str() << "\n";
+    std::cout << JsonObject()
+                     .Add("checked", checked)
+                     .Add("failed", failed)
+                     .AddRaw("vectors", JsonArray(results))
+                     .str()
+              << "\n";
   else
     std::printf("%d of %d vectors pass\n", checked - failed, checked);
   return failed == 0 ? 0 : 1;

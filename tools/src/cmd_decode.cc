@@ -49,21 +49,21 @@ int RunDecode(int argc, char** argv) {
       [&](const proto::StreamHeader& header, EllipsoidFrame&& frame) -> Status {
         const StreamParams params = StreamParamsFromHeader(header);
         TriangulationOptions options;
-        options.max_edge_mm = max_edge_override > 0 ? max_edge_override : header.mesh().max_edge_mm();
+        options.max_edge_mm =
+            max_edge_override > 0 ? max_edge_override : header.mesh().max_edge_mm();
         const double start = NowSeconds();
-        Result<Mesh> mesh = TriangulateFrame(frame, params.map,
-                                             DisplacementQuantiser(params.range_mm), options);
+        Result<Mesh> mesh =
+            TriangulateFrame(frame, params.map, DisplacementQuantiser(params.range_mm), options);
         mesh_seconds += NowSeconds() - start;
         if (!mesh.ok()) return mesh.status();
         vertices += static_cast<int64_t>(mesh->positions.size());
         faces += static_cast<int64_t>(mesh->faces.size());
         const int index = static_cast<int>(frame.index);
-        FACECAST_RETURN_IF_ERROR(WriteMesh(out + "/" + FrameFileName("frame", index,
-                                                                     MeshExtension(*format)),
-                                           *format, *mesh));
+        FACECAST_RETURN_IF_ERROR(WriteMesh(
+            out + "/" + FrameFileName("frame", index, MeshExtension(*format)), *format, *mesh));
         if (args.Has("maps")) {
-          FACECAST_RETURN_IF_ERROR(
-              WritePng(out + "/" + FrameFileName("displacement", index, "png"), frame.displacement));
+          FACECAST_RETURN_IF_ERROR(WritePng(out + "/" + FrameFileName("displacement", index, "png"),
+                                            frame.displacement));
           FACECAST_RETURN_IF_ERROR(
               WritePng(out + "/" + FrameFileName("texture", index, "png"), frame.texture));
         }
@@ -90,10 +90,11 @@ int RunDecode(int argc, char** argv) {
                      .str()
               << "\n";
   } else {
-    std::printf("decoded %d frames (%.0f vertices, %.0f triangles per frame) at %.1f fps "
-                "(decode + triangulate); meshes in %s\n",
-                frames, static_cast<double>(vertices) / frames,
-                static_cast<double>(faces) / frames, fps, out.c_str());
+    std::printf(
+        "decoded %d frames (%.0f vertices, %.0f triangles per frame) at %.1f fps "
+        "(decode + triangulate); meshes in %s\n",
+        frames, static_cast<double>(vertices) / frames, static_cast<double>(faces) / frames, fps,
+        out.c_str());
   }
   return 0;
 }

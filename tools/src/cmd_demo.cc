@@ -95,8 +95,8 @@ int RunDemo(int argc, char** argv) {
   const std::string archive = out + "/demo.mkv";
   EncodeStats encode;
   Status status = EncodeToArchive(
-      params, *encoder_options, count,
-      [&](int k) -> Result<EllipsoidFrame> { return frames[k]; }, archive, &encode);
+      params, *encoder_options, count, [&](int k) -> Result<EllipsoidFrame> { return frames[k]; },
+      archive, &encode);
   if (!status.ok()) return Fail("demo", status);
 
   // 3. Decode, check, triangulate, write meshes.
@@ -121,7 +121,8 @@ int RunDemo(int argc, char** argv) {
         error_vs_truth.Accumulate(decoded_map, truth[k]);
         error_vs_input.Accumulate(decoded_map, quantiser.Unpack(frames[k].displacement));
         for (size_t n = 0; n < frame.texture.pixels.size(); ++n) {
-          const double e = static_cast<double>(frame.texture.pixels[n]) - frames[k].texture.pixels[n];
+          const double e =
+              static_cast<double>(frame.texture.pixels[n]) - frames[k].texture.pixels[n];
           texture_squared_error += e * e;
         }
         texture_samples += static_cast<int64_t>(frame.texture.pixels.size());
@@ -135,7 +136,8 @@ int RunDemo(int argc, char** argv) {
         faces += static_cast<int64_t>(mesh->faces.size());
         FACECAST_RETURN_IF_ERROR(WriteMesh(
             mesh_dir + "/" + FrameFileName("frame", k, MeshExtension(*format)), *format, *mesh));
-        if (std::count(sheet_rows.begin(), sheet_rows.end(), k)) sheet_meshes.push_back(std::move(*mesh));
+        if (std::count(sheet_rows.begin(), sheet_rows.end(), k))
+          sheet_meshes.push_back(std::move(*mesh));
         decode_progress.Update(++written);
         return Status::Ok();
       },
@@ -153,7 +155,8 @@ int RunDemo(int argc, char** argv) {
   if (!status.ok()) return Fail("demo", status);
   const double duration = count / head_options->frame_rate;
   const double kbps = (encode.displacement_bytes + encode.texture_bytes + encode.mask_bytes +
-                       encode.metadata_bytes) * 8 / duration / 1000;
+                       encode.metadata_bytes) *
+                      8 / duration / 1000;
   const double encode_fps = encode.frames / std::max(encode.encode_seconds, 1e-9);
   const double decode_fps = decoded / std::max(decode_seconds + triangulate_seconds, 1e-9);
   const std::string json =
@@ -161,8 +164,8 @@ int RunDemo(int argc, char** argv) {
           .Add("frames", decoded)
           .Add("seconds", duration)
           .Add("map", std::to_string(params.map.width) + "x" + std::to_string(params.map.height))
-          .Add("texture", std::to_string(params.texture_width) + "x" +
-                              std::to_string(params.texture_height))
+          .Add("texture",
+               std::to_string(params.texture_width) + "x" + std::to_string(params.texture_height))
           .Add("displacement_codec", VideoCodecName(encoder_options->displacement_codec))
           .Add("texture_codec", VideoCodecName(encoder_options->texture_codec))
           .Add("kbit_per_s", kbps)
@@ -194,14 +197,16 @@ int RunDemo(int argc, char** argv) {
       "facecast demo report\n"
       "  frames              %d (%.2f s at %.0f fps), map %dx%d, texture %dx%d\n"
       "  codecs              displacement %s, texture %s (%s)\n"
-      "  bit rate            %.0f kbit/s (displacement %.0f, texture %.0f, mask %.1f, headers %.1f)\n"
+      "  bit rate            %.0f kbit/s (displacement %.0f, texture %.0f, mask %.1f, headers "
+      "%.1f)\n"
       "  encode              %.1f fps\n"
       "  decode+triangulate  %.1f fps\n"
       "  round trip          %s; error vs exact geometry RMS %.2e mm, max %.2e mm "
       "(24-bit step %.2e mm), %lld mask mismatches\n"
       "                      vs encoder input RMS %.3g mm, max %.3g mm; texture PSNR %.1f dB\n"
       "  meshes              %.0f vertices, %.0f triangles per frame\n"
-      "files:\n  archive  %s\n  meshes   %s/ (%d %s files)\n  sheet    %s\n  report   %s/report.txt, "
+      "files:\n  archive  %s\n  meshes   %s/ (%d %s files)\n  sheet    %s\n  report   "
+      "%s/report.txt, "
       "%s/report.json\n",
       decoded, duration, head_options->frame_rate, params.map.width, params.map.height,
       params.texture_width, params.texture_height,
@@ -213,17 +218,18 @@ int RunDemo(int argc, char** argv) {
       encode_fps, decode_fps, bit_mismatches == 0 ? "bit-exact" : "NOT bit-exact",
       error_vs_truth.rms_mm, error_vs_truth.max_mm, quantiser.step_mm(),
       static_cast<long long>(error_vs_truth.mask_mismatches), error_vs_input.rms_mm,
-      error_vs_input.max_mm, texture_psnr,
-      static_cast<double>(vertices) / decoded, static_cast<double>(faces) / decoded,
-      archive.c_str(), mesh_dir.c_str(), decoded, MeshExtension(*format), sheet_path.c_str(),
-      out.c_str(), out.c_str());
+      error_vs_input.max_mm, texture_psnr, static_cast<double>(vertices) / decoded,
+      static_cast<double>(faces) / decoded, archive.c_str(), mesh_dir.c_str(), decoded,
+      MeshExtension(*format), sheet_path.c_str(), out.c_str(), out.c_str());
   std::ofstream(out + "/report.txt") << text;
   std::ofstream(out + "/report.json") << json << "\n";
-  if (args.Has("json")) std::cout << json << "\n";
-  else std::cout << text;
+  if (args.Has("json"))
+    std::cout << json << "\n";
+  else
+    std::cout << text;
   // Lossless must be bit-exact; every mode must keep the mask exact.
-  const bool ok = error_vs_truth.mask_mismatches == 0 &&
-                  (!encoder_options->lossless || bit_mismatches == 0);
+  const bool ok =
+      error_vs_truth.mask_mismatches == 0 && (!encoder_options->lossless || bit_mismatches == 0);
   return ok ? 0 : 1;
 }
 

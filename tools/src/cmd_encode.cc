@@ -1,8 +1,8 @@
 // facecast encode: a sequence folder to a Matroska archive.
 #include <cstdio>
 #include <filesystem>
-#include <optional>
 #include <iostream>
+#include <optional>
 
 #include "args.h"
 #include "commands.h"
@@ -13,13 +13,14 @@
 namespace facecast::tools {
 
 int RunEncode(int argc, char** argv) {
-  std::vector<FlagSpec> flags = {
-      {"output", "FILE.mkv", "archive to write (also -o)", ""},
-      {"audio", "FILE", "audio to mux as an Opus track (WAV or any format FFmpeg reads); "
-                        "default SEQ/audio.wav when present", ""},
-      {"no-audio", "", "ignore SEQ/audio.wav", ""},
-      {"audio-kbps", "N", "Opus bit rate, kbit/s", "16"},
-      {"json", "", "print the figures as JSON", ""}};
+  std::vector<FlagSpec> flags = {{"output", "FILE.mkv", "archive to write (also -o)", ""},
+                                 {"audio", "FILE",
+                                  "audio to mux as an Opus track (WAV or any format FFmpeg reads); "
+                                  "default SEQ/audio.wav when present",
+                                  ""},
+                                 {"no-audio", "", "ignore SEQ/audio.wav", ""},
+                                 {"audio-kbps", "N", "Opus bit rate, kbit/s", "16"},
+                                 {"json", "", "print the figures as JSON", ""}};
   AppendEncoderFlags(&flags);
   Args args("encode", "SEQ -o FILE.mkv [--lossless] [options]",
             "Encodes a sequence folder (from facecast synth or capture) into a Matroska archive:\n"
@@ -60,14 +61,14 @@ int RunEncode(int argc, char** argv) {
   EncodeStats stats;
   const double start = NowSeconds();
   Status status = EncodeToArchive(
-      params, *options, sequence->frame_count(),
-      [&](int k) { return sequence->ReadFrame(k); }, args.Get("output"), &stats,
-      audio ? &*audio : nullptr);
+      params, *options, sequence->frame_count(), [&](int k) { return sequence->ReadFrame(k); },
+      args.Get("output"), &stats, audio ? &*audio : nullptr);
   if (!status.ok()) return Fail("encode", status);
-  const double seconds = stats.frames * static_cast<double>(params.frame_rate_den) /
-                         params.frame_rate_num;
+  const double seconds =
+      stats.frames * static_cast<double>(params.frame_rate_den) / params.frame_rate_num;
   const double kbps = (stats.displacement_bytes + stats.texture_bytes + stats.mask_bytes +
-                       stats.metadata_bytes + stats.audio_bytes) * 8 / seconds / 1000;
+                       stats.metadata_bytes + stats.audio_bytes) *
+                      8 / seconds / 1000;
   if (args.Has("json")) {
     std::cout << JsonObject()
                      .Add("output", args.Get("output"))
@@ -88,12 +89,13 @@ int RunEncode(int argc, char** argv) {
     if (stats.audio_bytes > 0)
       std::snprintf(audio_note, sizeof(audio_note), ", audio %.1f kbit/s",
                     stats.audio_bytes * 8 / seconds / 1000);
-    std::printf("wrote %s: %d frames, %.0f kbit/s (displacement %.1f KiB/frame, texture %.1f "
-                "KiB/frame%s), encoder %.1f fps\n",
-                args.Get("output").c_str(), stats.frames, kbps,
-                stats.displacement_bytes / 1024.0 / stats.frames,
-                stats.texture_bytes / 1024.0 / stats.frames, audio_note,
-                stats.frames / std::max(stats.encode_seconds, 1e-9));
+    std::printf(
+        "wrote %s: %d frames, %.0f kbit/s (displacement %.1f KiB/frame, texture %.1f "
+        "KiB/frame%s), encoder %.1f fps\n",
+        args.Get("output").c_str(), stats.frames, kbps,
+        stats.displacement_bytes / 1024.0 / stats.frames,
+        stats.texture_bytes / 1024.0 / stats.frames, audio_note,
+        stats.frames / std::max(stats.encode_seconds, 1e-9));
   }
   return 0;
 }

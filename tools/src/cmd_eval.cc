@@ -102,8 +102,13 @@ Stats Summarise(const std::vector<double>& v) {
   return s;
 }
 std::string StatsJson(const Stats& s) {
-  return JsonObject().Add("mean", s.mean).Add("min", s.min).Add("max", s.max).Add("sd", s.sd)
-      .Add("n", s.n).str();
+  return JsonObject()
+      .Add("mean", s.mean)
+      .Add("min", s.min)
+      .Add("max", s.max)
+      .Add("sd", s.sd)
+      .Add("n", s.n)
+      .str();
 }
 
 struct SubjectReport {
@@ -118,9 +123,9 @@ struct SubjectReport {
 };
 
 struct EvalSettings {
-  int trials = 3;         // per sweep point
-  int step_deg = 5;       // rotation sweep step
-  int random_trials = 20; // at 5 deg and within 5 deg / 15 mm
+  int trials = 3;          // per sweep point
+  int step_deg = 5;        // rotation sweep step
+  int random_trials = 20;  // at 5 deg and within 5 deg / 15 mm
   double converged_deg = 1.0;
 };
 
@@ -291,7 +296,8 @@ SequenceReport EvaluateSequence(const MapGeometry& geometry, int frames) {
       report.error = "remapping failed";
       return report;
     }
-    Result<double> a = MapRmsDistance(*remapped, registered->ellipsoids[t], maps[0], world, geometry);
+    Result<double> a =
+        MapRmsDistance(*remapped, registered->ellipsoids[t], maps[0], world, geometry);
     Result<double> ar =
         MapRmsDistance(*remapped, registered->ellipsoids[t], maps[0], world, geometry, rigid_rows);
     if (!a.ok() || !ar.ok()) {
@@ -310,8 +316,8 @@ SequenceReport EvaluateSequence(const MapGeometry& geometry, int frames) {
       Result<DisplacementMap> rd =
           RemapDisplacementMap(maps[t], world, world.Transformed(d->transform.inverse()), geometry);
       if (rd.ok()) {
-        Result<double> e =
-            MapRmsDistance(*rd, world.Transformed(d->transform.inverse()), maps[0], world, geometry);
+        Result<double> e = MapRmsDistance(*rd, world.Transformed(d->transform.inverse()), maps[0],
+                                          world, geometry);
         if (e.ok()) direct += *e;
       }
     }
@@ -377,7 +383,8 @@ int EvalRegistration(int argc, char** argv) {
   for (const Status& s : {size.status(), trials.status(), random_trials.status(), step.status(),
                           max_faces.status(), frames.status(), seed.status()})
     if (!s.ok()) return Fail("eval", s);
-  if (frames.ok() && *frames == 1) return Fail("eval", InvalidArgument("a sequence needs 2+ frames"));
+  if (frames.ok() && *frames == 1)
+    return Fail("eval", InvalidArgument("a sequence needs 2+ frames"));
   MapGeometry geometry;
   geometry.width = geometry.height = *size;
   EvalSettings settings;
@@ -417,22 +424,21 @@ int EvalRegistration(int argc, char** argv) {
         sweep.push_back(JsonObject().Add("deg", deg).AddRaw("error_deg", StatsJson(s)).str());
       for (const auto& [mm, s] : r.translation_sweep)
         tsweep.push_back(JsonObject().Add("mm", mm).AddRaw("error_mm", StatsJson(s)).str());
-      items.push_back(JsonObject()
-                          .Add("subject", r.name)
-                          .AddRaw("rotation_sweep", JsonArray(sweep))
-                          .AddRaw("translation_sweep", JsonArray(tsweep))
-                          .Add("largest_converging_deg", r.largest_converging_deg)
-                          .AddRaw("at_5deg_rotation_error_deg", StatsJson(r.at5_rotation))
-                          .AddRaw("upto_50mm_translation_error_mm", StatsJson(r.upto50_translation))
-                          .AddRaw("within_5deg_15mm_rotation_error_deg", StatsJson(r.expected_rotation))
-                          .AddRaw("within_5deg_15mm_translation_error_mm",
-                                  StatsJson(r.expected_translation))
-                          .AddRaw("within_30deg_50mm_rotation_error_deg", StatsJson(r.combined_rotation))
-                          .AddRaw("within_30deg_50mm_translation_error_mm",
-                                  StatsJson(r.combined_translation))
-                          .Add("failures", r.failures)
-                          .Add("mean_registration_ms", r.mean_seconds * 1e3)
-                          .str());
+      items.push_back(
+          JsonObject()
+              .Add("subject", r.name)
+              .AddRaw("rotation_sweep", JsonArray(sweep))
+              .AddRaw("translation_sweep", JsonArray(tsweep))
+              .Add("largest_converging_deg", r.largest_converging_deg)
+              .AddRaw("at_5deg_rotation_error_deg", StatsJson(r.at5_rotation))
+              .AddRaw("upto_50mm_translation_error_mm", StatsJson(r.upto50_translation))
+              .AddRaw("within_5deg_15mm_rotation_error_deg", StatsJson(r.expected_rotation))
+              .AddRaw("within_5deg_15mm_translation_error_mm", StatsJson(r.expected_translation))
+              .AddRaw("within_30deg_50mm_rotation_error_deg", StatsJson(r.combined_rotation))
+              .AddRaw("within_30deg_50mm_translation_error_mm", StatsJson(r.combined_translation))
+              .Add("failures", r.failures)
+              .Add("mean_registration_ms", r.mean_seconds * 1e3)
+              .str());
     }
     JsonObject out;
     out.Add("map_size", *size).AddRaw("subjects", JsonArray(items));
@@ -460,8 +466,10 @@ int EvalRegistration(int argc, char** argv) {
     std::cout << out.str() << "\n";
     return 0;
   }
-  std::printf("Rigid registration, Monte-Carlo as thesis §5.1.2 (%dx%d maps, %d trials per "
-              "sweep point, %d random trials)\n\n", *size, *size, *trials, *random_trials);
+  std::printf(
+      "Rigid registration, Monte-Carlo as thesis §5.1.2 (%dx%d maps, %d trials per "
+      "sweep point, %d random trials)\n\n",
+      *size, *size, *trials, *random_trials);
   std::printf("%-34s %10s", "measure", "thesis");
   for (const SubjectReport& r : reports) std::printf(" %16s", r.name.c_str());
   std::printf("\n");
@@ -470,16 +478,25 @@ int EvalRegistration(int argc, char** argv) {
     for (const SubjectReport& r : reports) std::printf(" %16.4f", value(r));
     std::printf("\n");
   };
-  row("mean rot. error at 5 deg (deg)", "0.0737", [](const SubjectReport& r) { return r.at5_rotation.mean; });
+  row("mean rot. error at 5 deg (deg)", "0.0737",
+      [](const SubjectReport& r) { return r.at5_rotation.mean; });
   row("  max at 5 deg (deg)", "0.0812", [](const SubjectReport& r) { return r.at5_rotation.max; });
-  row("mean trans. error <= 50 mm (mm)", "0.014", [](const SubjectReport& r) { return r.upto50_translation.mean; });
-  row("<=5deg,<=15mm rot. error (deg)", "0.18", [](const SubjectReport& r) { return r.expected_rotation.mean; });
-  row("<=5deg,<=15mm trans. error (mm)", "2.07", [](const SubjectReport& r) { return r.expected_translation.mean; });
-  row("<=30deg,<=50mm max rot. err (deg)", "8.63", [](const SubjectReport& r) { return r.combined_rotation.max; });
-  row("<=30deg,<=50mm max trans. err (mm)", "29.32", [](const SubjectReport& r) { return r.combined_translation.max; });
-  row("largest converging rotation (deg)", "30", [](const SubjectReport& r) { return r.largest_converging_deg; });
-  row("failed registrations", "-", [](const SubjectReport& r) { return static_cast<double>(r.failures); });
-  row("mean CPU time per registration ms", "~60000", [](const SubjectReport& r) { return r.mean_seconds * 1e3; });
+  row("mean trans. error <= 50 mm (mm)", "0.014",
+      [](const SubjectReport& r) { return r.upto50_translation.mean; });
+  row("<=5deg,<=15mm rot. error (deg)", "0.18",
+      [](const SubjectReport& r) { return r.expected_rotation.mean; });
+  row("<=5deg,<=15mm trans. error (mm)", "2.07",
+      [](const SubjectReport& r) { return r.expected_translation.mean; });
+  row("<=30deg,<=50mm max rot. err (deg)", "8.63",
+      [](const SubjectReport& r) { return r.combined_rotation.max; });
+  row("<=30deg,<=50mm max trans. err (mm)", "29.32",
+      [](const SubjectReport& r) { return r.combined_translation.max; });
+  row("largest converging rotation (deg)", "30",
+      [](const SubjectReport& r) { return r.largest_converging_deg; });
+  row("failed registrations", "-",
+      [](const SubjectReport& r) { return static_cast<double>(r.failures); });
+  row("mean CPU time per registration ms", "~60000",
+      [](const SubjectReport& r) { return r.mean_seconds * 1e3; });
   std::printf("\nRotation sweep (fig. 5.3): mean orientation error (deg)\n%8s", "deg");
   for (const SubjectReport& r : reports) std::printf(" %16s", r.name.c_str());
   std::printf("\n");
@@ -493,21 +510,29 @@ int EvalRegistration(int argc, char** argv) {
   std::printf("\n");
   for (size_t k = 0; k < reports[0].translation_sweep.size(); ++k) {
     std::printf("%8.0f", reports[0].translation_sweep[k].first);
-    for (const SubjectReport& r : reports) std::printf(" %16.4f", r.translation_sweep[k].second.mean);
+    for (const SubjectReport& r : reports)
+      std::printf(" %16.4f", r.translation_sweep[k].second.mean);
     std::printf("\n");
   }
   if (!faces_note.empty()) std::printf("\nnote: %s\n", faces_note.c_str());
   if (*frames >= 2) {
     if (!sequence.ok) return Fail("eval", Internal("sequence registration: " + sequence.error));
-    std::printf("\nRecursive registration (Algorithm 3) of a %d-frame talking-head sequence "
-                "(fig. 5.11, 5.15)\n", sequence.frames);
+    std::printf(
+        "\nRecursive registration (Algorithm 3) of a %d-frame talking-head sequence "
+        "(fig. 5.11, 5.15)\n",
+        sequence.frames);
     std::printf("%-40s %10s %10s\n", "measure", "thesis", "measured");
-    std::printf("%-40s %10s %10.3f\n", "mean RMS to frame 0 before (mm)", "4.01", sequence.before_mm);
+    std::printf("%-40s %10s %10.3f\n", "mean RMS to frame 0 before (mm)", "4.01",
+                sequence.before_mm);
     std::printf("%-40s %10s %10.3f\n", "mean RMS to frame 0 after (mm)", "0.57", sequence.after_mm);
-    std::printf("%-40s %10s %10.3f\n", "  rigid (upper) part after (mm)", "0.12", sequence.after_rigid_mm);
-    std::printf("%-40s %10s %10.3f\n", "  direct registration only (mm)", "0.69", sequence.direct_after_mm);
-    std::printf("%-40s %10s %10.4f\n", "mean pose rotation error (deg)", "-", sequence.pose_rotation_deg);
-    std::printf("%-40s %10s %10.4f\n", "mean pose translation error (mm)", "-", sequence.pose_translation_mm);
+    std::printf("%-40s %10s %10.3f\n", "  rigid (upper) part after (mm)", "0.12",
+                sequence.after_rigid_mm);
+    std::printf("%-40s %10s %10.3f\n", "  direct registration only (mm)", "0.69",
+                sequence.direct_after_mm);
+    std::printf("%-40s %10s %10.4f\n", "mean pose rotation error (deg)", "-",
+                sequence.pose_rotation_deg);
+    std::printf("%-40s %10s %10.4f\n", "mean pose translation error (mm)", "-",
+                sequence.pose_translation_mm);
   }
   return 0;
 }
@@ -528,11 +553,14 @@ int BenchRegistration(int argc, char** argv) {
              {"pairs", "N", "map pairs per case", "10"},
              {"repeat", "N", "registrations of every pair", "3"},
              {"methods", "LIST", "map, kdtree or map,kdtree", "map,kdtree"},
-             {"scalar", "", "displacement-map ICP: the scalar lookup and fan search instead of "
-              "the AVX2 one (RegistrationOptions::vectorised off)", ""},
+             {"scalar", "",
+              "displacement-map ICP: the scalar lookup and fan search instead of "
+              "the AVX2 one (RegistrationOptions::vectorised off)",
+              ""},
              {"stop-standard-errors", "X",
               "displacement-map ICP: a level ends when its step is within X standard errors of "
-              "the pose (RegistrationOptions::stop_standard_errors; 0 = off)", "2"}});
+              "the pose (RegistrationOptions::stop_standard_errors; 0 = off)",
+              "2"}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -566,15 +594,17 @@ int BenchRegistration(int argc, char** argv) {
   cases[0].name = "consecutive frames";
   cases[1].name = "random 5 deg, 15 mm";
   std::mt19937 rng(5);
-  Result<DisplacementMap> reference = MapProceduralHead(head, 0, Eigen::Isometry3d::Identity(),
-                                                        world, geometry);
+  Result<DisplacementMap> reference =
+      MapProceduralHead(head, 0, Eigen::Isometry3d::Identity(), world, geometry);
   if (!reference.ok()) return Fail("bench", reference.status());
   std::uniform_real_distribution<double> angle(0, 5), shift(0, 15);
   for (int k = 0; k < *pairs; ++k) {
     const uint32_t t = static_cast<uint32_t>(3 * k);
-    const Eigen::Isometry3d a = head.HeadPose(t).ToIsometry(), b = head.HeadPose(t + 1).ToIsometry();
+    const Eigen::Isometry3d a = head.HeadPose(t).ToIsometry(),
+                            b = head.HeadPose(t + 1).ToIsometry();
     Result<DisplacementMap> p = MapProceduralHead(head, head.MouthOpening(t), a, world, geometry);
-    Result<DisplacementMap> q = MapProceduralHead(head, head.MouthOpening(t + 1), b, world, geometry);
+    Result<DisplacementMap> q =
+        MapProceduralHead(head, head.MouthOpening(t + 1), b, world, geometry);
     if (!p.ok() || !q.ok()) return Fail("bench", Internal("mapping failed"));
     cases[0].pairs.push_back({std::move(*p), std::move(*q), a * b.inverse()});
     const Eigen::Isometry3d m = RandomMotion(Eigen::Vector3d::Zero(), angle(rng), shift(rng), &rng);
@@ -586,7 +616,7 @@ int BenchRegistration(int argc, char** argv) {
     std::string method, case_name;
     double per_second = 0, rotation_deg = 0, translation_mm = 0, iterations = 0;
     int failures = 0;
-    int iteration_cap = 0;  // displacement-map ICP's max_iterations; 0 = default / k-d tree
+    int iteration_cap = 0;         // displacement-map ICP's max_iterations; 0 = default / k-d tree
     double speedup_vs_kdtree = 0;  // this row's rate over the k-d tree's in its case; 0 = none
   };
   std::vector<Row> rows;
@@ -637,7 +667,8 @@ int BenchRegistration(int argc, char** argv) {
     if (!run_map) continue;
     rows[rows.size() - 2].speedup_vs_kdtree = rows[rows.size() - 2].per_second / kd.per_second;
     // Time to equal accuracy: the smallest cap whose errors are both within the k-d tree's.
-    for (int cap = 1; cap <= RegistrationOptions{}.max_iterations; cap = cap < 8 ? cap + 1 : cap * 2) {
+    for (int cap = 1; cap <= RegistrationOptions{}.max_iterations;
+         cap = cap < 8 ? cap + 1 : cap * 2) {
       const Row probe = measure(c, "displacement-map ICP", cap, 1);
       if (probe.failures || probe.rotation_deg > kd.rotation_deg ||
           probe.translation_mm > kd.translation_mm)
@@ -666,8 +697,10 @@ int BenchRegistration(int argc, char** argv) {
     std::cout << JsonObject().Add("map_size", *size).AddRaw("rows", JsonArray(items)).str() << "\n";
     return 0;
   }
-  std::printf("Registration speed, %dx%d maps, one thread (thesis: about 1 minute per frame on "
-              "a 1 GHz Pentium III)\n\n", *size, *size);
+  std::printf(
+      "Registration speed, %dx%d maps, one thread (thesis: about 1 minute per frame on "
+      "a 1 GHz Pentium III)\n\n",
+      *size, *size);
   std::printf("%-22s %-22s %10s %12s %12s %8s %6s\n", "case", "method", "reg/s", "rot err deg",
               "trans err mm", "iters", "fails");
   for (const Row& r : rows)

@@ -38,7 +38,8 @@ int RunInspect(int argc, char** argv) {
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
-  if (args.positionals().size() != 1) return Fail("inspect", InvalidArgument("expected one archive"));
+  if (args.positionals().size() != 1)
+    return Fail("inspect", InvalidArgument("expected one archive"));
   Result<std::unique_ptr<ArchiveReader>> reader = ArchiveReader::Open(args.positionals()[0]);
   if (!reader.ok()) return Fail("inspect", reader.status());
   int frames = 0;
@@ -52,8 +53,8 @@ int RunInspect(int argc, char** argv) {
     keyframes += frame.header.keyframe() ? 1 : 0;
   }
   const proto::StreamHeader& header = (*reader)->header();
-  const double seconds = frames * static_cast<double>(header.frame_rate().den()) /
-                         header.frame_rate().num();
+  const double seconds =
+      frames * static_cast<double>(header.frame_rate().den()) / header.frame_rate().num();
   const ArchiveTrackStats d = (*reader)->displacement_stats(), t = (*reader)->texture_stats();
   const ArchiveTrackStats m = (*reader)->mask_stats(), a = (*reader)->audio_stats();
   if (args.Has("json")) {
@@ -81,16 +82,20 @@ int RunInspect(int argc, char** argv) {
                      .Add("audio_packets", a.packets)
                      .Add("audio_kbit_per_s", seconds > 0 ? a.bytes * 8 / seconds / 1000 : 0)
                      .Add("kbit_per_s",
-                          seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000 : 0)
+                          seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000
+                                      : 0)
                      .str()
               << "\n";
     return 0;
   }
   proto::StreamHeader printable = header;
-  printable.mutable_displacement()->set_extradata("<" + std::to_string(header.displacement().extradata().size()) + " bytes>");
-  printable.mutable_texture()->set_extradata("<" + std::to_string(header.texture().extradata().size()) + " bytes>");
+  printable.mutable_displacement()->set_extradata(
+      "<" + std::to_string(header.displacement().extradata().size()) + " bytes>");
+  printable.mutable_texture()->set_extradata(
+      "<" + std::to_string(header.texture().extradata().size()) + " bytes>");
   if (header.has_audio())
-    printable.mutable_audio()->set_extradata("<" + std::to_string(header.audio().extradata().size()) + " bytes>");
+    printable.mutable_audio()->set_extradata(
+        "<" + std::to_string(header.audio().extradata().size()) + " bytes>");
   std::string text;
   google::protobuf::TextFormat::PrintToString(printable, &text);
   std::cout << "stream header:\n" << text;

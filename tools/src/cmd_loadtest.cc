@@ -64,7 +64,8 @@ ProcessSample SampleProcess(pid_t pid) {
       if (k == 14) utime = std::stoull(field);
       if (k == 15) stime = std::stoull(field);
     }
-    sample.cpu_seconds = static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+    sample.cpu_seconds =
+        static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
   }
   std::ifstream status("/proc/" + std::to_string(pid) + "/status");
   std::string line;
@@ -77,7 +78,8 @@ ProcessSample SampleProcess(pid_t pid) {
 int ConnectLoopback(uint16_t port, int receive_buffer) {
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) return -1;
-  if (receive_buffer > 0) ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &receive_buffer, sizeof(receive_buffer));
+  if (receive_buffer > 0)
+    ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &receive_buffer, sizeof(receive_buffer));
   int one = 1;
   ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
   sockaddr_in addr{};
@@ -271,7 +273,7 @@ void ReceiveLoop(std::vector<Receiver>* receivers, bool raw, Clock::time_point u
   char go = 0;
   if (::read(ready_pipe, &go, 1) != 1) _exit(1);
   const Clock::time_point until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                                      std::chrono::duration<double>(seconds));
+                                                     std::chrono::duration<double>(seconds));
   uint32_t index = 0;
   while (Clock::now() < until) {
     const int64_t now = NowMicros();
@@ -286,8 +288,10 @@ void ReceiveLoop(std::vector<Receiver>* receivers, bool raw, Clock::time_point u
 
 double Percentile(std::vector<double>* values, double p) {
   if (values->empty()) return 0;
-  const size_t k = std::min(values->size() - 1, static_cast<size_t>(p * static_cast<double>(values->size())));
-  std::nth_element(values->begin(), values->begin() + static_cast<std::ptrdiff_t>(k), values->end());
+  const size_t k =
+      std::min(values->size() - 1, static_cast<size_t>(p * static_cast<double>(values->size())));
+  std::nth_element(values->begin(), values->begin() + static_cast<std::ptrdiff_t>(k),
+                   values->end());
   return (*values)[k];
 }
 
@@ -304,13 +308,13 @@ struct RunConfig {
 struct RunReport {
   bool ok = false;
   std::string error;
-  double delivered_fps = 0;        // per fast subscriber
+  double delivered_fps = 0;  // per fast subscriber
   double p50_ms = 0, p99_ms = 0, max_ms = 0;
-  int64_t fast_missing = 0;        // frames lost by fast subscribers
+  int64_t fast_missing = 0;  // frames lost by fast subscribers
   int64_t stalled_disconnected = 0;
   double server_cpu_percent = 0;
   double server_kib_per_subscriber = 0;
-  double aggregate_mbit_s = 0;     // all fast subscribers together
+  double aggregate_mbit_s = 0;  // all fast subscribers together
 };
 
 // Runs the fan-out server in a child process and the clients here.
@@ -391,11 +395,12 @@ RunReport RunServer(const RunConfig& config) {
   std::thread sender([&] {
     if (publisher < 0) return;
     proto::Envelope frame;
-    frame.mutable_frame()->set_displacement(std::string(static_cast<size_t>(config.frame_bytes), 'x'));
+    frame.mutable_frame()->set_displacement(
+        std::string(static_cast<size_t>(config.frame_bytes), 'x'));
     for (int64_t i = 0; Clock::now() < until; ++i) {
       if (config.paced)
-        std::this_thread::sleep_until(start + std::chrono::microseconds(
-                                                  static_cast<int64_t>(1e6 * static_cast<double>(i) / config.fps)));
+        std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
+                                                  1e6 * static_cast<double>(i) / config.fps)));
       proto::FrameHeader* h = frame.mutable_frame()->mutable_header();
       h->set_frame_index(static_cast<uint32_t>(i));
       h->set_pts(i);
@@ -444,7 +449,9 @@ RunReport RunServer(const RunConfig& config) {
                       : *std::max_element(results.latencies_ms.begin(), results.latencies_ms.end());
   report.server_cpu_percent = 100.0 * (end.cpu_seconds - joined.cpu_seconds) / elapsed;
   report.server_kib_per_subscriber =
-      config.subscribers ? static_cast<double>(joined.rss_bytes - idle.rss_bytes) / 1024.0 / config.subscribers : 0;
+      config.subscribers
+          ? static_cast<double>(joined.rss_bytes - idle.rss_bytes) / 1024.0 / config.subscribers
+          : 0;
   report.aggregate_mbit_s = static_cast<double>(results.bytes) * 8 / config.seconds / 1e6;
   report.ok = report.error.empty();
   return report;
@@ -487,8 +494,9 @@ RunReport RunRaw(const RunConfig& config) {
   if (::write(go_pipe[1], "g", 1) != 1) report.error = "raw sender gone";
   Results results;
   std::atomic<bool> stop{false};
-  ReceiveLoop(&receivers, true, start + std::chrono::duration_cast<Clock::duration>(
-                                            std::chrono::duration<double>(config.seconds)),
+  ReceiveLoop(&receivers, true,
+              start + std::chrono::duration_cast<Clock::duration>(
+                          std::chrono::duration<double>(config.seconds)),
               &stop, &results);
   const ProcessSample sender = SampleProcess(child);
   for (Receiver& r : receivers) {
@@ -532,8 +540,8 @@ int RunLoadtest(int argc, char** argv) {
   Result<int> bytes = args.GetInt("frame-bytes", 16, 4 << 20);
   Result<double> fps = args.GetDouble("fps", 1, 1000);
   Result<double> seconds = args.GetDouble("seconds", 1, 600);
-  for (const Status& s : {subscribers.status(), stalled.status(), bytes.status(), fps.status(),
-                          seconds.status()})
+  for (const Status& s :
+       {subscribers.status(), stalled.status(), bytes.status(), fps.status(), seconds.status()})
     if (!s.ok()) return Fail("loadtest", s);
   config.subscribers = *subscribers;
   config.stalled = *stalled;
@@ -580,16 +588,19 @@ int RunLoadtest(int argc, char** argv) {
     if (args.Has("raw")) {
       json.Add("fanout_mbit_s", unpaced.aggregate_mbit_s)
           .Add("raw_tcp_mbit_s", raw.aggregate_mbit_s)
-          .Add("fanout_to_raw_ratio", raw.aggregate_mbit_s > 0 ? unpaced.aggregate_mbit_s / raw.aggregate_mbit_s : 0);
+          .Add("fanout_to_raw_ratio",
+               raw.aggregate_mbit_s > 0 ? unpaced.aggregate_mbit_s / raw.aggregate_mbit_s : 0);
     }
     std::cout << json.str() << "\n";
     return 0;
   }
-  std::printf("facecast loadtest: %d subscribers (%d stalled), %d-byte frames at %.0f fps, %.0f s, "
-              "one server thread\n",
-              config.subscribers, config.stalled, config.frame_bytes, config.fps, config.seconds);
+  std::printf(
+      "facecast loadtest: %d subscribers (%d stalled), %d-byte frames at %.0f fps, %.0f s, "
+      "one server thread\n",
+      config.subscribers, config.stalled, config.frame_bytes, config.fps, config.seconds);
   std::printf("%-44s %12s %12s\n", "", "measured", "target");
-  std::printf("%-44s %12.1f %12.0f\n", "delivered fps per fast subscriber", paced.delivered_fps, config.fps);
+  std::printf("%-44s %12.1f %12.0f\n", "delivered fps per fast subscriber", paced.delivered_fps,
+              config.fps);
   std::printf("%-44s %12.2f %12s\n", "publish-to-receive latency p50 (ms)", paced.p50_ms, "-");
   std::printf("%-44s %12.2f %12s\n", "publish-to-receive latency p99 (ms)", paced.p99_ms, "<= 20");
   std::printf("%-44s %12.2f %12s\n", "publish-to-receive latency max (ms)", paced.max_ms, "-");
@@ -601,10 +612,13 @@ int RunLoadtest(int argc, char** argv) {
   std::printf("%-44s %12.1f %12s\n", "server memory per subscriber (KiB)",
               paced.server_kib_per_subscriber, "<= 64");
   if (args.Has("raw")) {
-    std::printf("%-44s %12.0f %12s\n", "fan-out throughput, unpaced (Mbit/s)", unpaced.aggregate_mbit_s, "-");
-    std::printf("%-44s %12.0f %12s\n", "raw loopback TCP, same connections (Mbit/s)", raw.aggregate_mbit_s, "-");
+    std::printf("%-44s %12.0f %12s\n", "fan-out throughput, unpaced (Mbit/s)",
+                unpaced.aggregate_mbit_s, "-");
+    std::printf("%-44s %12.0f %12s\n", "raw loopback TCP, same connections (Mbit/s)",
+                raw.aggregate_mbit_s, "-");
     std::printf("%-44s %12.2f %12s\n", "fan-out / raw TCP",
-                raw.aggregate_mbit_s > 0 ? unpaced.aggregate_mbit_s / raw.aggregate_mbit_s : 0, ">= 0.5");
+                raw.aggregate_mbit_s > 0 ? unpaced.aggregate_mbit_s / raw.aggregate_mbit_s : 0,
+                ">= 0.5");
   }
   return 0;
 }

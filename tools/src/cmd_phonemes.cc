@@ -154,7 +154,8 @@ double Mean(const std::vector<double>& v) {
 }
 double Fraction(const std::vector<double>& v, double limit) {
   if (v.empty()) return 0;
-  return static_cast<double>(std::count_if(v.begin(), v.end(), [&](double x) { return x <= limit; })) /
+  return static_cast<double>(
+             std::count_if(v.begin(), v.end(), [&](double x) { return x <= limit; })) /
          v.size();
 }
 
@@ -175,26 +176,29 @@ std::string ScoreJson(const Score& s) {
       .Add("viseme_accuracy", s.frames ? double(s.viseme_matches) / s.frames : 0.0)
       .Add("viseme_accuracy_cmu_schwa", s.frames ? double(s.viseme_matches_cmu) / s.frames : 0.0)
       .Add("mean_confidence", s.runs ? s.mean_confidence_sum / s.runs : 0.0)
-      .Add("cpu_seconds_per_audio_second", s.audio_seconds > 0 ? s.cpu_seconds / s.audio_seconds : 0.0)
+      .Add("cpu_seconds_per_audio_second",
+           s.audio_seconds > 0 ? s.cpu_seconds / s.audio_seconds : 0.0)
       .str();
 }
 
 void PrintScore(const char* label, const Score& s) {
   std::printf("%-24s runs %d (failed %d, flagged low-confidence %d)\n", label, s.runs + s.failures,
               s.failures, s.low_confidence_runs);
-  std::printf("  boundary error: mean %.1f ms, median %.1f ms, signed mean %+.1f ms, "
-              "<=20 ms %.0f %%, <=50 ms %.0f %% (%zu paired of %d phonemes)\n",
-              Mean(s.boundary_errors_ms), Median(s.boundary_errors_ms),
-              s.boundary_errors_ms.empty() ? 0.0 : s.signed_sum_ms / s.boundary_errors_ms.size(),
-              100 * Fraction(s.boundary_errors_ms, 20), 100 * Fraction(s.boundary_errors_ms, 50),
-              s.boundary_errors_ms.size(), s.truth_phonemes);
-  std::printf("  phone error rate %.1f %%, viseme accuracy %.1f %% of 10 ms frames "
-              "(%.1f %% counting schwa as CMU AH), mean confidence %.2f, %.2f s CPU per s of audio\n",
-              s.truth_phonemes ? 100.0 * s.edits / s.truth_phonemes : 0.0,
-              s.frames ? 100.0 * s.viseme_matches / s.frames : 0.0,
-              s.frames ? 100.0 * s.viseme_matches_cmu / s.frames : 0.0,
-              s.runs ? s.mean_confidence_sum / s.runs : 0.0,
-              s.audio_seconds > 0 ? s.cpu_seconds / s.audio_seconds : 0.0);
+  std::printf(
+      "  boundary error: mean %.1f ms, median %.1f ms, signed mean %+.1f ms, "
+      "<=20 ms %.0f %%, <=50 ms %.0f %% (%zu paired of %d phonemes)\n",
+      Mean(s.boundary_errors_ms), Median(s.boundary_errors_ms),
+      s.boundary_errors_ms.empty() ? 0.0 : s.signed_sum_ms / s.boundary_errors_ms.size(),
+      100 * Fraction(s.boundary_errors_ms, 20), 100 * Fraction(s.boundary_errors_ms, 50),
+      s.boundary_errors_ms.size(), s.truth_phonemes);
+  std::printf(
+      "  phone error rate %.1f %%, viseme accuracy %.1f %% of 10 ms frames "
+      "(%.1f %% counting schwa as CMU AH), mean confidence %.2f, %.2f s CPU per s of audio\n",
+      s.truth_phonemes ? 100.0 * s.edits / s.truth_phonemes : 0.0,
+      s.frames ? 100.0 * s.viseme_matches / s.frames : 0.0,
+      s.frames ? 100.0 * s.viseme_matches_cmu / s.frames : 0.0,
+      s.runs ? s.mean_confidence_sum / s.runs : 0.0,
+      s.audio_seconds > 0 ? s.cpu_seconds / s.audio_seconds : 0.0);
 }
 
 int EvalPhonemes(int argc, char** argv) {
@@ -210,8 +214,10 @@ int EvalPhonemes(int argc, char** argv) {
              {"sentences", "N", "how many sentences (1 = the thesis sentence only)", "6"},
              {"rate", "WPM", "espeak-ng speaking rate, words per minute", "175"},
              {"no-recognition", "", "skip the (slower) recognition without transcript", ""},
-             {"save", "DIR", "also write sentenceN.wav, sentenceN.txt (text) and "
-                             "sentenceN.truth.tsv (espeak phonemes: start end phoneme) to DIR", ""}});
+             {"save", "DIR",
+              "also write sentenceN.wav, sentenceN.txt (text) and "
+              "sentenceN.truth.tsv (espeak phonemes: start end phoneme) to DIR",
+              ""}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
@@ -270,13 +276,17 @@ int EvalPhonemes(int argc, char** argv) {
       "HTK forced alignment of the recorded speech (§6.1); the thesis gives no accuracy figure";
   if (args.Has("json")) {
     JsonObject out;
-    out.Add("thesis", thesis).Add("espeak_words_per_minute", *rate).AddRaw("aligned", ScoreJson(aligned));
+    out.Add("thesis", thesis)
+        .Add("espeak_words_per_minute", *rate)
+        .AddRaw("aligned", ScoreJson(aligned));
     if (recognition) out.AddRaw("recognized", ScoreJson(recognized));
     out.AddRaw("sentences", JsonArray(per_sentence));
     std::cout << out.str() << "\n";
   } else {
-    std::printf("Phoneme analysis (PocketSphinx en-us) against espeak-ng ground truth, %d "
-                "sentence(s) at %d wpm\nthesis: %s\n\n", *count, *rate, thesis);
+    std::printf(
+        "Phoneme analysis (PocketSphinx en-us) against espeak-ng ground truth, %d "
+        "sentence(s) at %d wpm\nthesis: %s\n\n",
+        *count, *rate, thesis);
     PrintScore("with transcript (aligned)", aligned);
     if (recognition) PrintScore("without transcript", recognized);
   }
@@ -317,7 +327,8 @@ int RunPhonemes(int argc, char** argv) {
     std::string list;
     for (const auto& w : a.oov_words) list += (list.empty() ? "" : ", ") + w;
     std::cerr << "facecast phonemes: note: not in the dictionary, pronounced by espeak-ng "
-                 "rules: " << list << "\n";
+                 "rules: "
+              << list << "\n";
   }
   const char* mode = a.mode == PhonemeMode::kAligned ? "aligned" : "recognized";
   if (args.Has("json")) {

@@ -1,5 +1,6 @@
 // facecast speak / eval speech / bench speak: visual speech synthesis (thesis §6.2-6.3) and
 // the viseme mode for endpoints.
+#include <unistd.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -7,7 +8,6 @@
 #include <fstream>
 #include <iostream>
 #include <sstream>
-#include <unistd.h>
 
 #include "args.h"
 #include "commands.h"
@@ -51,7 +51,8 @@ Result<VisemeTimeline> ReadVisemeFile(const std::string& path) {
   while (std::getline(in, line)) {
     ++number;
     if (number > 200000) return ResourceExhausted(path + ": more than 200000 lines");
-    if (line.size() > 4096) return InvalidData(path + ":" + std::to_string(number) + ": line too long");
+    if (line.size() > 4096)
+      return InvalidData(path + ":" + std::to_string(number) + ": line too long");
     const size_t hash = line.find('#');
     if (hash != std::string::npos) line.resize(hash);
     std::istringstream fields(line);
@@ -128,8 +129,9 @@ double Psnr(double squared, int64_t count) {
   return mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99.0;
 }
 
-FrameError CompareFrame(const DisplacementMap& d, const TextureMap& t, const DisplacementMap& truth_d,
-                        const TextureMap& truth_t, const std::vector<uint8_t>& map_mouth,
+FrameError CompareFrame(const DisplacementMap& d, const TextureMap& t,
+                        const DisplacementMap& truth_d, const TextureMap& truth_t,
+                        const std::vector<uint8_t>& map_mouth,
                         const std::vector<uint8_t>& tex_mouth) {
   double face = 0, mouth = 0;
   int64_t nf = 0, nm = 0;
@@ -190,8 +192,8 @@ std::string ErrorJson(const FrameError& e) {
 
 // Viseme-mode packets of a performance: per frame k, the visemes that start in
 // [k, k + 1) / fps and the head pose of frame k.
-std::vector<VisemeStreamPacket> Packetise(const VisemeTimeline& timeline, const std::vector<Pose>& poses,
-                                          double fps) {
+std::vector<VisemeStreamPacket> Packetise(const VisemeTimeline& timeline,
+                                          const std::vector<Pose>& poses, double fps) {
   std::vector<VisemeStreamPacket> packets(poses.size());
   size_t next = 0;
   for (size_t k = 0; k < poses.size(); ++k) {
@@ -212,8 +214,10 @@ int RunSpeak(int argc, char** argv) {
   std::vector<FlagSpec> flags = {
       {"library", "LIB", "viseme library (from facecast eval speech --save-library)", ""},
       {"output", "OUT.mkv", "archive to write (also -o)", ""},
-      {"visemes", "FILE", "viseme timing: 'start end viseme' per line (s; id 0-16, Table 6.1 "
-                          "name or phoneme)", ""},
+      {"visemes", "FILE",
+       "viseme timing: 'start end viseme' per line (s; id 0-16, Table 6.1 "
+       "name or phoneme)",
+       ""},
       {"transcript", "TEXT", "what the audio says (for forced alignment)", ""},
       {"meshes", "DIR", "also write one mesh per frame into DIR", ""},
       {"format", "FMT", "mesh format with --meshes: ply, obj or drc", "ply"},
@@ -262,16 +266,19 @@ int RunSpeak(int argc, char** argv) {
     Result<PhonemeAnalysis> analysis = AnalyzePhonemes(*audio, args.Get("transcript"));
     if (!analysis.ok()) return Fail("speak", analysis.status().WithContext("phoneme analysis"));
     low_confidence = analysis->low_confidence;
-    for (const std::string& w : analysis->warnings) std::cerr << "facecast speak: warning: " << w << "\n";
-    if (analysis->visemes.empty()) return Fail("speak", InvalidData("no phonemes found in the audio"));
+    for (const std::string& w : analysis->warnings)
+      std::cerr << "facecast speak: warning: " << w << "\n";
+    if (analysis->visemes.empty())
+      return Fail("speak", InvalidData("no phonemes found in the audio"));
     timeline = analysis->visemes;
   }
   if (!timeline.ok()) return Fail("speak", timeline.status());
   const double audio_s = audio->DurationSeconds();
   if (timeline->back().end_s > audio_s + 0.5)
-    return Fail("speak", InvalidData("the viseme timing ends at " + std::to_string(timeline->back().end_s) +
-                                     " s, after the audio (" + std::to_string(audio_s) +
-                                     " s): timing and audio do not match"));
+    return Fail("speak",
+                InvalidData("the viseme timing ends at " + std::to_string(timeline->back().end_s) +
+                            " s, after the audio (" + std::to_string(audio_s) +
+                            " s): timing and audio do not match"));
   Result<VisemeLibrary> library = LoadVisemeLibrary(args.Get("library"));
   if (!library.ok()) return Fail("speak", library.status());
   SynthesisOptions synthesis_options;
@@ -280,7 +287,8 @@ int RunSpeak(int argc, char** argv) {
   const double range_mm = library->range_mm;
   const Ellipsoid ellipsoid = library->ellipsoid;
   const int texture_width = library->texture_width, texture_height = library->texture_height;
-  Result<VisemeSynthesiser> synthesiser = VisemeSynthesiser::Create(std::move(*library), synthesis_options);
+  Result<VisemeSynthesiser> synthesiser =
+      VisemeSynthesiser::Create(std::move(*library), synthesis_options);
   if (!synthesiser.ok()) return Fail("speak", synthesiser.status());
   const int count = synthesiser->FrameCount(*timeline);
   Result<MeshFormat> format = ParseMeshFormat(args.Get("format"));
@@ -304,13 +312,12 @@ int RunSpeak(int argc, char** argv) {
   Result<int> audio_kbps = args.GetInt("audio-kbps", 6, 510);
   if (!audio_kbps.ok()) return Fail("speak", audio_kbps.status());
   audio_options.bitrate_bps = *audio_kbps * 1000;
-  const size_t audio_samples =
-      std::min(audio->samples.size(),
-               static_cast<size_t>((count / 25.0 + 0.5) * audio->sample_rate_hz));
+  const size_t audio_samples = std::min(
+      audio->samples.size(), static_cast<size_t>((count / 25.0 + 0.5) * audio->sample_rate_hz));
   AudioSource audio_track;
   Result<std::vector<AudioPacket>> audio_packets =
-      EncodeAudioClip(audio->samples.data(), audio_samples, audio->sample_rate_hz, 1,
-                      audio_options, &audio_track.track);
+      EncodeAudioClip(audio->samples.data(), audio_samples, audio->sample_rate_hz, 1, audio_options,
+                      &audio_track.track);
   if (!audio_packets.ok()) return Fail("speak", audio_packets.status().WithContext("audio track"));
   audio_track.packets = std::move(*audio_packets);
   EncodeStats stats;
@@ -346,7 +353,8 @@ int RunSpeak(int argc, char** argv) {
   if (!status.ok()) return Fail("speak", status);
   const double seconds = count / 25.0;
   const double kbps = (stats.displacement_bytes + stats.texture_bytes + stats.mask_bytes +
-                       stats.metadata_bytes + stats.audio_bytes) * 8 / seconds / 1000;
+                       stats.metadata_bytes + stats.audio_bytes) *
+                      8 / seconds / 1000;
   if (args.Has("json")) {
     std::cout << JsonObject()
                      .Add("output", args.Get("output"))
@@ -365,10 +373,11 @@ int RunSpeak(int argc, char** argv) {
                      .str()
               << "\n";
   } else {
-    std::printf("wrote %s (%d frames, %.0f kbit/s) and %s; %zu visemes, synthesis %.1f fps%s\n",
-                args.Get("output").c_str(), count, kbps, wav.c_str(), timeline->size(),
-                count / std::max(synth_cpu, 1e-9),
-                synthesiser->fallbacks() ? " (some visemes missing from the library: V_0 used)" : "");
+    std::printf(
+        "wrote %s (%d frames, %.0f kbit/s) and %s; %zu visemes, synthesis %.1f fps%s\n",
+        args.Get("output").c_str(), count, kbps, wav.c_str(), timeline->size(),
+        count / std::max(synth_cpu, 1e-9),
+        synthesiser->fallbacks() ? " (some visemes missing from the library: V_0 used)" : "");
     if (meshes) std::printf("wrote %d meshes to %s\n", meshes, mesh_dir.c_str());
     if (low_confidence) std::printf("warning: the phoneme timing is low-confidence\n");
   }
@@ -436,8 +445,8 @@ int RunEvalSpeech(int argc, char** argv) {
   if (!test.ok()) return Fail("eval speech", test.status());
   const ProceduralHeadOptions test_options = HeadFor(args, *test);
   const ProceduralHead head(test_options);
-  const std::vector<uint8_t> map_mouth =
-      ProceduralHead::MouthRegion(test_options.map, test_options.map.width, test_options.map.height);
+  const std::vector<uint8_t> map_mouth = ProceduralHead::MouthRegion(
+      test_options.map, test_options.map.width, test_options.map.height);
   const std::vector<uint8_t> tex_mouth = ProceduralHead::MouthRegion(
       test_options.map, test_options.texture_width, test_options.texture_height);
 
@@ -473,7 +482,8 @@ int RunEvalSpeech(int argc, char** argv) {
     for (size_t m = 0; m < synthesisers.size(); ++m) {
       Status s = synthesisers[m].Synthesise(*test, k / 25.0, &d, &t);
       if (!s.ok()) return Fail("eval speech", s);
-      results[m].frames.push_back(CompareFrame(d, t, truth, captured.texture, map_mouth, tex_mouth));
+      results[m].frames.push_back(
+          CompareFrame(d, t, truth, captured.texture, map_mouth, tex_mouth));
     }
     truth_maps.push_back(std::move(truth));
     truth_textures.push_back(std::move(captured.texture));
@@ -494,13 +504,16 @@ int RunEvalSpeech(int argc, char** argv) {
     const std::vector<uint8_t> bytes = EncodeVisemePacket(p, previous_sent);
     previous_sent = p.pose;
     packet_bytes += static_cast<int64_t>(bytes.size());
-    Result<VisemeStreamPacket> back = DecodeVisemePacket(bytes.data(), bytes.size(), previous_received);
+    Result<VisemeStreamPacket> back =
+        DecodeVisemePacket(bytes.data(), bytes.size(), previous_received);
     if (!back.ok()) return Fail("eval speech", back.status());
     previous_received = back->pose;
     for (const TimedViseme& v : back->events) received.push_back(v);
     received_poses.push_back(back->pose);
-    pose_error_rad = std::max(pose_error_rad, (back->pose.rotation - p.pose.rotation).cwiseAbs().maxCoeff());
-    pose_error_mm = std::max(pose_error_mm, (back->pose.translation_mm - p.pose.translation_mm).cwiseAbs().maxCoeff());
+    pose_error_rad =
+        std::max(pose_error_rad, (back->pose.rotation - p.pose.rotation).cwiseAbs().maxCoeff());
+    pose_error_mm = std::max(
+        pose_error_mm, (back->pose.translation_mm - p.pose.translation_mm).cwiseAbs().maxCoeff());
   }
   MethodResult viseme_mode{"viseme mode (decoded packets)", {}, {}, 0};
   {
@@ -515,8 +528,9 @@ int RunEvalSpeech(int argc, char** argv) {
     Finish(&viseme_mode);
   }
   // The full 3D video of the same performance (lossless archive), for its bit rate.
-  const std::string video_path =
-      (std::filesystem::temp_directory_path() / ("facecast-eval-speech-" + std::to_string(::getpid()) + ".mkv")).string();
+  const std::string video_path = (std::filesystem::temp_directory_path() /
+                                  ("facecast-eval-speech-" + std::to_string(::getpid()) + ".mkv"))
+                                     .string();
   StreamParams params;
   params.map = test_options.map;
   params.range_mm = test_options.range_mm;
@@ -532,14 +546,16 @@ int RunEvalSpeech(int argc, char** argv) {
   std::filesystem::remove(video_path, ignored);
   if (!encoded.ok()) return Fail("eval speech", encoded);
   const double seconds = count / 25.0;
-  const double video_kbps = (video.displacement_bytes + video.texture_bytes + video.mask_bytes +
-                             video.metadata_bytes) * 8 / seconds / 1000;
+  const double video_kbps =
+      (video.displacement_bytes + video.texture_bytes + video.mask_bytes + video.metadata_bytes) *
+      8 / seconds / 1000;
   const double visemes_kbps = packet_bytes * 8 / seconds / 1000;
   // The audio the publisher sends: the test sentence through the Opus encoder, measured.
   AudioEncoderOptions opus;
   opus.bitrate_bps = static_cast<int>(*audio_kbps * 1000);
-  Result<std::vector<AudioPacket>> opus_packets = EncodeAudioClip(
-      test_audio.samples.data(), test_audio.samples.size(), test_audio.sample_rate_hz, 1, opus, nullptr);
+  Result<std::vector<AudioPacket>> opus_packets =
+      EncodeAudioClip(test_audio.samples.data(), test_audio.samples.size(),
+                      test_audio.sample_rate_hz, 1, opus, nullptr);
   if (!opus_packets.ok()) return Fail("eval speech", opus_packets.status().WithContext("Opus"));
   double opus_bytes = 0;
   for (const AudioPacket& p : *opus_packets) opus_bytes += static_cast<double>(p.data.size());
@@ -549,8 +565,11 @@ int RunEvalSpeech(int argc, char** argv) {
   if (args.Has("json")) {
     std::vector<std::string> rows;
     for (const MethodResult& r : results)
-      rows.push_back(JsonObject().Add("method", r.name).AddRaw("mean", ErrorJson(r.mean))
-                         .Add("fallbacks", r.fallbacks).str());
+      rows.push_back(JsonObject()
+                         .Add("method", r.name)
+                         .AddRaw("mean", ErrorJson(r.mean))
+                         .Add("fallbacks", r.fallbacks)
+                         .str());
     JsonObject json;
     json.Add("training_sentence", std::string(kThesisSentence))
         .Add("training_visemes", static_cast<int64_t>(training->size()))
@@ -561,15 +580,20 @@ int RunEvalSpeech(int argc, char** argv) {
         .Add("test_sentence", args.Get("text"))
         .Add("test_visemes", static_cast<int64_t>(test->size()))
         .Add("frames", count)
-        .Add("map", std::to_string(test_options.map.width) + "x" + std::to_string(test_options.map.height))
-        .Add("texture", std::to_string(test_options.texture_width) + "x" + std::to_string(test_options.texture_height))
+        .Add("map",
+             std::to_string(test_options.map.width) + "x" + std::to_string(test_options.map.height))
+        .Add("texture", std::to_string(test_options.texture_width) + "x" +
+                            std::to_string(test_options.texture_height))
         .AddRaw("methods", JsonArray(rows))
         .Add("thesis_figure", "none (Fig. 6.6 is a visual comparison)");
     if (args.Has("frames")) {
       std::vector<std::string> per_frame;
       for (int k = 0; k < count; ++k)
-        per_frame.push_back(JsonObject().Add("frame", k).AddRaw("flow", ErrorJson(results[0].frames[k]))
-                                .AddRaw("crossfade", ErrorJson(results[2].frames[k])).str());
+        per_frame.push_back(JsonObject()
+                                .Add("frame", k)
+                                .AddRaw("flow", ErrorJson(results[0].frames[k]))
+                                .AddRaw("crossfade", ErrorJson(results[2].frames[k]))
+                                .str());
       json.AddRaw("per_frame", JsonArray(per_frame));
     }
     json.AddRaw("viseme_mode",
@@ -591,9 +615,10 @@ int RunEvalSpeech(int argc, char** argv) {
     return 0;
   }
   std::printf("facecast eval speech (thesis 6.3)\n");
-  std::printf("  training: thesis sentence, %zu visemes (espeak-ng timing), %d frames, library of "
-              "%d/17 visemes, flow %s, %.1f s\n", training->size(), training_frames, library_visemes,
-              args.Get("flow").c_str(), train_seconds);
+  std::printf(
+      "  training: thesis sentence, %zu visemes (espeak-ng timing), %d frames, library of "
+      "%d/17 visemes, flow %s, %.1f s\n",
+      training->size(), training_frames, library_visemes, args.Get("flow").c_str(), train_seconds);
   std::printf("  test: \"%s\", %zu visemes, %d frames at 25 fps, map %dx%d, texture %dx%d\n",
               args.Get("text").c_str(), test->size(), count, test_options.map.width,
               test_options.map.height, test_options.texture_width, test_options.texture_height);
@@ -604,13 +629,15 @@ int RunEvalSpeech(int argc, char** argv) {
                 r.mean.mouth_rms_mm, r.mean.psnr_db, r.mean.mouth_psnr_db);
   std::printf("  thesis (Fig. 6.6): a visual comparison only, no figure given\n");
   if (args.Has("frames")) {
-    std::printf("\n  %5s  %-26s  %-26s\n", "frame", "flow: mouth mm / mouth dB", "cross-fade: mouth mm / dB");
+    std::printf("\n  %5s  %-26s  %-26s\n", "frame", "flow: mouth mm / mouth dB",
+                "cross-fade: mouth mm / dB");
     for (int k = 0; k < count; ++k) {
       const SynthesisSample s = synthesisers[0].Sample(*test, k / 25.0);
       std::printf("  %5d  %10.3f / %6.2f         %10.3f / %6.2f   %s->%s W=%.2f\n", k,
                   results[0].frames[k].mouth_rms_mm, results[0].frames[k].mouth_psnr_db,
                   results[2].frames[k].mouth_rms_mm, results[2].frames[k].mouth_psnr_db,
-                  std::string(VisemeName(s.from)).c_str(), std::string(VisemeName(s.to)).c_str(), s.weight);
+                  std::string(VisemeName(s.from)).c_str(), std::string(VisemeName(s.to)).c_str(),
+                  s.weight);
     }
   }
   std::printf("\n  viseme mode (beyond the thesis)\n");
@@ -622,10 +649,12 @@ int RunEvalSpeech(int argc, char** argv) {
               *audio_kbps);
   std::printf("    total                     %.2f kbit/s (target <= 32)\n", total_kbps);
   std::printf("    full 3D video (lossless)  %.0f kbit/s\n", video_kbps);
-  std::printf("    error vs full 3D video    face %.3f mm, mouth %.3f mm, PSNR %.2f dB (mouth %.2f dB)\n",
-              viseme_mode.mean.face_rms_mm, viseme_mode.mean.mouth_rms_mm, viseme_mode.mean.psnr_db,
-              viseme_mode.mean.mouth_psnr_db);
-  std::printf("    pose quantisation         max %.1e rad, %.3f mm\n", pose_error_rad, pose_error_mm);
+  std::printf(
+      "    error vs full 3D video    face %.3f mm, mouth %.3f mm, PSNR %.2f dB (mouth %.2f dB)\n",
+      viseme_mode.mean.face_rms_mm, viseme_mode.mean.mouth_rms_mm, viseme_mode.mean.psnr_db,
+      viseme_mode.mean.mouth_psnr_db);
+  std::printf("    pose quantisation         max %.1e rad, %.3f mm\n", pose_error_rad,
+              pose_error_mm);
   return 0;
 }
 
@@ -654,7 +683,8 @@ int RunBenchSpeak(int argc, char** argv) {
   double t = 0;
   training.push_back({Viseme::kSilence, 0, 0.3});
   t = 0.3;
-  for (int v = 1; v < kVisemeCount; ++v, t += 0.15) training.push_back({static_cast<Viseme>(v), t, t + 0.15});
+  for (int v = 1; v < kVisemeCount; ++v, t += 0.15)
+    training.push_back({static_cast<Viseme>(v), t, t + 0.15});
   training.push_back({Viseme::kSilence, t, t + 0.3});
   const ProceduralHeadOptions base = HeadFor(args, {});
   Result<VisemeLibrary> library = TrainLibrary(base, training, nullptr);
@@ -694,7 +724,8 @@ int RunBenchSpeak(int argc, char** argv) {
   }
   if (args.Has("json")) {
     std::vector<std::string> items;
-    for (const Row& r : rows) items.push_back(JsonObject().Add("method", r.name).Add("fps", r.fps).str());
+    for (const Row& r : rows)
+      items.push_back(JsonObject().Add("method", r.name).Add("fps", r.fps).str());
     std::cout << JsonObject()
                      .Add("map", std::to_string(*map_size))
                      .Add("texture", std::to_string(*texture_size))
@@ -708,7 +739,8 @@ int RunBenchSpeak(int argc, char** argv) {
   }
   std::printf("facecast bench speak: map %dx%d, texture %dx%d, %d frames, one core (CPU time)\n",
               *map_size, *map_size, *texture_size, *texture_size, *frames);
-  for (const Row& r : rows) std::printf("  %-22s %8.1f fps (%.1f ms/frame)\n", r.name.c_str(), r.fps, 1000 / r.fps);
+  for (const Row& r : rows)
+    std::printf("  %-22s %8.1f fps (%.1f ms/frame)\n", r.name.c_str(), r.fps, 1000 / r.fps);
   std::printf("  target >= 25 fps; thesis about 1 fps (1 s per frame, Pentium III 900 MHz)\n");
   return 0;
 }

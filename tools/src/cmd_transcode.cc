@@ -56,7 +56,8 @@ Result<ArchiveContents> ReadArchive(const std::string& path) {
 }
 
 /// Texture PSNR (dB) over all pixels of all frames; 99 when identical.
-double TexturePsnr(const std::vector<EllipsoidFrame>& decoded, const std::vector<EllipsoidFrame>& reference) {
+double TexturePsnr(const std::vector<EllipsoidFrame>& decoded,
+                   const std::vector<EllipsoidFrame>& reference) {
   double sum = 0;
   size_t n = 0;
   for (size_t t = 0; t < decoded.size() && t < reference.size(); ++t) {
@@ -94,7 +95,8 @@ int RunTranscode(int argc, char** argv) {
   if (args.positionals().size() != 1 || args.Get("output").empty())
     return Fail("transcode", InvalidArgument("expected one input archive and -o OUT.mkv"));
   const std::string in = args.positionals()[0], out = args.Get("output");
-  if (in == out) return Fail("transcode", InvalidArgument("the output must not overwrite the input"));
+  if (in == out)
+    return Fail("transcode", InvalidArgument("the output must not overwrite the input"));
   // Encoder settings are checked before any decoding work.
   Result<EncoderOptions> options = EncoderOptionsFromArgs(args);
   if (!options.ok()) return Fail("transcode", options.status());
@@ -112,13 +114,15 @@ int RunTranscode(int argc, char** argv) {
   Result<ArchiveContents> output = ReadArchive(out);
   if (!output.ok()) return Fail("transcode", output.status().WithContext("reading back"));
   if (output->frames.size() != input->frames.size())
-    return Fail("transcode", Internal("wrote " + std::to_string(input->frames.size()) + " frames, read back " +
-                                      std::to_string(output->frames.size())));
+    return Fail("transcode",
+                Internal("wrote " + std::to_string(input->frames.size()) + " frames, read back " +
+                         std::to_string(output->frames.size())));
   const DisplacementQuantiser in_q(params.range_mm);
   const DisplacementQuantiser out_q(StreamParamsFromHeader(output->header).range_mm);
   MapError error;
   for (size_t t = 0; t < input->frames.size(); ++t)
-    error.Accumulate(out_q.Unpack(output->frames[t].displacement), in_q.Unpack(input->frames[t].displacement));
+    error.Accumulate(out_q.Unpack(output->frames[t].displacement),
+                     in_q.Unpack(input->frames[t].displacement));
   error.Finish();
   const double psnr = TexturePsnr(output->frames, input->frames);
   const double fps = params.frame_rate_num / static_cast<double>(params.frame_rate_den);
@@ -147,11 +151,13 @@ int RunTranscode(int argc, char** argv) {
   std::printf("transcode: %zu frames %s -> %s (%.1f frames/s encoding, process CPU)\n",
               input->frames.size(), in.c_str(), out.c_str(),
               input->frames.size() / std::max(encode_cpu, 1e-9));
-  std::printf("kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, audio %.1f, total %.1f\n",
-              kbps(stats.displacement_bytes), kbps(stats.mask_bytes), kbps(stats.texture_bytes),
-              kbps(stats.metadata_bytes), kbps(stats.audio_bytes), kbps(total));
-  std::printf("displacement error vs input: RMS %.4f mm, max %.3f mm, %lld pixels changed validity\n",
-              error.rms_mm, error.max_mm, static_cast<long long>(error.mask_mismatches));
+  std::printf(
+      "kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, audio %.1f, total %.1f\n",
+      kbps(stats.displacement_bytes), kbps(stats.mask_bytes), kbps(stats.texture_bytes),
+      kbps(stats.metadata_bytes), kbps(stats.audio_bytes), kbps(total));
+  std::printf(
+      "displacement error vs input: RMS %.4f mm, max %.3f mm, %lld pixels changed validity\n",
+      error.rms_mm, error.max_mm, static_cast<long long>(error.mask_mismatches));
   std::printf("texture PSNR vs input: %.2f dB\n", psnr);
   return 0;
 }

@@ -7,32 +7,39 @@ namespace facecast::tools {
 void AppendEncoderFlags(std::vector<FlagSpec>* flags) {
   const EncoderOptions defaults;
   flags->push_back({"lossless", "", "lossless coding; decoded maps are bit-exact (default)", ""});
-  flags->push_back({"displacement-codec", "NAME", "lossless: ffv1, x264rgb or x265; lossy: x264 "
+  flags->push_back({"displacement-codec", "NAME",
+                    "lossless: ffv1, x264rgb or x265; lossy: x264 "
                     "(default) or x265",
                     VideoCodecName(defaults.displacement_codec)});
-  flags->push_back({"texture-codec", "NAME", "lossless: ffv1, x264rgb or x265; lossy: x264 "
+  flags->push_back({"texture-codec", "NAME",
+                    "lossless: ffv1, x264rgb or x265; lossy: x264 "
                     "(default) or x265",
                     VideoCodecName(defaults.texture_codec)});
-  flags->push_back({"gop", "N", "frames from one keyframe to the next",
-                    std::to_string(defaults.gop_size)});
+  flags->push_back(
+      {"gop", "N", "frames from one keyframe to the next", std::to_string(defaults.gop_size)});
   flags->push_back({"preset", "NAME", "x264/x265 speed preset", defaults.preset});
   flags->push_back({"threads", "N", "encoder threads per track", std::to_string(defaults.threads)});
   flags->push_back({"max-edge", "MM", "step-discontinuity threshold for meshing (mm)", "10"});
-  flags->push_back({"lossy", "", "lossy coding: windowed displacement (x264/x265), exact mask, "
-                    "lossy texture; implied by --bitrate and --max-error", ""});
+  flags->push_back({"lossy", "",
+                    "lossy coding: windowed displacement (x264/x265), exact mask, "
+                    "lossy texture; implied by --bitrate and --max-error",
+                    ""});
   flags->push_back({"bitrate", "RATE", "lossy: total target bit rate, e.g. 300k or 1.5M", ""});
-  flags->push_back({"max-error", "MM", "lossy: hold the RMS displacement error per frame at or "
-                    "below this bound (mm)", ""});
+  flags->push_back({"max-error", "MM",
+                    "lossy: hold the RMS displacement error per frame at or "
+                    "below this bound (mm)",
+                    ""});
   flags->push_back({"displacement-bits", "N", "lossy: bits per displacement sample (8..12)",
                     std::to_string(defaults.displacement_bits)});
-  flags->push_back({"displacement-share", "F", "lossy --bitrate: share of the video bit rate for "
+  flags->push_back({"displacement-share", "F",
+                    "lossy --bitrate: share of the video bit rate for "
                     "displacement, 0.01..0.99, or auto: the texture gets what holds "
                     "--texture-psnr, the displacement the rest",
                     "auto"});
-  flags->push_back({"texture-psnr", "DB", "lossy --bitrate, automatic split: texture PSNR to hold",
-                    "38.5"});
-  flags->push_back({"displacement-crf", "Q", "lossy without --bitrate: displacement quality",
-                    "18"});
+  flags->push_back(
+      {"texture-psnr", "DB", "lossy --bitrate, automatic split: texture PSNR to hold", "38.5"});
+  flags->push_back(
+      {"displacement-crf", "Q", "lossy without --bitrate: displacement quality", "18"});
   flags->push_back({"texture-crf", "Q", "lossy without --bitrate: texture quality", "24"});
 }
 
@@ -41,9 +48,12 @@ Result<int64_t> ParseBitRate(const std::string& text) {
   const double value = std::strtod(text.c_str(), &end);
   double scale = 1;
   const std::string suffix = end ? end : "";
-  if (suffix == "k" || suffix == "K") scale = 1e3;
-  else if (suffix == "m" || suffix == "M") scale = 1e6;
-  else if (!suffix.empty()) return InvalidArgument("bit rate '" + text + "' is not a number with an optional k or M");
+  if (suffix == "k" || suffix == "K")
+    scale = 1e3;
+  else if (suffix == "m" || suffix == "M")
+    scale = 1e6;
+  else if (!suffix.empty())
+    return InvalidArgument("bit rate '" + text + "' is not a number with an optional k or M");
   if (text.empty() || !(value > 0) || value * scale > 2e9)
     return InvalidArgument("bit rate '" + text + "' must be positive and at most 2000M");
   return static_cast<int64_t>(value * scale);

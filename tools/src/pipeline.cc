@@ -14,9 +14,8 @@ Result<AudioSource> EncodeAudioFile(const std::string& path, const AudioEncoderO
   Result<AudioClip> clip = ReadAudioFile(path, read);
   if (!clip.ok()) return clip.status().WithContext(path);
   AudioSource source;
-  Result<std::vector<AudioPacket>> packets =
-      EncodeAudioClip(clip->samples.data(), clip->samples.size(), clip->sample_rate_hz, 1,
-                      options, &source.track);
+  Result<std::vector<AudioPacket>> packets = EncodeAudioClip(
+      clip->samples.data(), clip->samples.size(), clip->sample_rate_hz, 1, options, &source.track);
   if (!packets.ok()) return packets.status().WithContext(path);
   source.packets = std::move(*packets);
   return source;
@@ -41,9 +40,9 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
     holding = false;
     if (audio) {
       while (next_packet < audio->packets.size() &&
-             (next_pts < 0 || VideoFrameOfAudioPts(audio->packets[next_packet].pts,
-                                                   params.frame_rate_num,
-                                                   params.frame_rate_den) < next_pts)) {
+             (next_pts < 0 ||
+              VideoFrameOfAudioPts(audio->packets[next_packet].pts, params.frame_rate_num,
+                                   params.frame_rate_den) < next_pts)) {
         if (held.audio.empty()) held.header.set_audio_pts(audio->packets[next_packet].pts);
         stats->audio_bytes += static_cast<int64_t>(audio->packets[next_packet].data.size());
         held.audio.push_back(audio->packets[next_packet++]);
@@ -98,21 +97,23 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
   if (audio) {
     // The last frame takes the rest, up to the archive's per-frame cap (about 1 s at 20 ms).
     const size_t left = audio->packets.size() - std::min(next_packet, audio->packets.size());
-    const size_t cap = 60 - std::min<size_t>(60, 2 * audio->packets.size() / std::max(stats->frames, 1));
+    const size_t cap =
+        60 - std::min<size_t>(60, 2 * audio->packets.size() / std::max(stats->frames, 1));
     if (left > cap)
-      return InvalidArgument("the audio runs " +
-                             std::to_string(left * audio->track.frame_samples() / kAudioSampleRateHz) +
-                             " s past the last video frame; trim it or add frames");
+      return InvalidArgument(
+          "the audio runs " +
+          std::to_string(left * audio->track.frame_samples() / kAudioSampleRateHz) +
+          " s past the last video frame; trim it or add frames");
   }
   FACECAST_RETURN_IF_ERROR(write_held(-1));
   stats->final = (*encoder)->stats();
   return writer->Close();
 }
 
-Status DecodeArchive(const std::string& archive_path,
-                     const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>&
-                         on_frame,
-                     int* frames, double* decode_seconds, std::vector<int16_t>* audio_pcm) {
+Status DecodeArchive(
+    const std::string& archive_path,
+    const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>& on_frame,
+    int* frames, double* decode_seconds, std::vector<int16_t>* audio_pcm) {
   Result<std::unique_ptr<ArchiveReader>> reader = ArchiveReader::Open(archive_path);
   if (!reader.ok()) return reader.status();
   const proto::StreamHeader& header = (*reader)->header();
@@ -165,18 +166,24 @@ Result<MeshFormat> ParseMeshFormat(const std::string& name) {
 
 const char* MeshExtension(MeshFormat format) {
   switch (format) {
-    case MeshFormat::kPly: return "ply";
-    case MeshFormat::kObj: return "obj";
-    case MeshFormat::kDrc: return "drc";
+    case MeshFormat::kPly:
+      return "ply";
+    case MeshFormat::kObj:
+      return "obj";
+    case MeshFormat::kDrc:
+      return "drc";
   }
   return "";
 }
 
 Status WriteMesh(const std::string& path, MeshFormat format, const Mesh& mesh) {
   switch (format) {
-    case MeshFormat::kPly: return WritePly(path, mesh);
-    case MeshFormat::kObj: return WriteObj(path, mesh);
-    case MeshFormat::kDrc: return WriteDrc(path, mesh, DracoOptions{});
+    case MeshFormat::kPly:
+      return WritePly(path, mesh);
+    case MeshFormat::kObj:
+      return WriteObj(path, mesh);
+    case MeshFormat::kDrc:
+      return WriteDrc(path, mesh, DracoOptions{});
   }
   return InvalidArgument("mesh format");
 }

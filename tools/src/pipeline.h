@@ -24,7 +24,7 @@ struct EncodeStats {
   int64_t metadata_bytes = 0;  ///< serialised frame headers
   int64_t audio_bytes = 0;     ///< Opus packets (streams with audio)
   EncoderStats final;          ///< the encoder's own figures at the end
-  double encode_seconds = 0;  ///< time spent inside the encoder (excludes frame production)
+  double encode_seconds = 0;   ///< time spent inside the encoder (excludes frame production)
 };
 
 /// Coded audio to mux with the frames (see codec/audio.h).
@@ -48,11 +48,10 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
 /// the callback returns. With `audio_pcm`, the audio track (if any) is decoded into it
 /// (interleaved, 48 kHz); a corrupted audio packet is replaced by silence. `frames` (the
 /// count decoded) and `decode_seconds` may be null.
-Status DecodeArchive(const std::string& archive_path,
-                     const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>&
-                         on_frame,
-                     int* frames, double* decode_seconds,
-                     std::vector<int16_t>* audio_pcm = nullptr);
+Status DecodeArchive(
+    const std::string& archive_path,
+    const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>& on_frame,
+    int* frames, double* decode_seconds, std::vector<int16_t>* audio_pcm = nullptr);
 
 enum class MeshFormat { kPly, kObj, kDrc };
 Result<MeshFormat> ParseMeshFormat(const std::string& name);

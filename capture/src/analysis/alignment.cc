@@ -90,9 +90,11 @@ std::vector<double> GradientMagnitude(const std::vector<T>& f, int w, int h) {
       const int xl = std::max(x - 1, 0), xr = std::min(x + 1, w - 1);
       const int yu = std::max(y - 1, 0), yd = std::min(y + 1, h - 1);
       const double gx = (static_cast<double>(f[static_cast<size_t>(y) * w + xr]) -
-                         f[static_cast<size_t>(y) * w + xl]) / std::max(xr - xl, 1);
+                         f[static_cast<size_t>(y) * w + xl]) /
+                        std::max(xr - xl, 1);
       const double gy = (static_cast<double>(f[static_cast<size_t>(yd) * w + x]) -
-                         f[static_cast<size_t>(yu) * w + x]) / std::max(yd - yu, 1);
+                         f[static_cast<size_t>(yu) * w + x]) /
+                        std::max(yd - yu, 1);
       g[static_cast<size_t>(y) * w + x] = std::abs(gx) + std::abs(gy);
     }
   return g;
@@ -211,8 +213,10 @@ Result<MatchInputs> Prepare(const TextureMap& tp, const DisplacementMap& dp, con
   if (o.use_shape && count == 0)
     return InvalidData("no measured displacement in the alignment region");
   mean = count ? mean / count : 0;
-  for (double& v : d_p) if (!std::isfinite(v)) v = mean;
-  for (double& v : d_q) if (!std::isfinite(v)) v = mean;
+  for (double& v : d_p)
+    if (!std::isfinite(v)) v = mean;
+  for (double& v : d_q)
+    if (!std::isfinite(v)) v = mean;
 
   const std::vector<double> grad_t = GradientMagnitude(in.grey_p, in.w, in.h);
   const std::vector<double> grad_s = GradientMagnitude(d_p, in.w, in.h);
@@ -233,8 +237,10 @@ Result<MatchInputs> Prepare(const TextureMap& tp, const DisplacementMap& dp, con
   // Centre on the mean before scaling so the fixed-point values stay small.
   const double limit = 1 << 22;
   for (size_t k = 0; k < d_p.size(); ++k) {
-    in.shape_p[k] = static_cast<int>(std::clamp((d_p[k] - mean) * scale * kShapeFixedPoint, -limit, limit));
-    in.shape_q[k] = static_cast<int>(std::clamp((d_q[k] - mean) * scale * kShapeFixedPoint, -limit, limit));
+    in.shape_p[k] =
+        static_cast<int>(std::clamp((d_p[k] - mean) * scale * kShapeFixedPoint, -limit, limit));
+    in.shape_q[k] =
+        static_cast<int>(std::clamp((d_q[k] - mean) * scale * kShapeFixedPoint, -limit, limit));
   }
   in.weights.width = in.w;
   in.weights.height = in.h;
@@ -263,12 +269,14 @@ double BlockError(const MatchInputs& in, const AlignmentOptions& o, int x, int y
       const int qy = std::clamp(yy + v, 0, in.h - 1);
       for (int xx = ax; xx < bx; ++xx) {
         const int qx = std::clamp(xx + u, 0, in.w - 1);
-        sum += std::abs(fp[static_cast<size_t>(yy) * in.w + xx] - fq[static_cast<size_t>(qy) * in.w + qx]);
+        sum += std::abs(fp[static_cast<size_t>(yy) * in.w + xx] -
+                        fq[static_cast<size_t>(qy) * in.w + qx]);
       }
     }
     return static_cast<double>(sum) / ((bx - ax) * (by - ay));
   };
-  if (in.weights.texture[k] > 0) e += in.weights.texture[k] * term(o.texture_block / 2, in.grey_p, in.grey_q);
+  if (in.weights.texture[k] > 0)
+    e += in.weights.texture[k] * term(o.texture_block / 2, in.grey_p, in.grey_q);
   if (in.weights.shape[k] > 0)
     e += in.weights.shape[k] * term(o.shape_block / 2, in.shape_p, in.shape_q) / kShapeFixedPoint;
   return e;
@@ -315,10 +323,14 @@ Result<FlowField> Search(const MatchInputs& in, const AlignmentOptions& o, int r
       wt[k] = in.weights.texture[g];
       ws[k] = in.weights.shape[g] / kShapeFixedPoint;
       int* b = &box[k * 8];
-      b[0] = std::max(0, x - ht) - ex0; b[1] = std::min(w, x + ht + 1) - ex0;
-      b[2] = std::max(0, y - ht) - ey0; b[3] = std::min(h, y + ht + 1) - ey0;
-      b[4] = std::max(0, x - hs) - ex0; b[5] = std::min(w, x + hs + 1) - ex0;
-      b[6] = std::max(0, y - hs) - ey0; b[7] = std::min(h, y + hs + 1) - ey0;
+      b[0] = std::max(0, x - ht) - ex0;
+      b[1] = std::min(w, x + ht + 1) - ex0;
+      b[2] = std::max(0, y - ht) - ey0;
+      b[3] = std::min(h, y + ht + 1) - ey0;
+      b[4] = std::max(0, x - hs) - ex0;
+      b[5] = std::min(w, x + hs + 1) - ex0;
+      b[6] = std::max(0, y - hs) - ey0;
+      b[7] = std::min(h, y + hs + 1) - ey0;
       inv_at[k] = 1.0f / ((b[1] - b[0]) * (b[3] - b[2]));
       inv_as[k] = 1.0f / ((b[5] - b[4]) * (b[7] - b[6]));
     }
@@ -363,8 +375,10 @@ Result<FlowField> Search(const MatchInputs& in, const AlignmentOptions& o, int r
     for (size_t k = 0; k < rn; ++k) {
       const int* b = &box[k * 8];
       float e = 0;
-      if (any_texture) e += wt[k] * inv_at[k] * static_cast<float>(sum(sat_t, b[0], b[1], b[2], b[3]));
-      if (any_shape) e += ws[k] * inv_as[k] * static_cast<float>(sum(sat_s, b[4], b[5], b[6], b[7]));
+      if (any_texture)
+        e += wt[k] * inv_at[k] * static_cast<float>(sum(sat_t, b[0], b[1], b[2], b[3]));
+      if (any_shape)
+        e += ws[k] * inv_as[k] * static_cast<float>(sum(sat_s, b[4], b[5], b[6], b[7]));
       if (e < best[k]) {
         best[k] = e;
         best_u[k] = static_cast<int8_t>(u);
@@ -473,18 +487,20 @@ void MedianPlane(Plane* p, int side) {
 
 /// One image channel of the data term at one pyramid level.
 struct Channel {
-  Plane p, q;   // frame p and frame q over the window
+  Plane p, q;  // frame p and frame q over the window
   float weight = 0;
 };
 
 /// Refines (u, v) on one pyramid level: warping, lagged diffusivity, SOR.
-void RefineLevel(const std::vector<Channel>& channels, const VariationalOptions& o, Plane* u, Plane* v) {
+void RefineLevel(const std::vector<Channel>& channels, const VariationalOptions& o, Plane* u,
+                 Plane* v) {
   const int w = u->w, h = u->h;
   const size_t n = static_cast<size_t>(w) * h;
   const float alpha = static_cast<float>(o.smoothness);
   constexpr float kEpsData2 = 1.0f, kEpsSmooth2 = 1e-4f;
   constexpr float kOmega = 1.8f;
-  std::vector<Plane> qx(channels.size()), qy(channels.size()), px(channels.size()), py(channels.size());
+  std::vector<Plane> qx(channels.size()), qy(channels.size()), px(channels.size()),
+      py(channels.size());
   for (size_t c = 0; c < channels.size(); ++c) {
     Derivatives(channels[c].q, &qx[c], &qy[c]);
     Derivatives(channels[c].p, &px[c], &py[c]);
@@ -569,8 +585,8 @@ void RefineLevel(const std::vector<Channel>& channels, const VariationalOptions&
 
 /// The variational refinement of `initial` (block matching) over the region plus a margin of
 /// `margin` px; the result is zero outside the region like the block matching's.
-FlowField RefineVariational(const MatchInputs& in, const AlignmentOptions& o, const FlowField& initial,
-                            int margin) {
+FlowField RefineVariational(const MatchInputs& in, const AlignmentOptions& o,
+                            const FlowField& initial, int margin) {
   const VariationalOptions& vo = o.variational;
   const Region& r = in.region;
   const int wx0 = std::max(0, r.x0 - margin), wx1 = std::min(in.w, r.x1 + margin);
@@ -578,7 +594,8 @@ FlowField RefineVariational(const MatchInputs& in, const AlignmentOptions& o, co
   const int ww = wx1 - wx0, wh = wy1 - wy0;
   // Level-0 channels over the window.
   std::vector<Channel> base;
-  auto add = [&](const std::vector<int>& fp, const std::vector<int>& fq, float scale, float weight) {
+  auto add = [&](const std::vector<int>& fp, const std::vector<int>& fq, float scale,
+                 float weight) {
     Channel c;
     c.p = Plane(ww, wh);
     c.q = Plane(ww, wh);
@@ -600,7 +617,8 @@ FlowField RefineVariational(const MatchInputs& in, const AlignmentOptions& o, co
   if (vo.init_from_block_matching)
     for (int y = 0; y < wh; ++y)
       for (int x = 0; x < ww; ++x) {
-        const int gx = std::clamp(x + wx0, r.x0, r.x1 - 1), gy = std::clamp(y + wy0, r.y0, r.y1 - 1);
+        const int gx = std::clamp(x + wx0, r.x0, r.x1 - 1),
+                  gy = std::clamp(y + wy0, r.y0, r.y1 - 1);
         u0(x, y) = initial.dx[initial.Index(gx, gy)];
         v0(x, y) = initial.dy[initial.Index(gx, gy)];
       }
@@ -610,7 +628,8 @@ FlowField RefineVariational(const MatchInputs& in, const AlignmentOptions& o, co
   while (static_cast<int>(pyramid.size()) < vo.levels && pyramid.back()[0].p.w >= 16 &&
          pyramid.back()[0].p.h >= 16) {
     std::vector<Channel> next;
-    for (const Channel& c : pyramid.back()) next.push_back({Downsample(c.p), Downsample(c.q), c.weight});
+    for (const Channel& c : pyramid.back())
+      next.push_back({Downsample(c.p), Downsample(c.q), c.weight});
     pyramid.push_back(std::move(next));
     Plane nu = Downsample(pu.back()), nv = Downsample(pv.back());
     for (float& f : nu.v) f *= 0.5f;
@@ -655,10 +674,12 @@ Status AlignmentOptions::Validate() const {
     return InvalidArgument("texture block must be odd, 1..31");
   if (shape_block < 1 || shape_block > 63 || shape_block % 2 == 0)
     return InvalidArgument("shape block must be odd, 1..63");
-  if (search_radius < 1 || search_radius > 64) return InvalidArgument("search radius outside 1..64");
+  if (search_radius < 1 || search_radius > 64)
+    return InvalidArgument("search radius outside 1..64");
   if (!(region_left >= 0 && region_left < region_right && region_right <= 1 && region_top >= 0 &&
         region_top < region_bottom && region_bottom <= 1))
-    return InvalidArgument("alignment region must satisfy 0 <= left < right <= 1, 0 <= top < bottom <= 1");
+    return InvalidArgument(
+        "alignment region must satisfy 0 <= left < right <= 1, 0 <= top < bottom <= 1");
   if (median_size != 0 && (median_size < 3 || median_size > 15 || median_size % 2 == 0))
     return InvalidArgument("median size must be 0 or odd 3..15");
   if (!use_texture && !use_shape) return InvalidArgument("alignment needs texture or shape");
@@ -673,8 +694,10 @@ Status AlignmentOptions::Validate() const {
 }
 
 Status VariationalOptions::Validate() const {
-  if (!(smoothness > 0 && smoothness <= 1000)) return InvalidArgument("smoothness outside (0, 1000]");
-  if (!(shape_weight >= 0 && shape_weight <= 100)) return InvalidArgument("shape weight outside [0, 100]");
+  if (!(smoothness > 0 && smoothness <= 1000))
+    return InvalidArgument("smoothness outside (0, 1000]");
+  if (!(shape_weight >= 0 && shape_weight <= 100))
+    return InvalidArgument("shape weight outside [0, 100]");
   if (levels < 1 || levels > 8) return InvalidArgument("pyramid levels outside 1..8");
   if (warps < 1 || warps > 50) return InvalidArgument("warps outside 1..50");
   if (irls < 1 || irls > 20) return InvalidArgument("lagged-diffusivity iterations outside 1..20");
@@ -724,8 +747,10 @@ Result<SequenceAlignment> AlignSequence(const std::vector<TextureMap>& textures,
     return InvalidArgument("alignment needs one displacement map per texture");
   if (textures.size() > 100000) return ResourceExhausted("sequence longer than 100000 frames");
   for (size_t t = 0; t < textures.size(); ++t) {
-    FACECAST_RETURN_IF_ERROR(CheckTexture(textures[t], "a").WithContext("frame " + std::to_string(t)));
-    FACECAST_RETURN_IF_ERROR(CheckMap(displacements[t], "a").WithContext("frame " + std::to_string(t)));
+    FACECAST_RETURN_IF_ERROR(
+        CheckTexture(textures[t], "a").WithContext("frame " + std::to_string(t)));
+    FACECAST_RETURN_IF_ERROR(
+        CheckMap(displacements[t], "a").WithContext("frame " + std::to_string(t)));
     if (textures[t].width != textures[0].width || textures[t].height != textures[0].height ||
         displacements[t].width != displacements[0].width ||
         displacements[t].height != displacements[0].height)
@@ -741,8 +766,8 @@ Result<SequenceAlignment> AlignSequence(const std::vector<TextureMap>& textures,
   for (size_t t = 1; t < textures.size(); ++t) {
     FlowField to_first;
     if (options.recursive && t > 1) {
-      Result<FlowField> step =
-          EstimateFlow(textures[t], displacements[t], textures[t - 1], displacements[t - 1], options.flow);
+      Result<FlowField> step = EstimateFlow(textures[t], displacements[t], textures[t - 1],
+                                            displacements[t - 1], options.flow);
       if (!step.ok()) return step.status();
       // Joined with the (refined) F_{t-1,0}: F_{t,0} = F_{t,t-1} then F_{t-1,0}.
       Result<FlowField> joined = ComposeFlows(*step, out.to_first[t - 1]);

@@ -25,8 +25,10 @@ Status FaceJawOptions::Validate() const {
     return InvalidArgument("mouth search window not within (0, 1) in increasing order");
   if (!(axis_depth_fraction > 0 && axis_depth_fraction <= 1))
     return InvalidArgument("axis_depth_fraction outside (0, 1]");
-  if (!(mouth_band_mm > 0 && mouth_band_mm < 200)) return InvalidArgument("mouth_band_mm outside (0, 200)");
-  if (!(axis_band_mm > 0 && axis_band_mm < 500)) return InvalidArgument("axis_band_mm outside (0, 500)");
+  if (!(mouth_band_mm > 0 && mouth_band_mm < 200))
+    return InvalidArgument("mouth_band_mm outside (0, 200)");
+  if (!(axis_band_mm > 0 && axis_band_mm < 500))
+    return InvalidArgument("axis_band_mm outside (0, 500)");
   return Status::Ok();
 }
 
@@ -71,7 +73,8 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
   for (const Eigen::Vector3d& v : mesh.vertices)
     if (std::abs(v.x() - mid_x) <= 3 && v.y() <= profile_top) {
       const int bin = static_cast<int>((profile_top - v.y()) / kBin);
-      if (bin < bins) front[static_cast<size_t>(bin)] = std::max(front[static_cast<size_t>(bin)], v.z());
+      if (bin < bins)
+        front[static_cast<size_t>(bin)] = std::max(front[static_cast<size_t>(bin)], v.z());
     }
   double best_depth = 0;
   jaw.mouth_y_mm = 0.5 * (top + bottom);  // no dip found: the middle of the window
@@ -88,8 +91,9 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
       jaw.mouth_y_mm = profile_top - (b + 0.5) * kBin;
     }
   }
-  jaw.pivot = Eigen::Vector3d(mid_x, jaw.nose_tip.y(),
-                              jaw.nose_tip.z() - options.axis_depth_fraction * (jaw.nose_tip.z() - lo.z()));
+  jaw.pivot =
+      Eigen::Vector3d(mid_x, jaw.nose_tip.y(),
+                      jaw.nose_tip.z() - options.axis_depth_fraction * (jaw.nose_tip.z() - lo.z()));
   jaw.axis = Eigen::Vector3d::UnitX();
   jaw.weight.resize(mesh.vertices.size());
   for (size_t k = 0; k < mesh.vertices.size(); ++k) {
@@ -113,11 +117,14 @@ TriangleMesh OpenJaw(const TriangleMesh& mesh, const FaceJaw& jaw, double angle_
 }
 
 Status FaceMotion::Validate() const {
-  if (!(rotation_deg >= 0 && rotation_deg <= 45)) return InvalidArgument("rotation_deg outside [0, 45]");
+  if (!(rotation_deg >= 0 && rotation_deg <= 45))
+    return InvalidArgument("rotation_deg outside [0, 45]");
   if (!(translation_mm >= 0 && translation_mm <= 200))
     return InvalidArgument("translation_mm outside [0, 200]");
-  if (!(jaw_max_deg >= 0 && jaw_max_deg <= 30)) return InvalidArgument("jaw_max_deg outside [0, 30]");
-  if (!(jaw_period_s > 0.1 && jaw_period_s < 100)) return InvalidArgument("jaw_period_s outside (0.1, 100)");
+  if (!(jaw_max_deg >= 0 && jaw_max_deg <= 30))
+    return InvalidArgument("jaw_max_deg outside [0, 30]");
+  if (!(jaw_period_s > 0.1 && jaw_period_s < 100))
+    return InvalidArgument("jaw_period_s outside (0.1, 100)");
   if (!(fps > 0 && fps <= 1000)) return InvalidArgument("fps outside (0, 1000]");
   return Status::Ok();
 }

@@ -107,13 +107,14 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
     const __m256d r = _mm256_sqrt_pd(Add(Mul(x1, x1), Mul(x3, x3)));
     const __m256d at_centre =
         And(_mm256_cmp_pd(r, zero, _CMP_EQ_OQ), _mm256_cmp_pd(x2, zero, _CMP_EQ_OQ));
-    const __m256d column = Add(Mul(Atan2(x1, x3), Set(map.locate.col_scale)), Set(map.locate.col_offset));
-    const __m256d row = Add(Mul(Atan2(x2, r), Set(map.locate.row_scale)), Set(map.locate.row_offset));
+    const __m256d column =
+        Add(Mul(Atan2(x1, x3), Set(map.locate.col_scale)), Set(map.locate.col_offset));
+    const __m256d row =
+        Add(Mul(Atan2(x2, r), Set(map.locate.row_scale)), Set(map.locate.row_offset));
     const __m256d ci = _mm256_floor_pd(Add(column, half)), cj = _mm256_floor_pd(Add(row, half));
     const __m256d inside = _mm256_andnot_pd(
         at_centre, And(And(Ge(ci, zero), Lt(ci, width)), And(Ge(cj, zero), Lt(cj, rows))));
-    const __m128i centre =
-        _mm256_cvttpd_epi32(_mm256_and_pd(inside, Add(Mul(cj, width), ci)));
+    const __m128i centre = _mm256_cvttpd_epi32(_mm256_and_pd(inside, Add(Mul(cj, width), ci)));
     alignas(16) int32_t centres[4];
     _mm_store_si128(reinterpret_cast<__m128i*>(centres), centre);
     const int inside_bits = _mm256_movemask_pd(inside);
@@ -156,11 +157,11 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
                     va = Sub(Mul(d3, d6), Mul(d5, d4));
       const __m256d e43 = Sub(d4, d3), e56 = Sub(d5, d6);
       // Ericson's regions in his order; the first that holds decides.
-      const __m256d r1 = And(Le(d1, zero), Le(d2, zero));                  // vertex a
-      const __m256d r2 = And(Ge(d3, zero), Le(d4, d3));                    // vertex b
-      const __m256d r3 = And(And(Le(vc, zero), Ge(d1, zero)), Le(d3, zero));  // edge ab
-      const __m256d r4 = And(Ge(d6, zero), Le(d5, d6));                    // vertex c
-      const __m256d r5 = And(And(Le(vb, zero), Ge(d2, zero)), Le(d6, zero));  // edge ac
+      const __m256d r1 = And(Le(d1, zero), Le(d2, zero));                       // vertex a
+      const __m256d r2 = And(Ge(d3, zero), Le(d4, d3));                         // vertex b
+      const __m256d r3 = And(And(Le(vc, zero), Ge(d1, zero)), Le(d3, zero));    // edge ab
+      const __m256d r4 = And(Ge(d6, zero), Le(d5, d6));                         // vertex c
+      const __m256d r5 = And(And(Le(vb, zero), Ge(d2, zero)), Le(d6, zero));    // edge ac
       const __m256d r6 = And(And(Le(va, zero), Ge(e43, zero)), Ge(e56, zero));  // edge bc
       // The edge quotient of the deciding edge region (regions 1, 2, 4 override below).
       __m256d numerator = e43, denominator = Add(e43, e56);
@@ -175,10 +176,10 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
       v = Blend(v, q, r3), w = Blend(w, zero, r3);
       v = Blend(v, one, r2), w = Blend(w, zero, r2);
       v = Blend(v, zero, r1), w = Blend(w, zero, r1);
-      const __m256d d2sum = Add(Add(Add(Sub(ap2, Mul(two, Add(Mul(v, d1), Mul(w, d2)))),
-                                        Mul(Mul(v, v), nb)),
-                                    Mul(Mul(Mul(two, v), w), bc)),
-                                Mul(Mul(w, w), nc));
+      const __m256d d2sum =
+          Add(Add(Add(Sub(ap2, Mul(two, Add(Mul(v, d1), Mul(w, d2)))), Mul(Mul(v, v), nb)),
+                  Mul(Mul(Mul(two, v), w), bc)),
+              Mul(Mul(w, w), nc));
       const __m256d better = And(LaneBits(ring, t), Lt(d2sum, best));
       best = Blend(best, d2sum, better);
       best_triangle = Blend(best_triangle, Set(t), better);
@@ -239,8 +240,12 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
         nz_ = And(usable, _mm256_div_pd(nz_, safe));
         const __m256d sx = Mul(cx, inverse_scale), sy = Mul(cy, inverse_scale),
                       sz = Mul(cz, inverse_scale);
-        const __m256d plane_row[6] = {Sub(Mul(sy, nz_), Mul(sz, ny_)), Sub(Mul(sz, nx_), Mul(sx, nz_)),
-                                      Sub(Mul(sx, ny_), Mul(sy, nx_)), nx_, ny_, nz_};
+        const __m256d plane_row[6] = {Sub(Mul(sy, nz_), Mul(sz, ny_)),
+                                      Sub(Mul(sz, nx_), Mul(sx, nz_)),
+                                      Sub(Mul(sx, ny_), Mul(sy, nx_)),
+                                      nx_,
+                                      ny_,
+                                      nz_};
         const __m256d gap = Dot(Sub(qx, cx), Sub(qy, cy), Sub(qz, cz), nx_, ny_, nz_);
         int entry = 0;
         for (int i = 0; i < 6; ++i) {
@@ -294,9 +299,9 @@ FACECAST_AVX2 void FanSearchAvx2(const FanSearchMap& map, const double rotation[
 #else
 
 bool HaveFanSearchAvx2() { return false; }
-void FanSearchAvx2(const FanSearchMap&, const double*, const double*, const double*,
-                   const double*, const double*, size_t, double, const FanSearchPairs&,
-                   FanSearchSums*, FanSearchPlane*) {}
+void FanSearchAvx2(const FanSearchMap&, const double*, const double*, const double*, const double*,
+                   const double*, size_t, double, const FanSearchPairs&, FanSearchSums*,
+                   FanSearchPlane*) {}
 
 #endif
 

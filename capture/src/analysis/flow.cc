@@ -92,8 +92,8 @@ std::vector<uint8_t> ForwardRaster(const std::vector<double>& values, const uint
         }
         weight[o] += 1.f;
         for (int c = 0; c < C; ++c)
-          acc[o * C + c] += b0 * values[k[0] * C + c] + b1 * values[k[1] * C + c] +
-                            b2 * values[k[2] * C + c];
+          acc[o * C + c] +=
+              b0 * values[k[0] * C + c] + b1 * values[k[1] * C + c] + b2 * values[k[2] * C + c];
       }
     }
   };

@@ -107,7 +107,8 @@ Result<Registration> RegisterKdTreeIcp(const DisplacementMap& p, const Ellipsoid
       break;
     }
   }
-  if (!out.transform.matrix().allFinite()) return Internal("k-d tree ICP produced a non-finite pose");
+  if (!out.transform.matrix().allFinite())
+    return Internal("k-d tree ICP produced a non-finite pose");
   return out;
 }
 

@@ -20,7 +20,7 @@ using analysis::PixelLocator;
 using analysis::RayTable;
 
 constexpr size_t kMaxElements = 50'000'000;
-constexpr size_t kMaxPolygon = 1000;                  // corners of one face
+constexpr size_t kMaxPolygon = 1000;                 // corners of one face
 constexpr std::streamoff kMaxFileBytes = 1LL << 30;  // mesh files read whole
 
 // Reads a whole mesh file, refusing files over kMaxFileBytes before allocating.
@@ -69,11 +69,20 @@ PlyType ParseType(const std::string& name) {
 
 size_t TypeSize(PlyType t) {
   switch (t) {
-    case PlyType::kInt8: case PlyType::kUint8: return 1;
-    case PlyType::kInt16: case PlyType::kUint16: return 2;
-    case PlyType::kInt32: case PlyType::kUint32: case PlyType::kFloat32: return 4;
-    case PlyType::kFloat64: return 8;
-    case PlyType::kBad: return 0;
+    case PlyType::kInt8:
+    case PlyType::kUint8:
+      return 1;
+    case PlyType::kInt16:
+    case PlyType::kUint16:
+      return 2;
+    case PlyType::kInt32:
+    case PlyType::kUint32:
+    case PlyType::kFloat32:
+      return 4;
+    case PlyType::kFloat64:
+      return 8;
+    case PlyType::kBad:
+      return 0;
   }
   return 0;
 }
@@ -114,15 +123,53 @@ class PlyBody {
     const bool swap = (format_ == 2) == (std::endian::native == std::endian::little);
     if (swap) std::reverse(bytes, bytes + n);
     switch (type) {
-      case PlyType::kInt8: { int8_t v; std::memcpy(&v, bytes, 1); *value = v; break; }
-      case PlyType::kUint8: *value = bytes[0]; break;
-      case PlyType::kInt16: { int16_t v; std::memcpy(&v, bytes, 2); *value = v; break; }
-      case PlyType::kUint16: { uint16_t v; std::memcpy(&v, bytes, 2); *value = v; break; }
-      case PlyType::kInt32: { int32_t v; std::memcpy(&v, bytes, 4); *value = v; break; }
-      case PlyType::kUint32: { uint32_t v; std::memcpy(&v, bytes, 4); *value = v; break; }
-      case PlyType::kFloat32: { float v; std::memcpy(&v, bytes, 4); *value = v; break; }
-      case PlyType::kFloat64: { double v; std::memcpy(&v, bytes, 8); *value = v; break; }
-      case PlyType::kBad: return false;
+      case PlyType::kInt8: {
+        int8_t v;
+        std::memcpy(&v, bytes, 1);
+        *value = v;
+        break;
+      }
+      case PlyType::kUint8:
+        *value = bytes[0];
+        break;
+      case PlyType::kInt16: {
+        int16_t v;
+        std::memcpy(&v, bytes, 2);
+        *value = v;
+        break;
+      }
+      case PlyType::kUint16: {
+        uint16_t v;
+        std::memcpy(&v, bytes, 2);
+        *value = v;
+        break;
+      }
+      case PlyType::kInt32: {
+        int32_t v;
+        std::memcpy(&v, bytes, 4);
+        *value = v;
+        break;
+      }
+      case PlyType::kUint32: {
+        uint32_t v;
+        std::memcpy(&v, bytes, 4);
+        *value = v;
+        break;
+      }
+      case PlyType::kFloat32: {
+        float v;
+        std::memcpy(&v, bytes, 4);
+        *value = v;
+        break;
+      }
+      case PlyType::kFloat64: {
+        double v;
+        std::memcpy(&v, bytes, 8);
+        *value = v;
+        break;
+      }
+      case PlyType::kBad:
+        return false;
     }
     return true;
   }
@@ -176,7 +223,10 @@ Result<TriangleMesh> ReadPly(const std::string& path) {
     if (word == "format") {
       std::string f;
       words >> f;
-      format = f == "ascii" ? 0 : f == "binary_little_endian" ? 1 : f == "binary_big_endian" ? 2 : -1;
+      format = f == "ascii"                  ? 0
+               : f == "binary_little_endian" ? 1
+               : f == "binary_big_endian"    ? 2
+                                             : -1;
       if (format < 0) return Unsupported(path + ": PLY format " + f);
     } else if (word == "element") {
       PlyElement e;
@@ -230,9 +280,12 @@ Result<TriangleMesh> ReadPly(const std::string& path) {
         double value;
         if (!reader.Read(p.type, &value)) return InvalidData(path + ": truncated " + e.name);
         if (vertices) {
-          if (p.name == "x") v.x() = value;
-          else if (p.name == "y") v.y() = value;
-          else if (p.name == "z") v.z() = value;
+          if (p.name == "x")
+            v.x() = value;
+          else if (p.name == "y")
+            v.y() = value;
+          else if (p.name == "z")
+            v.z() = value;
         }
       }
       if (vertices) {
@@ -311,9 +364,12 @@ Result<TriangleMesh> ReadObj(const std::string& path) {
     } else if (word == "vt") {
       Eigen::Vector2d uv;
       if (!line.Number(&uv.x())) return InvalidData(where + "bad texture coordinate");
-      if (line.AtEnd()) uv.y() = 0;  // "vt u" is allowed: v defaults to 0
-      else if (!line.Number(&uv.y())) return InvalidData(where + "bad texture coordinate");
-      if (mesh.uvs.size() >= kMaxElements) return InvalidData(where + "too many texture coordinates");
+      if (line.AtEnd())
+        uv.y() = 0;  // "vt u" is allowed: v defaults to 0
+      else if (!line.Number(&uv.y()))
+        return InvalidData(where + "bad texture coordinate");
+      if (mesh.uvs.size() >= kMaxElements)
+        return InvalidData(where + "too many texture coordinates");
       mesh.uvs.push_back(uv);
     } else if (word == "f") {
       polygon.clear();
@@ -336,9 +392,11 @@ Result<TriangleMesh> ReadObj(const std::string& path) {
         }
         if (line.p < line.end && *line.p != ' ' && *line.p != '\t' && *line.p != '\r')
           return InvalidData(where + "bad face corner");
-        if (polygon.size() >= kMaxPolygon) return InvalidData(where + "face with over 1000 corners");
+        if (polygon.size() >= kMaxPolygon)
+          return InvalidData(where + "face with over 1000 corners");
         const int index = ObjIndex(v, mesh.vertices.size());
-        if (index < 0) return InvalidData(where + "vertex index " + std::to_string(v) + " out of range");
+        if (index < 0)
+          return InvalidData(where + "vertex index " + std::to_string(v) + " out of range");
         polygon.push_back(index);
         if (has_uv) {
           const int uv = ObjIndex(vt, mesh.uvs.size());
@@ -403,8 +461,8 @@ Result<DisplacementMap> MapMesh(const TriangleMesh& mesh, const Eigen::Isometry3
   if (hits) hits->assign(map.mask.size(), MeshHit{});
   for (size_t n = 0; n < mesh.triangles.size(); ++n) {
     const auto& t = mesh.triangles[n];
-    if (t[0] < 0 || t[1] < 0 || t[2] < 0 || static_cast<size_t>(std::max({t[0], t[1], t[2]})) >=
-                                                 local.size())
+    if (t[0] < 0 || t[1] < 0 || t[2] < 0 ||
+        static_cast<size_t>(std::max({t[0], t[1], t[2]})) >= local.size())
       return InvalidArgument("mesh face index out of range");
     if (!located[t[0]] || !located[t[1]] || !located[t[2]]) continue;
     const Eigen::Vector2d lo = pixel[t[0]].cwiseMin(pixel[t[1]]).cwiseMin(pixel[t[2]]);
@@ -418,11 +476,13 @@ Result<DisplacementMap> MapMesh(const TriangleMesh& mesh, const Eigen::Isometry3
       for (int i = i0; i <= i1; ++i) {
         const size_t k = static_cast<size_t>(j) * w + i;
         double b1 = 0, b2 = 0;
-        const double s = RayTriangle(rays.local[k], local[t[0]], local[t[1]], local[t[2]], &b1, &b2);
+        const double s =
+            RayTriangle(rays.local[k], local[t[0]], local[t[1]], local[t[2]], &b1, &b2);
         if (s > 0 && (!map.mask[k] || s > map.distance_mm[k])) {
           map.distance_mm[k] = s;
           map.mask[k] = 1;
-          if (hits) (*hits)[k] = {static_cast<int>(n), static_cast<float>(b1), static_cast<float>(b2)};
+          if (hits)
+            (*hits)[k] = {static_cast<int>(n), static_cast<float>(b1), static_cast<float>(b2)};
         }
       }
   }

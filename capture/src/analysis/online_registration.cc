@@ -18,7 +18,8 @@ Status OnlineRegistration::SetReference(const DisplacementMap& map, const Ellips
   if (map.width != geometry_.width || map.height != geometry_.height)
     return InvalidArgument("reference map is " + std::to_string(map.width) + "x" +
                            std::to_string(map.height) + ", the geometry " +
-                           std::to_string(geometry_.width) + "x" + std::to_string(geometry_.height));
+                           std::to_string(geometry_.width) + "x" +
+                           std::to_string(geometry_.height));
   reference_ = map;
   reference_ellipsoid_ = ellipsoid;
   previous_ = map;
@@ -48,7 +49,8 @@ Result<Ellipsoid> OnlineRegistration::Register(const DisplacementMap& map,
   // Keep T_{0,t} a proper rotation: every frame's estimate is computed on the previous
   // frame's registered ellipsoid, so rounding off SO(3) would otherwise compound frame by frame
   // (measured: axes non-orthogonal beyond 1e-6 after 23 captured frames).
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(product.linear(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(product.linear(),
+                                              Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d rotation = svd.matrixU() * svd.matrixV().transpose();
   if (rotation.determinant() < 0) return Internal("registration produced a reflection");
   product.linear() = rotation;
@@ -78,8 +80,7 @@ Result<SequenceRegistration> RegisterSequence(const std::vector<DisplacementMap>
                                               const SequenceRegistrationOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (maps.size() < 2) return InvalidArgument("a sequence to register needs at least two frames");
-  if (ellipsoids.size() != maps.size())
-    return InvalidArgument("one ellipsoid per frame is needed");
+  if (ellipsoids.size() != maps.size()) return InvalidArgument("one ellipsoid per frame is needed");
   OnlineRegistration online(geometry, options);
   FACECAST_RETURN_IF_ERROR(online.SetReference(maps[0], ellipsoids[0]).WithContext("frame 0"));
   SequenceRegistration out;

@@ -160,8 +160,7 @@ Status RegistrationOptions::Validate() const {
   if (!(min_observability >= 0 && min_observability < 1))
     return InvalidArgument("min observability must be in [0, 1)");
   if (!(restart_rms_mm >= 0)) return InvalidArgument("restart RMS must be >= 0 mm");
-  if (!(stop_standard_errors >= 0))
-    return InvalidArgument("stop standard errors must be >= 0");
+  if (!(stop_standard_errors >= 0)) return InvalidArgument("stop standard errors must be >= 0");
   return Status::Ok();
 }
 
@@ -175,7 +174,7 @@ struct MapRegistrar::Impl {
   // Bit t set: fan triangle t of fig. 5.2 around the pixel has all three vertices measured.
   std::vector<uint8_t> ring_valid;
   int ring_offset[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-  std::vector<Eigen::Vector3d> xq;    // q world points of the rigid part, minus their centroid
+  std::vector<Eigen::Vector3d> xq;  // q world points of the rigid part, minus their centroid
   // Per q point: the coarsest level whose grid holds it (trailing zero bits of i | j, <= 7).
   std::vector<uint8_t> q_level;
   std::vector<int32_t> keys, previous_keys;
@@ -236,9 +235,10 @@ struct MapRegistrar::Impl {
     const int w = geometry.width;
     const int rigid_rows = std::max(1, static_cast<int>(options.rigid_fraction * geometry.height));
     const PixelLocator locate(geometry, rays_p.lengths);
-    const double max_d2 = std::min(trim_d2, options.max_pair_distance_mm > 0
-                                                ? options.max_pair_distance_mm * options.max_pair_distance_mm
-                                                : std::numeric_limits<double>::infinity());
+    const double max_d2 =
+        std::min(trim_d2, options.max_pair_distance_mm > 0
+                              ? options.max_pair_distance_mm * options.max_pair_distance_mm
+                              : std::numeric_limits<double>::infinity());
     if (vectorised) return CorrespondVectorised(s, sums, constraints, scale, plane_rhs, max_d2);
     const double inverse_scale = 1 / scale;
     keys.assign(points.size(), -1);
@@ -264,12 +264,12 @@ struct MapRegistrar::Impl {
       Eigen::Vector3d e[8];
       double dot[8], norm2[8];
       Cached* cached = constraints || !options.fan_shortcut ? nullptr : &cache[points[k]];
-      const bool reuse = cached && cached->centre == centre &&
-                         (z - cached->z).squaredNorm() < cached->margin2;
-      const uint8_t search_mask =
-          reuse ? static_cast<uint8_t>(1u << cached->triangle) : ring_mask;
+      const bool reuse =
+          cached && cached->centre == centre && (z - cached->z).squaredNorm() < cached->margin2;
+      const uint8_t search_mask = reuse ? static_cast<uint8_t>(1u << cached->triangle) : ring_mask;
       const uint8_t ring_needed =
-          reuse ? static_cast<uint8_t>((1u << cached->triangle) | (1u << ((cached->triangle + 1) & 7)))
+          reuse ? static_cast<uint8_t>((1u << cached->triangle) |
+                                       (1u << ((cached->triangle + 1) & 7)))
                 : static_cast<uint8_t>(ring_mask | (ring_mask << 1) | (ring_mask >> 7));
       for (int r = 0; r < 8; ++r) {
         if (!(ring_needed & (1u << r))) continue;
@@ -305,8 +305,8 @@ struct MapRegistrar::Impl {
           const double denom = 1.0 / (va + vb + vc);
           v = vb * denom, wt = vc * denom;
         }
-        const double d2sum = ap2 - 2 * (v * d1 + wt * d2) + v * v * nb + 2 * v * wt * bc +
-                             wt * wt * nc;
+        const double d2sum =
+            ap2 - 2 * (v * d1 + wt * d2) + v * v * nb + 2 * v * wt * bc + wt * wt * nc;
         if (d2sum < best) {
           second = best;
           best = d2sum;
@@ -471,8 +471,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
   for (size_t k = 0; k < p_pixels; ++k) {
     const bool valid = p.mask[k] && std::isfinite(p.distance_mm[k]) && p.distance_mm[k] > 0;
     m.valid_p[k] = valid;
-    m.zp[k] = valid ? Eigen::Vector3d(m.rays_p.local[k] * p.distance_mm[k])
-                    : Eigen::Vector3d::Zero();
+    m.zp[k] =
+        valid ? Eigen::Vector3d(m.rays_p.local[k] * p.distance_mm[k]) : Eigen::Vector3d::Zero();
   }
   // Fan triangles with three measured vertices, from p's validity in a frame one pixel wider
   // on every side (zeros outside the map), so that no neighbour needs a bounds check.
@@ -523,7 +523,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         const size_t k = static_cast<size_t>(j) * w + i;
         if (!q.mask[k] || !std::isfinite(q.distance_mm[k]) || !(q.distance_mm[k] > 0)) continue;
         m.xq.push_back(ellipsoid_q.centre + frame_q * (m.rays_q.local[k] * q.distance_mm[k]));
-        m.q_level.push_back(static_cast<uint8_t>(__builtin_ctz(static_cast<unsigned>(i | j | 128))));
+        m.q_level.push_back(
+            static_cast<uint8_t>(__builtin_ctz(static_cast<unsigned>(i | j | 128))));
       }
     if (m.xq.empty()) return;
     centroid = Eigen::Vector3d::Zero();
@@ -552,8 +553,7 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     // S = p-local <- q world, held about the q centroid: z = R (x - centroid) + t.
     State state;
     state.rotation = frame_p.transpose() * start.linear();
-    state.translation =
-        frame_p.transpose() * (start * centroid - ellipsoid_p.centre);
+    state.translation = frame_p.transpose() * (start * centroid - ellipsoid_p.centre);
 
     Registration out;
     PairSums final_sums;  // the last full-resolution iteration
@@ -626,12 +626,13 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
         if (plane) {
           // Linearised point-to-plane step (Chen & Medioni) on the same pairs.
           const Vector6 u = normal_matrix.ldlt().solve(-rhs);
-          if (!u.allFinite()) return InvalidData("the rigid part of the surface does not determine a pose");
+          if (!u.allFinite())
+            return InvalidData("the rigid part of the surface does not determine a pose");
           const Eigen::Vector3d omega = u.head<3>() / scale;
           const double angle = omega.norm();
-          const Eigen::Matrix3d turn = angle > 0
-                                           ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
-                                           : Eigen::Matrix3d::Identity();
+          const Eigen::Matrix3d turn =
+              angle > 0 ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                        : Eigen::Matrix3d::Identity();
           fitted.rotation = turn * state.rotation;
           fitted.translation = turn * state.translation + u.tail<3>();
         } else {
@@ -660,7 +661,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
           break;
         }
         if (o.stop_standard_errors > 0 && information_pairs > 0 &&
-            StepInStandardErrors(step, state.translation, scale, information * (sums.n / information_pairs),
+            StepInStandardErrors(step, state.translation, scale,
+                                 information * (sums.n / information_pairs),
                                  energy) < o.stop_standard_errors) {
           state = FromParameters(g, reference, scale);
           level_within_noise = true;
@@ -681,8 +683,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     }
 
     if (final_sums.n < o.min_correspondences)
-      return InvalidData("registration ended with " + std::to_string(static_cast<int>(final_sums.n)) +
-                         " correspondences");
+      return InvalidData("registration ended with " +
+                         std::to_string(static_cast<int>(final_sums.n)) + " correspondences");
     out.correspondences = static_cast<size_t>(final_sums.n);
     out.rms_mm = std::sqrt(final_sums.all_residual / final_sums.all_n);
     // Observability: from the last linearised step's normal matrix where the coarse levels
@@ -701,12 +703,15 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
                            " correspondences in its final pass");
       constraint_pairs = sums.n;
     }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints / constraint_pairs);
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(constraints /
+                                                                           constraint_pairs);
     const double largest = eigen.eigenvalues()(5);
     out.observability = largest > 0 ? std::max(0.0, eigen.eigenvalues()(0)) / largest : 0;
     if (!(out.observability >= o.min_observability))
-      return InvalidData("the rigid part of the surface does not determine a pose (planar or "
-                         "spherical; observability " + std::to_string(out.observability) + ")");
+      return InvalidData(
+          "the rigid part of the surface does not determine a pose (planar or "
+          "spherical; observability " +
+          std::to_string(out.observability) + ")");
     // T = [frame_p | c_p] * S * translate(-centroid).
     Eigen::Isometry3d s = Eigen::Isometry3d::Identity();
     s.linear() = state.rotation;
@@ -715,7 +720,8 @@ Result<Registration> MapRegistrar::Register(const DisplacementMap& p, const Elli
     to_world.linear() = frame_p;
     to_world.translation() = ellipsoid_p.centre;
     out.transform = to_world * s;
-    if (!out.transform.matrix().allFinite()) return Internal("registration produced a non-finite pose");
+    if (!out.transform.matrix().allFinite())
+      return Internal("registration produced a non-finite pose");
     return out;
   };
 
@@ -878,7 +884,8 @@ Result<double> MapRmsDistance(const DisplacementMap& a, const Ellipsoid& ellipso
     for (int i = 0; i < w; ++i) {
       const size_t k = static_cast<size_t>(j) * w + i;
       if (!a.mask[k] || !b.mask[k]) continue;
-      sum += (rays_a.local[k] * a.distance_mm[k] - rays_b.local[k] * b.distance_mm[k]).squaredNorm();
+      sum +=
+          (rays_a.local[k] * a.distance_mm[k] - rays_b.local[k] * b.distance_mm[k]).squaredNorm();
       ++n;
     }
   if (n == 0) return InvalidData("the maps have no pixel in common");

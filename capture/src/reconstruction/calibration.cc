@@ -48,8 +48,10 @@ GrayImage Remap(const GrayImage& image, const FloatImage& mx, const FloatImage& 
 }  // namespace
 
 Status ChessboardOptions::Validate() const {
-  if (cols < 3 || rows < 3 || cols > 50 || rows > 50) return InvalidArgument("board corners outside 3..50");
-  if (!(square_mm > 0 && square_mm < 1000)) return InvalidArgument("board square outside (0, 1000) mm");
+  if (cols < 3 || rows < 3 || cols > 50 || rows > 50)
+    return InvalidArgument("board corners outside 3..50");
+  if (!(square_mm > 0 && square_mm < 1000))
+    return InvalidArgument("board square outside (0, 1000) mm");
   return Status::Ok();
 }
 
@@ -65,22 +67,27 @@ Result<StereoCalibration> CalibrateStereoPair(const std::vector<GrayImage>& left
   std::vector<cv::Point3f> board_points;
   for (int r = 0; r < board.rows; ++r)
     for (int c = 0; c < board.cols; ++c)
-      board_points.emplace_back(static_cast<float>(c * board.square_mm), static_cast<float>(r * board.square_mm), 0.0f);
+      board_points.emplace_back(static_cast<float>(c * board.square_mm),
+                                static_cast<float>(r * board.square_mm), 0.0f);
   std::vector<std::vector<cv::Point3f>> object;
   std::vector<std::vector<cv::Point2f>> lpts, rpts;
   for (size_t k = 0; k < left.size(); ++k) {
-    if (left[k].empty() || right[k].empty()) return InvalidArgument("calibration: image pair " + std::to_string(k) + " is empty");
+    if (left[k].empty() || right[k].empty())
+      return InvalidArgument("calibration: image pair " + std::to_string(k) + " is empty");
     if (left[k].width != W || left[k].height != H || right[k].width != W || right[k].height != H)
-      return InvalidArgument("calibration: image pair " + std::to_string(k) + " differs in size from pair 0");
+      return InvalidArgument("calibration: image pair " + std::to_string(k) +
+                             " differs in size from pair 0");
     std::vector<cv::Point2f> lc, rc;
     const cv::Size pattern(board.cols, board.rows);
     const int flags = cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE;
     if (!cv::findChessboardCorners(View(left[k]), pattern, lc, flags))
-      return InvalidData("calibration: chessboard " + std::to_string(board.cols) + "x" + std::to_string(board.rows) +
-                         " not found in left image " + std::to_string(k));
+      return InvalidData("calibration: chessboard " + std::to_string(board.cols) + "x" +
+                         std::to_string(board.rows) + " not found in left image " +
+                         std::to_string(k));
     if (!cv::findChessboardCorners(View(right[k]), pattern, rc, flags))
-      return InvalidData("calibration: chessboard " + std::to_string(board.cols) + "x" + std::to_string(board.rows) +
-                         " not found in right image " + std::to_string(k));
+      return InvalidData("calibration: chessboard " + std::to_string(board.cols) + "x" +
+                         std::to_string(board.rows) + " not found in right image " +
+                         std::to_string(k));
     const cv::TermCriteria criteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-4);
     cv::cornerSubPix(View(left[k]), lc, cv::Size(5, 5), cv::Size(-1, -1), criteria);
     cv::cornerSubPix(View(right[k]), rc, cv::Size(5, 5), cv::Size(-1, -1), criteria);
@@ -101,7 +108,8 @@ Result<StereoCalibration> CalibrateStereoPair(const std::vector<GrayImage>& left
     return Internal(std::string("calibration did not converge: ") + e.what());
   }
   if (!std::isfinite(result.stereo_rms) || result.stereo_rms > 10)
-    return InvalidData("calibration did not converge (stereo RMS " + std::to_string(result.stereo_rms) + " px)");
+    return InvalidData("calibration did not converge (stereo RMS " +
+                       std::to_string(result.stereo_rms) + " px)");
   for (int side = 0; side < 2; ++side) {
     CameraModel& camera = side == 0 ? result.left : result.right;
     const cv::Mat& k = side == 0 ? k1 : k2;
@@ -138,7 +146,8 @@ StereoCalibration CalibrationFromRig(const RigUnit& unit) {
 Result<Rectification> ComputeRectification(const StereoCalibration& calibration) {
   const CameraModel& l = calibration.left;
   const CameraModel& r = calibration.right;
-  if (l.width != r.width || l.height != r.height) return InvalidArgument("rectification: cameras differ in size");
+  if (l.width != r.width || l.height != r.height)
+    return InvalidArgument("rectification: cameras differ in size");
   const Eigen::Matrix3d rel_r = r.R * l.R.transpose();
   const Eigen::Vector3d rel_t = r.t - rel_r * l.t;
   cv::Mat R1, R2, P1, P2, Q;
@@ -146,8 +155,8 @@ Result<Rectification> ComputeRectification(const StereoCalibration& calibration)
   cv::Mat T = (cv::Mat_<double>(3, 1) << rel_t.x(), rel_t.y(), rel_t.z());
   Rectification out;
   try {
-    cv::stereoRectify(ToMat(l.K), Distortion(l), ToMat(r.K), Distortion(r), size, ToMat(rel_r), T, R1, R2, P1, P2, Q,
-                      cv::CALIB_ZERO_DISPARITY, -1, size);
+    cv::stereoRectify(ToMat(l.K), Distortion(l), ToMat(r.K), Distortion(r), size, ToMat(rel_r), T,
+                      R1, R2, P1, P2, Q, cv::CALIB_ZERO_DISPARITY, -1, size);
     cv::Mat m1x, m1y, m2x, m2y;
     cv::initUndistortRectifyMap(ToMat(l.K), Distortion(l), R1, P1, size, CV_32FC1, m1x, m1y);
     cv::initUndistortRectifyMap(ToMat(r.K), Distortion(r), R2, P2, size, CV_32FC1, m2x, m2y);
@@ -190,8 +199,12 @@ Result<Rectification> ComputeRectification(const StereoCalibration& calibration)
   return out;
 }
 
-GrayImage Rectification::RectifyLeft(const GrayImage& image) const { return Remap(image, left_map_x, left_map_y); }
-GrayImage Rectification::RectifyRight(const GrayImage& image) const { return Remap(image, right_map_x, right_map_y); }
+GrayImage Rectification::RectifyLeft(const GrayImage& image) const {
+  return Remap(image, left_map_x, left_map_y);
+}
+GrayImage Rectification::RectifyRight(const GrayImage& image) const {
+  return Remap(image, right_map_x, right_map_y);
+}
 
 Status SaveCalibration(const std::string& path, const std::vector<StereoCalibration>& pairs) {
   std::ofstream file(path);
@@ -222,11 +235,13 @@ Result<std::vector<StereoCalibration>> LoadCalibration(const std::string& path) 
   size_t count = 0;
   if (!(file >> word >> version) || word != "facecast-calibration" || version != 1)
     return InvalidData(path + ": not a facecast calibration file");
-  if (!(file >> word >> count) || word != "pairs" || count > 64) return InvalidData(path + ": bad pair count");
+  if (!(file >> word >> count) || word != "pairs" || count > 64)
+    return InvalidData(path + ": bad pair count");
   std::vector<StereoCalibration> pairs(count);
   for (StereoCalibration& pair : pairs) {
     std::string rms;
-    if (!(file >> word >> rms >> pair.left_rms >> pair.right_rms >> pair.stereo_rms) || word != "pair")
+    if (!(file >> word >> rms >> pair.left_rms >> pair.right_rms >> pair.stereo_rms) ||
+        word != "pair")
       return InvalidData(path + ": bad pair header");
     for (CameraModel* camera : {&pair.left, &pair.right}) {
       std::string k, d, r, t;
@@ -238,7 +253,8 @@ Result<std::vector<StereoCalibration>> LoadCalibration(const std::string& path) 
       for (int i = 0; i < 9; ++i) file >> camera->R(i / 3, i % 3);
       file >> t >> camera->t.x() >> camera->t.y() >> camera->t.z();
       if (!file || word != "camera" || k != "K" || d != "distortion" || r != "R" || t != "t" ||
-          camera->width < 1 || camera->height < 1 || camera->width > 16384 || camera->height > 16384)
+          camera->width < 1 || camera->height < 1 || camera->width > 16384 ||
+          camera->height > 16384)
         return InvalidData(path + ": bad camera block");
     }
   }

@@ -26,26 +26,62 @@ PlyType ParsePlyType(const std::string& name) {
 
 size_t PlySize(PlyType type) {
   switch (type) {
-    case PlyType::kInt8: case PlyType::kUint8: return 1;
-    case PlyType::kInt16: case PlyType::kUint16: return 2;
-    case PlyType::kInt32: case PlyType::kUint32: case PlyType::kFloat32: return 4;
-    case PlyType::kFloat64: return 8;
-    case PlyType::kBad: break;
+    case PlyType::kInt8:
+    case PlyType::kUint8:
+      return 1;
+    case PlyType::kInt16:
+    case PlyType::kUint16:
+      return 2;
+    case PlyType::kInt32:
+    case PlyType::kUint32:
+    case PlyType::kFloat32:
+      return 4;
+    case PlyType::kFloat64:
+      return 8;
+    case PlyType::kBad:
+      break;
   }
   return 0;
 }
 
 double ReadBinary(const char* p, PlyType type) {
   switch (type) {
-    case PlyType::kInt8: return static_cast<int8_t>(*p);
-    case PlyType::kUint8: return static_cast<uint8_t>(*p);
-    case PlyType::kInt16: { int16_t v; std::memcpy(&v, p, 2); return v; }
-    case PlyType::kUint16: { uint16_t v; std::memcpy(&v, p, 2); return v; }
-    case PlyType::kInt32: { int32_t v; std::memcpy(&v, p, 4); return v; }
-    case PlyType::kUint32: { uint32_t v; std::memcpy(&v, p, 4); return v; }
-    case PlyType::kFloat32: { float v; std::memcpy(&v, p, 4); return v; }
-    case PlyType::kFloat64: { double v; std::memcpy(&v, p, 8); return v; }
-    case PlyType::kBad: break;
+    case PlyType::kInt8:
+      return static_cast<int8_t>(*p);
+    case PlyType::kUint8:
+      return static_cast<uint8_t>(*p);
+    case PlyType::kInt16: {
+      int16_t v;
+      std::memcpy(&v, p, 2);
+      return v;
+    }
+    case PlyType::kUint16: {
+      uint16_t v;
+      std::memcpy(&v, p, 2);
+      return v;
+    }
+    case PlyType::kInt32: {
+      int32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case PlyType::kUint32: {
+      uint32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case PlyType::kFloat32: {
+      float v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case PlyType::kFloat64: {
+      double v;
+      std::memcpy(&v, p, 8);
+      return v;
+    }
+    case PlyType::kBad:
+      break;
   }
   return 0;
 }
@@ -149,7 +185,8 @@ Result<TriangleMesh> LoadPly(const std::string& path) {
         property.type = ParsePlyType(type);
         words >> property.name;
       }
-      if (property.type == PlyType::kBad || (property.is_list && property.count_type == PlyType::kBad))
+      if (property.type == PlyType::kBad ||
+          (property.is_list && property.count_type == PlyType::kBad))
         return InvalidData(path + ": unknown PLY property type");
       elements.back().properties.push_back(property);
     }
@@ -171,7 +208,8 @@ Result<TriangleMesh> LoadPly(const std::string& path) {
       if (n == "green") ig = kk;
       if (n == "blue") ib = kk;
     }
-    if (is_vertex && (ix < 0 || iy < 0 || iz < 0)) return InvalidData(path + ": PLY vertex lacks x y z");
+    if (is_vertex && (ix < 0 || iy < 0 || iz < 0))
+      return InvalidData(path + ": PLY vertex lacks x y z");
     const bool has_colour = is_vertex && ir >= 0 && ig >= 0 && ib >= 0;
     std::vector<double> values(element.properties.size());
     for (size_t e = 0; e < element.count; ++e) {
@@ -198,7 +236,8 @@ Result<TriangleMesh> LoadPly(const std::string& path) {
         mesh.vertices.emplace_back(static_cast<float>(values[ix]), static_cast<float>(values[iy]),
                                    static_cast<float>(values[iz]));
         if (has_colour)
-          mesh.colours.push_back({static_cast<uint8_t>(values[ir]), static_cast<uint8_t>(values[ig]),
+          mesh.colours.push_back({static_cast<uint8_t>(values[ir]),
+                                  static_cast<uint8_t>(values[ig]),
                                   static_cast<uint8_t>(values[ib])});
       } else if (is_face) {
         for (size_t c = 2; c < polygon.size(); ++c)
@@ -247,8 +286,10 @@ TriangleMesh MakeSphere(const Eigen::Vector3d& centre, double radius, int rings)
       const Eigen::Vector3d d(std::cos(lat) * std::sin(lon), std::sin(lat),
                               std::cos(lat) * std::cos(lon));
       mesh.vertices.push_back((centre + radius * d).cast<float>());
-      const uint8_t shade = static_cast<uint8_t>(150 + 80 * (0.5 + 0.5 * std::sin(6 * lon) * std::cos(5 * lat)));
-      mesh.colours.push_back({shade, static_cast<uint8_t>(shade * 0.8), static_cast<uint8_t>(shade * 0.6)});
+      const uint8_t shade =
+          static_cast<uint8_t>(150 + 80 * (0.5 + 0.5 * std::sin(6 * lon) * std::cos(5 * lat)));
+      mesh.colours.push_back(
+          {shade, static_cast<uint8_t>(shade * 0.8), static_cast<uint8_t>(shade * 0.6)});
     }
   }
   for (int j = 0; j < rings; ++j)
@@ -264,8 +305,8 @@ TriangleMesh MakeSphere(const Eigen::Vector3d& centre, double radius, int rings)
 
 TriangleMesh MakeHeadMesh(const ProceduralHead& head, uint32_t index, int resolution) {
   TriangleMesh mesh;
-  const Ellipsoid base = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0,
-                                                head.options().map.alpha);
+  const Ellipsoid base =
+      Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 100.0, head.options().map.alpha);
   const double opening = head.MouthOpening(index);
   const Eigen::Isometry3d pose = head.HeadPose(index).ToIsometry();
   const int columns = resolution, rows = resolution;
@@ -290,9 +331,11 @@ TriangleMesh MakeHeadMesh(const ProceduralHead& head, uint32_t index, int resolu
       const int64_t a = id(i, j), b = id(i + 1, j), c = id(i, j + 1), d = id(i + 1, j + 1);
       // Outward-facing order seen from outside (theta grows towards +x, rows go down).
       if (a >= 0 && c >= 0 && d >= 0)
-        mesh.faces.push_back({static_cast<uint32_t>(a), static_cast<uint32_t>(c), static_cast<uint32_t>(d)});
+        mesh.faces.push_back(
+            {static_cast<uint32_t>(a), static_cast<uint32_t>(c), static_cast<uint32_t>(d)});
       if (a >= 0 && d >= 0 && b >= 0)
-        mesh.faces.push_back({static_cast<uint32_t>(a), static_cast<uint32_t>(d), static_cast<uint32_t>(b)});
+        mesh.faces.push_back(
+            {static_cast<uint32_t>(a), static_cast<uint32_t>(d), static_cast<uint32_t>(b)});
     }
   return mesh;
 }

@@ -24,10 +24,12 @@ class EmbreeCaster final : public RayCaster {
     if (!device_) return Internal("embree: rtcNewDevice failed");
     scene_ = rtcNewScene(device_);
     RTCGeometry geometry = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
-        geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), mesh.vertices.size()));
-    auto* indices = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-        geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), mesh.faces.size()));
+    auto* vertices = static_cast<float*>(
+        rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                3 * sizeof(float), mesh.vertices.size()));
+    auto* indices = static_cast<unsigned*>(
+        rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                3 * sizeof(unsigned), mesh.faces.size()));
     if (!vertices || !indices) {
       rtcReleaseGeometry(geometry);
       return ResourceExhausted("embree: cannot allocate mesh buffers");
@@ -48,10 +50,18 @@ class EmbreeCaster final : public RayCaster {
     RTCIntersectContext context;
     rtcInitIntersectContext(&context);
     RTCRayHit rh;
-    rh.ray.org_x = o.x(); rh.ray.org_y = o.y(); rh.ray.org_z = o.z();
-    rh.ray.dir_x = d.x(); rh.ray.dir_y = d.y(); rh.ray.dir_z = d.z();
-    rh.ray.tnear = t_near; rh.ray.tfar = t_far;
-    rh.ray.mask = 0xFFFFFFFFu; rh.ray.flags = 0; rh.ray.time = 0; rh.ray.id = 0;
+    rh.ray.org_x = o.x();
+    rh.ray.org_y = o.y();
+    rh.ray.org_z = o.z();
+    rh.ray.dir_x = d.x();
+    rh.ray.dir_y = d.y();
+    rh.ray.dir_z = d.z();
+    rh.ray.tnear = t_near;
+    rh.ray.tfar = t_far;
+    rh.ray.mask = 0xFFFFFFFFu;
+    rh.ray.flags = 0;
+    rh.ray.time = 0;
+    rh.ray.id = 0;
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(scene_, &context, &rh);
@@ -67,10 +77,18 @@ class EmbreeCaster final : public RayCaster {
     RTCIntersectContext context;
     rtcInitIntersectContext(&context);
     RTCRay ray;
-    ray.org_x = o.x(); ray.org_y = o.y(); ray.org_z = o.z();
-    ray.dir_x = d.x(); ray.dir_y = d.y(); ray.dir_z = d.z();
-    ray.tnear = t_near; ray.tfar = t_far;
-    ray.mask = 0xFFFFFFFFu; ray.flags = 0; ray.time = 0; ray.id = 0;
+    ray.org_x = o.x();
+    ray.org_y = o.y();
+    ray.org_z = o.z();
+    ray.dir_x = d.x();
+    ray.dir_y = d.y();
+    ray.dir_z = d.z();
+    ray.tnear = t_near;
+    ray.tfar = t_far;
+    ray.mask = 0xFFFFFFFFu;
+    ray.flags = 0;
+    ray.time = 0;
+    ray.id = 0;
     rtcOccluded1(scene_, &context, &ray);
     return ray.tfar < 0;
   }
@@ -92,7 +110,8 @@ class BvhCaster final : public RayCaster {
     for (size_t k = 0; k < order_.size(); ++k) order_[k] = static_cast<uint32_t>(k);
     centroids_.resize(faces_.size());
     for (size_t k = 0; k < faces_.size(); ++k)
-      centroids_[k] = (vertices_[faces_[k][0]] + vertices_[faces_[k][1]] + vertices_[faces_[k][2]]) / 3.0f;
+      centroids_[k] =
+          (vertices_[faces_[k][0]] + vertices_[faces_[k][1]] + vertices_[faces_[k][2]]) / 3.0f;
     nodes_.reserve(2 * faces_.size() / 4 + 8);
     BuildNode(0, static_cast<uint32_t>(faces_.size()));
     return Status::Ok();
@@ -140,10 +159,9 @@ class BvhCaster final : public RayCaster {
     if (extent.y() > extent[axis]) axis = 1;
     if (extent.z() > extent[axis]) axis = 2;
     const uint32_t half = count / 2;
-    std::nth_element(order_.begin() + first, order_.begin() + first + half,
-                     order_.begin() + first + count, [&](uint32_t a, uint32_t b) {
-                       return centroids_[a][axis] < centroids_[b][axis];
-                     });
+    std::nth_element(
+        order_.begin() + first, order_.begin() + first + half, order_.begin() + first + count,
+        [&](uint32_t a, uint32_t b) { return centroids_[a][axis] < centroids_[b][axis]; });
     const uint32_t left = BuildNode(first, half);
     const uint32_t right = BuildNode(first + half, count - half);
     nodes_[index].left = left;

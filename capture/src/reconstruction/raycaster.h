@@ -12,9 +12,9 @@
 namespace facecast {
 
 struct RayHit {
-  float t = 0;          ///< distance along the (unit) direction, mm
-  uint32_t face = 0;    ///< triangle index
-  float u = 0, v = 0;   ///< barycentrics of vertices 1 and 2
+  float t = 0;         ///< distance along the (unit) direction, mm
+  uint32_t face = 0;   ///< triangle index
+  float u = 0, v = 0;  ///< barycentrics of vertices 1 and 2
 };
 
 class RayCaster {

@@ -16,7 +16,8 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 double Ms(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since).count();
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since)
+      .count();
 }
 
 // CPU ms consumed so far by the calling thread.
@@ -84,8 +85,9 @@ bool SampleColour(const ImageRgb8& image, const Eigen::Vector2d& px, double rgb[
 
 }  // namespace
 
-Eigen::Vector3d TriangulatePoint(const Eigen::Matrix<double, 3, 4>& pl, const Eigen::Matrix<double, 3, 4>& pr,
-                                 const Eigen::Vector2d& ul, const Eigen::Vector2d& ur) {
+Eigen::Vector3d TriangulatePoint(const Eigen::Matrix<double, 3, 4>& pl,
+                                 const Eigen::Matrix<double, 3, 4>& pr, const Eigen::Vector2d& ul,
+                                 const Eigen::Vector2d& ur) {
   Eigen::Matrix4d ml = Eigen::Matrix4d::Identity(), mr = Eigen::Matrix4d::Identity();
   ml.topRows<3>() = pl;
   mr.topRows<3>() = pr;
@@ -131,13 +133,15 @@ struct RectifiedTriangulator {
 };
 
 // Fig. 3.13 on a grid of vertex ids (-1 = no vertex): the faces MeshRangeImage makes.
-void MeshGrid(const std::vector<int32_t>& id, int W, int H, double max_edge_mm, TriangleMesh* mesh) {
+void MeshGrid(const std::vector<int32_t>& id, int W, int H, double max_edge_mm,
+              TriangleMesh* mesh) {
   const float max2 = static_cast<float>(max_edge_mm * max_edge_mm);
   const std::vector<Eigen::Vector3f>& v = mesh->vertices;
   auto ok = [&](int32_t a, int32_t b) { return (v[a] - v[b]).squaredNorm() < max2; };
   auto add = [&](int32_t a, int32_t b, int32_t c) {
     if (ok(a, b) && ok(b, c) && ok(a, c))
-      mesh->faces.push_back({static_cast<uint32_t>(a), static_cast<uint32_t>(b), static_cast<uint32_t>(c)});
+      mesh->faces.push_back(
+          {static_cast<uint32_t>(a), static_cast<uint32_t>(b), static_cast<uint32_t>(c)});
   };
   for (int y = 0; y + 1 < H; ++y) {
     const int32_t* top = &id[static_cast<size_t>(y) * W];
@@ -225,7 +229,8 @@ Result<TriangleMesh> TriangulateAndMesh(const FloatImage& disparity, const Float
 }
 
 Status MeshingOptions::Validate() const {
-  if (!(max_edge_mm > 0 && max_edge_mm < 1000)) return InvalidArgument("max edge outside (0, 1000) mm");
+  if (!(max_edge_mm > 0 && max_edge_mm < 1000))
+    return InvalidArgument("max edge outside (0, 1000) mm");
   return Status::Ok();
 }
 
@@ -242,7 +247,8 @@ TriangleMesh MeshRangeImage(const RangeImage& range, const MeshingOptions& optio
   return mesh;
 }
 
-Ellipsoid EllipsoidFromPoints(const std::vector<Eigen::Vector3f>& points, double alpha, double radius) {
+Ellipsoid EllipsoidFromPoints(const std::vector<Eigen::Vector3f>& points, double alpha,
+                              double radius) {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   if (!points.empty()) {
     double min_z = points[0].z();
@@ -258,7 +264,8 @@ Ellipsoid EllipsoidFromPoints(const std::vector<Eigen::Vector3f>& points, double
   return Ellipsoid::AxisAligned(centre, radius, alpha);
 }
 
-ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid, const MapGeometry& geometry) {
+ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid,
+                           const MapGeometry& geometry) {
   ViewMap view;
   view.map = DisplacementMap(geometry.width, geometry.height);
   view.weight.assign(static_cast<size_t>(geometry.width) * geometry.height, 0.0f);
@@ -290,17 +297,21 @@ ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid,
       row[k] = a.row;
     }
     if (!ok) continue;
-    if (std::max({th[0], th[1], th[2]}) - std::min({th[0], th[1], th[2]}) > max_span) continue;  // wraps
+    if (std::max({th[0], th[1], th[2]}) - std::min({th[0], th[1], th[2]}) > max_span)
+      continue;  // wraps
     const int i0 = std::max(0, static_cast<int>(std::ceil(std::min({col[0], col[1], col[2]}))));
-    const int i1 = std::min(geometry.width - 1, static_cast<int>(std::floor(std::max({col[0], col[1], col[2]}))));
+    const int i1 = std::min(geometry.width - 1,
+                            static_cast<int>(std::floor(std::max({col[0], col[1], col[2]}))));
     const int j0 = std::max(0, static_cast<int>(std::ceil(std::min({row[0], row[1], row[2]}))));
-    const int j1 = std::min(geometry.height - 1, static_cast<int>(std::floor(std::max({row[0], row[1], row[2]}))));
+    const int j1 = std::min(geometry.height - 1,
+                            static_cast<int>(std::floor(std::max({row[0], row[1], row[2]}))));
     if (i0 > i1 || j0 > j1) continue;
     // Appendix D: b0 is twice the signed area in the (theta, phi) plane.
     const double b0 = (th[1] - th[0]) * (ph[2] - ph[0]) - (th[2] - th[0]) * (ph[1] - ph[0]);
     if (std::abs(b0) < 1e-18) continue;
     const Eigen::Vector3d v0 = mesh.vertices[f[0]].cast<double>();
-    const Eigen::Vector3d normal = (mesh.vertices[f[1]].cast<double>() - v0).cross(mesh.vertices[f[2]].cast<double>() - v0);
+    const Eigen::Vector3d normal =
+        (mesh.vertices[f[1]].cast<double>() - v0).cross(mesh.vertices[f[2]].cast<double>() - v0);
     for (int j = j0; j <= j1; ++j) {
       const double p0 = geometry.Phi(j);
       for (int i = i0; i <= i1; ++i) {
@@ -326,7 +337,8 @@ ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid,
         view.map.mask[k] = 1;
         float w = 1.0f;
         if (!mesh.confidence.empty())
-          w = static_cast<float>(b1 * mesh.confidence[f[0]] + b2 * mesh.confidence[f[1]] + b3 * mesh.confidence[f[2]]);
+          w = static_cast<float>(b1 * mesh.confidence[f[0]] + b2 * mesh.confidence[f[1]] +
+                                 b3 * mesh.confidence[f[2]]);
         view.weight[k] = std::max(w, 1e-3f);
       }
     }
@@ -355,7 +367,8 @@ DisplacementMap FuseViews(const std::vector<ViewMap>& views) {
 Status HoleFillingOptions::Validate() const {
   if (closing_size < 1 || closing_size > 63 || neighbourhood_size < 1 || neighbourhood_size > 63)
     return InvalidArgument("hole filling sizes outside 1..63");
-  if (!(beta >= 0) || max_radius < 1 || max_radius > 64) return InvalidArgument("bad hole filling beta or radius");
+  if (!(beta >= 0) || max_radius < 1 || max_radius > 64)
+    return InvalidArgument("bad hole filling beta or radius");
   if (threads < 1 || threads > 64) return InvalidArgument("hole filling threads outside 1..64");
   return Status::Ok();
 }
@@ -364,7 +377,8 @@ int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
   const int W = map->width, H = map->height;
   const std::vector<uint8_t>& m = map->mask;
   // Fig. 4.6: M -> closing Mc -> holes Mh = Mc - M -> neighbourhood Mn = dilate(Mh) AND M.
-  const std::vector<uint8_t> mc = Erode(Dilate(m, W, H, options.closing_size), W, H, options.closing_size);
+  const std::vector<uint8_t> mc =
+      Erode(Dilate(m, W, H, options.closing_size), W, H, options.closing_size);
   std::vector<uint8_t> mh(m.size());
   for (size_t k = 0; k < m.size(); ++k) mh[k] = mc[k] && !m[k];
   std::vector<uint8_t> mn = Dilate(mh, W, H, options.neighbourhood_size);
@@ -403,8 +417,12 @@ int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
         for (int dx = std::max(-r, -x); dx <= std::min(r, W - 1 - x); ++dx) {
           if (!mrow[x + dx]) continue;
           const double w = wrow[dx];
-          const double a[6] = {1.0, static_cast<double>(dx), static_cast<double>(dy), static_cast<double>(dx * dx),
-                               static_cast<double>(dy * dy), static_cast<double>(dx * dy)};  // eq. 4.12
+          const double a[6] = {1.0,
+                               static_cast<double>(dx),
+                               static_cast<double>(dy),
+                               static_cast<double>(dx * dx),
+                               static_cast<double>(dy * dy),
+                               static_cast<double>(dx * dy)};  // eq. 4.12
           for (int i = 0; i < 6; ++i) {
             const double wa = w * a[i];
             for (int j = 0; j <= i; ++j) ata(i, j) += a[j] * wa;
@@ -432,7 +450,8 @@ int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
 }
 
 Status TextureOptions::Validate() const {
-  if (width < 2 || height < 2 || width > MapGeometry::kMaxDimension || height > MapGeometry::kMaxDimension)
+  if (width < 2 || height < 2 || width > MapGeometry::kMaxDimension ||
+      height > MapGeometry::kMaxDimension)
     return InvalidArgument("texture size outside 2..4096");
   if (band_pixels < 1 || band_pixels > 256 || !(zone_rad > 0 && zone_rad < kPi / 2))
     return InvalidArgument("bad texture blending band");
@@ -440,9 +459,11 @@ Status TextureOptions::Validate() const {
   return Status::Ok();
 }
 
-TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>& views, const Ellipsoid& ellipsoid,
-                        const MapGeometry& geometry, const std::vector<CameraModel>& cameras,
-                        const std::vector<ImageRgb8>& images, int centre_view, const TextureOptions& options) {
+TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>& views,
+                        const Ellipsoid& ellipsoid, const MapGeometry& geometry,
+                        const std::vector<CameraModel>& cameras,
+                        const std::vector<ImageRgb8>& images, int centre_view,
+                        const TextureOptions& options) {
   TextureMap texture(options.width, options.height);
   const int n_views = static_cast<int>(std::min({views.size(), cameras.size(), images.size()}));
   MapGeometry tex_geometry = geometry;
@@ -490,8 +511,10 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
       const Eigen::Vector3d e = cp * sin_theta[x] * ellipsoid.axis1 + sin_phi[y] * ellipsoid.axis2 +
                                 cp * cos_theta[x] * ellipsoid.axis3;
       const Eigen::Vector3d point = ellipsoid.centre + d * e.normalized();
-      const int mi = std::clamp(static_cast<int>(std::lround(geometry.Column(theta))), 0, geometry.width - 1);
-      const int mj = std::clamp(static_cast<int>(std::lround(geometry.Row(phi))), 0, geometry.height - 1);
+      const int mi =
+          std::clamp(static_cast<int>(std::lround(geometry.Column(theta))), 0, geometry.width - 1);
+      const int mj =
+          std::clamp(static_cast<int>(std::lround(geometry.Row(phi))), 0, geometry.height - 1);
       for (int v = 0; v < n_views; ++v) {
         if (!views[v].map.mask[views[v].map.Index(mi, mj)]) continue;  // not seen by this unit
         Eigen::Vector2d px;
@@ -499,7 +522,8 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
         double rgb[3];
         if (!cameras[v].Project(point, &px, &depth) || !SampleColour(images[v], px, rgb)) continue;
         if (rgb[0] + rgb[1] + rgb[2] <= 0) continue;  // background
-        samples[t * n_views + v] = {static_cast<float>(rgb[0]), static_cast<float>(rgb[1]), static_cast<float>(rgb[2])};
+        samples[t * n_views + v] = {static_cast<float>(rgb[0]), static_cast<float>(rgb[1]),
+                                    static_cast<float>(rgb[2])};
         has[t * n_views + v] = 1;
       }
     }
@@ -514,7 +538,8 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
         int64_t n = 0;
         for (size_t t = 0; t < texels; ++t)
           if (has[t * n_views + v] && has[t * n_views + centre_view]) {
-            const double o = samples[t * n_views + v][c], cc = samples[t * n_views + centre_view][c];
+            const double o = samples[t * n_views + v][c],
+                         cc = samples[t * n_views + centre_view][c];
             so += o;
             sc += cc;
             soo += o * o;
@@ -532,40 +557,46 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
   }
   const double width = options.band_pixels * kPi / options.width;  // theta_width = m pi / n_i
   ParallelFor(options.height, options.threads, [&](int row) {
-   for (size_t t = static_cast<size_t>(row) * options.width; t < static_cast<size_t>(row + 1) * options.width; ++t) {
-    double acc[3] = {0, 0, 0}, total = 0;
-    const double theta = texel_theta[t];
-    for (int v = 0; v < n_views; ++v) {
-      if (!has[t * n_views + v]) continue;
-      double w;
-      if (v == centre_view || centre_view < 0 || centre_view >= n_views) {
-        const double a = std::abs(theta);
-        w = a <= options.zone_rad - width ? 1.0
-            : a >= options.zone_rad + width ? 0.0
-                                            : 0.5 * (1 + std::sin(0.5 * kPi * (options.zone_rad - a) / width));
-      } else {
-        // The side camera on this texel's side of the face.
-        if ((camera_theta[v] < 0) != (theta < 0)) continue;
-        const double a = std::abs(theta);
-        w = a <= options.zone_rad - width ? 0.0
-            : a >= options.zone_rad + width ? 1.0
-                                            : 1 - 0.5 * (1 + std::sin(0.5 * kPi * (options.zone_rad - a) / width));
-      }
-      if (w <= 0) continue;
-      for (int c = 0; c < 3; ++c) acc[c] += w * (correction[v][c] * samples[t * n_views + v][c] + correction[v][3 + c]);
-      total += w;
-    }
-    if (total <= 0) {  // the preferred camera did not see it: any camera that did
-      for (int v = 0; v < n_views; ++v)
-        if (has[t * n_views + v]) {
-          for (int c = 0; c < 3; ++c) acc[c] += correction[v][c] * samples[t * n_views + v][c] + correction[v][3 + c];
-          total += 1;
+    for (size_t t = static_cast<size_t>(row) * options.width;
+         t < static_cast<size_t>(row + 1) * options.width; ++t) {
+      double acc[3] = {0, 0, 0}, total = 0;
+      const double theta = texel_theta[t];
+      for (int v = 0; v < n_views; ++v) {
+        if (!has[t * n_views + v]) continue;
+        double w;
+        if (v == centre_view || centre_view < 0 || centre_view >= n_views) {
+          const double a = std::abs(theta);
+          w = a <= options.zone_rad - width ? 1.0
+              : a >= options.zone_rad + width
+                  ? 0.0
+                  : 0.5 * (1 + std::sin(0.5 * kPi * (options.zone_rad - a) / width));
+        } else {
+          // The side camera on this texel's side of the face.
+          if ((camera_theta[v] < 0) != (theta < 0)) continue;
+          const double a = std::abs(theta);
+          w = a <= options.zone_rad - width ? 0.0
+              : a >= options.zone_rad + width
+                  ? 1.0
+                  : 1 - 0.5 * (1 + std::sin(0.5 * kPi * (options.zone_rad - a) / width));
         }
+        if (w <= 0) continue;
+        for (int c = 0; c < 3; ++c)
+          acc[c] += w * (correction[v][c] * samples[t * n_views + v][c] + correction[v][3 + c]);
+        total += w;
+      }
+      if (total <= 0) {  // the preferred camera did not see it: any camera that did
+        for (int v = 0; v < n_views; ++v)
+          if (has[t * n_views + v]) {
+            for (int c = 0; c < 3; ++c)
+              acc[c] += correction[v][c] * samples[t * n_views + v][c] + correction[v][3 + c];
+            total += 1;
+          }
+      }
+      if (total <= 0) continue;
+      for (int c = 0; c < 3; ++c)
+        texture.pixels[t * 3 + c] =
+            static_cast<uint8_t>(std::clamp(std::lround(acc[c] / total), 0L, 255L));
     }
-    if (total <= 0) continue;
-    for (int c = 0; c < 3; ++c)
-      texture.pixels[t * 3 + c] = static_cast<uint8_t>(std::clamp(std::lround(acc[c] / total), 0L, 255L));
-   }
   });
   return texture;
 }
@@ -576,17 +607,19 @@ Status ReconstructionOptions::Validate() const {
   FACECAST_RETURN_IF_ERROR(holes.Validate());
   FACECAST_RETURN_IF_ERROR(texture.Validate());
   FACECAST_RETURN_IF_ERROR(DisplacementQuantiser(range_mm).Validate());
-  if (!(near_mm > 10 && far_mm > near_mm && far_mm < 100000)) return InvalidArgument("bad near/far capture distances");
+  if (!(near_mm > 10 && far_mm > near_mm && far_mm < 100000))
+    return InvalidArgument("bad near/far capture distances");
   if (threads < 1 || threads > 64) return InvalidArgument("threads outside 1..64");
   return Status::Ok();
 }
 
-Result<std::unique_ptr<Reconstructor>> Reconstructor::Create(const std::vector<StereoCalibration>& pairs,
-                                                             const std::vector<CameraModel>& colour,
-                                                             const ReconstructionOptions& options) {
+Result<std::unique_ptr<Reconstructor>> Reconstructor::Create(
+    const std::vector<StereoCalibration>& pairs, const std::vector<CameraModel>& colour,
+    const ReconstructionOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (pairs.empty()) return InvalidArgument("reconstruction needs at least one calibrated pair");
-  if (colour.size() != pairs.size()) return InvalidArgument("one colour camera per stereo pair is needed");
+  if (colour.size() != pairs.size())
+    return InvalidArgument("one colour camera per stereo pair is needed");
   auto rec = std::unique_ptr<Reconstructor>(new Reconstructor());
   rec->pairs_ = pairs;
   rec->colour_ = colour;
@@ -594,7 +627,8 @@ Result<std::unique_ptr<Reconstructor>> Reconstructor::Create(const std::vector<S
   for (const StereoCalibration& pair : pairs) {
     Result<Rectification> rect = ComputeRectification(pair);
     if (!rect.ok()) return rect.status();
-    const int lo = std::max(1, static_cast<int>(std::floor(rect->DisparityAtDepth(options.far_mm))));
+    const int lo =
+        std::max(1, static_cast<int>(std::floor(rect->DisparityAtDepth(options.far_mm))));
     const int hi = static_cast<int>(std::ceil(rect->DisparityAtDepth(options.near_mm)));
     if (hi < lo + 2) return InvalidArgument("capture volume gives an empty disparity range");
     rec->ranges_.emplace_back(lo, hi);
@@ -603,19 +637,22 @@ Result<std::unique_ptr<Reconstructor>> Reconstructor::Create(const std::vector<S
   return rec;
 }
 
-Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const Ellipsoid* ellipsoid, uint32_t index,
+Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images,
+                                                  const Ellipsoid* ellipsoid, uint32_t index,
                                                   int64_t timestamp_us) const {
   const auto start = std::chrono::steady_clock::now();
   const int units = static_cast<int>(pairs_.size());
   if (static_cast<int>(images.units.size()) != units)
-    return InvalidArgument("reconstruction: " + std::to_string(images.units.size()) + " units of images for " +
-                           std::to_string(units) + " calibrated pairs");
+    return InvalidArgument("reconstruction: " + std::to_string(images.units.size()) +
+                           " units of images for " + std::to_string(units) + " calibrated pairs");
   for (int u = 0; u < units; ++u) {
     const RigUnitImages& im = images.units[u];
-    if (im.left.empty() || im.right.empty()) return InvalidArgument("unit " + std::to_string(u) + ": empty IR image");
+    if (im.left.empty() || im.right.empty())
+      return InvalidArgument("unit " + std::to_string(u) + ": empty IR image");
     if (im.left.width != rectifications_[u].width || im.left.height != rectifications_[u].height ||
         im.right.width != im.left.width || im.right.height != im.left.height)
-      return InvalidArgument("unit " + std::to_string(u) + ": IR image size does not match its calibration");
+      return InvalidArgument("unit " + std::to_string(u) +
+                             ": IR image size does not match its calibration");
   }
   Reconstruction out;
   out.meshes.resize(units);
@@ -666,8 +703,9 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
     out.stats.rectify_cpu_ms += rectify_cpu[u];
     // The sweep helpers' CPU is reported by the matcher, not seen by this thread's clock.
     const StereoStats& st = out.disparities[u].stats;
-    out.stats.stereo_cpu_ms += std::max(stereo_cpu[u], st.coarse_cpu_ms + st.dense_cpu_ms + st.consistency_cpu_ms +
-                                                           st.post_cpu_ms + st.refine_cpu_ms);
+    out.stats.stereo_cpu_ms +=
+        std::max(stereo_cpu[u], st.coarse_cpu_ms + st.dense_cpu_ms + st.consistency_cpu_ms +
+                                    st.post_cpu_ms + st.refine_cpu_ms);
     out.stats.triangulate_cpu_ms += triangulate_cpu[u];
     out.stats.stereo.push_back(out.disparities[u].stats);
   }
@@ -676,14 +714,16 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
     e = *ellipsoid;
   } else {
     std::vector<Eigen::Vector3f> points;
-    for (const TriangleMesh& m : out.meshes) points.insert(points.end(), m.vertices.begin(), m.vertices.end());
+    for (const TriangleMesh& m : out.meshes)
+      points.insert(points.end(), m.vertices.begin(), m.vertices.end());
     if (points.empty()) return InvalidData("reconstruction: no surface points were matched");
     e = EllipsoidFromPoints(points, options_.map.alpha);
   }
   auto t0 = std::chrono::steady_clock::now();
   out.views.resize(units);
-  out.stats.map_cpu_ms = ParallelFor(
-      units, options_.threads, [&](int u) { out.views[u] = MapMeshToEllipsoid(out.meshes[u], e, options_.map); });
+  out.stats.map_cpu_ms = ParallelFor(units, options_.threads, [&](int u) {
+    out.views[u] = MapMeshToEllipsoid(out.meshes[u], e, options_.map);
+  });
   out.stats.map_ms = Ms(t0);
   t0 = std::chrono::steady_clock::now();
   double c0 = ThreadCpuMs();
@@ -705,7 +745,8 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images, const 
   for (const RigUnitImages& im : images.units) colour_images.push_back(im.colour);
   TextureOptions texture = options_.texture;
   texture.threads = std::max(texture.threads, options_.threads);
-  out.frame.texture = BlendTexture(out.fused, out.views, e, options_.map, colour_, colour_images, units / 2, texture);
+  out.frame.texture = BlendTexture(out.fused, out.views, e, options_.map, colour_, colour_images,
+                                   units / 2, texture);
   out.stats.texture_ms = Ms(t0);
   out.stats.texture_cpu_ms = ProcessCpuMs() - c0;
   out.frame.displacement = DisplacementQuantiser(options_.range_mm).Pack(out.fused);

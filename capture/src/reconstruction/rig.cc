@@ -32,7 +32,8 @@ void GaussianBlur(std::vector<float>* image, int width, int height, double sigma
   const int radius = std::max(1, static_cast<int>(std::ceil(3 * sigma)));
   std::vector<float> kernel(2 * radius + 1);
   float sum = 0;
-  for (int k = -radius; k <= radius; ++k) sum += kernel[k + radius] = static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma)));
+  for (int k = -radius; k <= radius; ++k)
+    sum += kernel[k + radius] = static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma)));
   for (float& k : kernel) k /= sum;
   std::vector<float> tmp(image->size());
   const std::vector<float>& in = *image;
@@ -40,14 +41,16 @@ void GaussianBlur(std::vector<float>* image, int width, int height, double sigma
     for (int x = 0; x < width; ++x) {
       float acc = 0;
       for (int k = -radius; k <= radius; ++k)
-        acc += kernel[k + radius] * in[static_cast<size_t>(y) * width + std::clamp(x + k, 0, width - 1)];
+        acc += kernel[k + radius] *
+               in[static_cast<size_t>(y) * width + std::clamp(x + k, 0, width - 1)];
       tmp[static_cast<size_t>(y) * width + x] = acc;
     }
   for (int y = 0; y < height; ++y)
     for (int x = 0; x < width; ++x) {
       float acc = 0;
       for (int k = -radius; k <= radius; ++k)
-        acc += kernel[k + radius] * tmp[static_cast<size_t>(std::clamp(y + k, 0, height - 1)) * width + x];
+        acc += kernel[k + radius] *
+               tmp[static_cast<size_t>(std::clamp(y + k, 0, height - 1)) * width + x];
       (*image)[static_cast<size_t>(y) * width + x] = acc;
     }
 }
@@ -87,7 +90,8 @@ Eigen::Matrix<double, 3, 4> CameraModel::Projection() const {
   return K * rt;
 }
 
-bool CameraModel::Project(const Eigen::Vector3d& world, Eigen::Vector2d* pixel, double* depth) const {
+bool CameraModel::Project(const Eigen::Vector3d& world, Eigen::Vector2d* pixel,
+                          double* depth) const {
   const Eigen::Vector3d c = R * world + t;
   if (c.z() <= 1e-9) return false;
   const Eigen::Vector3d p = K * c;
@@ -120,7 +124,8 @@ Status SlideOptions::Validate() const {
   if (width < 1 || height < 1 || width > 8192 || height > 8192)
     return InvalidArgument("slide size outside 1..8192");
   if (dot_size < 1 || dot_size > 64) return InvalidArgument("slide dot size outside 1..64");
-  if (grey_levels < 2 || grey_levels > 256) return InvalidArgument("slide grey levels outside 2..256");
+  if (grey_levels < 2 || grey_levels > 256)
+    return InvalidArgument("slide grey levels outside 2..256");
   if (seed < 1 || seed > 2147483646u) return InvalidArgument("slide seed outside 1..2^31-2");
   return Status::Ok();
 }
@@ -138,10 +143,13 @@ std::vector<float> MakeRandomDotSlide(const SlideOptions& options) {
     for (int dx = 0; dx < dots_x; ++dx) {
       state = MinimalStandardNext(state);
       // Uniform over 1..2^31-2 -> level 0..L-1 -> intensity level / (L - 1).
-      const int level = static_cast<int>((static_cast<uint64_t>(state - 1) * options.grey_levels) / 2147483646u);
+      const int level =
+          static_cast<int>((static_cast<uint64_t>(state - 1) * options.grey_levels) / 2147483646u);
       const float value = static_cast<float>(level) / (options.grey_levels - 1);
-      for (int y = dy * options.dot_size; y < std::min(options.height, (dy + 1) * options.dot_size); ++y)
-        for (int x = dx * options.dot_size; x < std::min(options.width, (dx + 1) * options.dot_size); ++x)
+      for (int y = dy * options.dot_size; y < std::min(options.height, (dy + 1) * options.dot_size);
+           ++y)
+        for (int x = dx * options.dot_size;
+             x < std::min(options.width, (dx + 1) * options.dot_size); ++x)
           slide[static_cast<size_t>(y) * options.width + x] = value;
     }
   return slide;
@@ -150,8 +158,8 @@ std::vector<float> MakeRandomDotSlide(const SlideOptions& options) {
 namespace {
 
 // Draws a line segment of `width` slide px (distance from the centre line <= width / 2).
-void DrawSegment(std::vector<float>* slide, int w, int h, double x0, double y0, double x1, double y1,
-                 double width) {
+void DrawSegment(std::vector<float>* slide, int w, int h, double x0, double y0, double x1,
+                 double y1, double width) {
   const double half = 0.5 * width;
   const int xa = std::max(0, static_cast<int>(std::floor(std::min(x0, x1) - half - 1)));
   const int xb = std::min(w - 1, static_cast<int>(std::ceil(std::max(x0, x1) + half + 1)));
@@ -176,12 +184,14 @@ std::vector<float> MakeSlide(const SlideOptions& options) {
   const double width = options.dot_size;
   if (options.pattern == SlidePattern::kLines) {
     // From every corner, lines every 2 deg from 0 to 90 deg into the slide.
-    const double corners[4][3] = {{0, 0, 0}, {w - 1.0, 0, 90}, {w - 1.0, h - 1.0, 180}, {0, h - 1.0, 270}};
+    const double corners[4][3] = {
+        {0, 0, 0}, {w - 1.0, 0, 90}, {w - 1.0, h - 1.0, 180}, {0, h - 1.0, 270}};
     const double reach = std::hypot(w, h);
     for (const auto& c : corners)
       for (int a = 0; a <= 90; a += 2) {
         const double angle = (c[2] + a) * kPi / 180;
-        DrawSegment(&slide, w, h, c[0], c[1], c[0] + reach * std::cos(angle), c[1] + reach * std::sin(angle), width);
+        DrawSegment(&slide, w, h, c[0], c[1], c[0] + reach * std::cos(angle),
+                    c[1] + reach * std::sin(angle), width);
       }
     return slide;
   }
@@ -208,15 +218,19 @@ std::vector<float> MakeSlide(const SlideOptions& options) {
 
 Status RigOptions::Validate() const {
   if (units < 1 || units > 8) return InvalidArgument("rig units outside 1..8");
-  if (!(distance_mm > 100 && distance_mm < 10000)) return InvalidArgument("rig distance outside 100..10000 mm");
-  if (!(baseline_mm > 1 && baseline_mm < 2000)) return InvalidArgument("rig baseline outside 1..2000 mm");
+  if (!(distance_mm > 100 && distance_mm < 10000))
+    return InvalidArgument("rig distance outside 100..10000 mm");
+  if (!(baseline_mm > 1 && baseline_mm < 2000))
+    return InvalidArgument("rig baseline outside 1..2000 mm");
   if (width < 16 || height < 16 || width > 8192 || height > 8192)
     return InvalidArgument("rig image size outside 16..8192");
   if (!(scale >= 0.05 && scale <= 4)) return InvalidArgument("rig scale outside 0.05..4");
-  if (!(focal_mm > 0) || !(sensor_width_mm > 0)) return InvalidArgument("rig lens must be positive");
+  if (!(focal_mm > 0) || !(sensor_width_mm > 0))
+    return InvalidArgument("rig lens must be positive");
   if (supersample < 1 || supersample > 8) return InvalidArgument("rig supersample outside 1..8");
   if (threads < 1 || threads > 256) return InvalidArgument("rig threads outside 1..256");
-  if (!(noise_sigma >= 0) || !(blur_sigma_px >= 0)) return InvalidArgument("rig noise and blur must be >= 0");
+  if (!(noise_sigma >= 0) || !(blur_sigma_px >= 0))
+    return InvalidArgument("rig noise and blur must be >= 0");
   return slide.Validate();
 }
 
@@ -231,14 +245,17 @@ Result<std::unique_ptr<RigSimulator>> RigSimulator::Create(const RigOptions& opt
   const Eigen::Vector3d origin = Eigen::Vector3d::Zero(), up = Eigen::Vector3d::UnitY();
   for (int k = 0; k < options.units; ++k) {
     const double angle = (k - (options.units - 1) / 2.0) * options.unit_angle_deg * kPi / 180;
-    const Eigen::Vector3d centre = options.distance_mm * Eigen::Vector3d(std::sin(angle), 0, std::cos(angle));
+    const Eigen::Vector3d centre =
+        options.distance_mm * Eigen::Vector3d(std::sin(angle), 0, std::cos(angle));
     const Eigen::Vector3d forward = -centre.normalized();
     const Eigen::Vector3d right = forward.cross(up).normalized();
     RigUnit unit;
     const Eigen::Vector3d left_c = centre - 0.5 * options.baseline_mm * right;
     const Eigen::Vector3d right_c = centre + 0.5 * options.baseline_mm * right;
-    unit.left = CameraModel::LookAt(left_c, options.converge ? origin : Eigen::Vector3d(left_c + forward), up, w, h, f);
-    unit.right = CameraModel::LookAt(right_c, options.converge ? origin : Eigen::Vector3d(right_c + forward), up, w, h, f);
+    unit.left = CameraModel::LookAt(
+        left_c, options.converge ? origin : Eigen::Vector3d(left_c + forward), up, w, h, f);
+    unit.right = CameraModel::LookAt(
+        right_c, options.converge ? origin : Eigen::Vector3d(right_c + forward), up, w, h, f);
     unit.colour = CameraModel::LookAt(centre + options.colour_offset_mm * up, origin, up, w, h, f);
     const double fp = options.slide.width * options.distance_mm / options.projector_width_mm;
     unit.projector = CameraModel::LookAt(centre + options.projector_offset_mm * up, origin, up,
@@ -249,7 +266,8 @@ Result<std::unique_ptr<RigSimulator>> RigSimulator::Create(const RigOptions& opt
   return rig;
 }
 
-Result<FloatImage> RigSimulator::RenderDepth(const TriangleMesh& mesh, const CameraModel& camera) const {
+Result<FloatImage> RigSimulator::RenderDepth(const TriangleMesh& mesh,
+                                             const CameraModel& camera) const {
   Result<std::unique_ptr<RayCaster>> caster = RayCaster::Create(mesh);
   if (!caster.ok()) return caster.status();
   FloatImage depth(camera.width, camera.height);
@@ -268,8 +286,8 @@ Result<FloatImage> RigSimulator::RenderDepth(const TriangleMesh& mesh, const Cam
 
 Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) const {
   if (only_unit >= static_cast<int>(units_.size()))
-    return InvalidArgument("render: unit " + std::to_string(only_unit) + " of a " + std::to_string(units_.size()) +
-                           "-unit rig");
+    return InvalidArgument("render: unit " + std::to_string(only_unit) + " of a " +
+                           std::to_string(units_.size()) + "-unit rig");
   Result<std::unique_ptr<RayCaster>> caster_result = RayCaster::Create(mesh);
   if (!caster_result.ok()) return caster_result.status();
   const RayCaster& caster = **caster_result;
@@ -287,7 +305,8 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
       Eigen::Vector2d s;
       double depth;
       if (!unit.projector.Project(x.cast<double>(), &s, &depth)) continue;
-      const int sx = static_cast<int>(std::floor(s.x() + 0.5)), sy = static_cast<int>(std::floor(s.y() + 0.5));
+      const int sx = static_cast<int>(std::floor(s.x() + 0.5)),
+                sy = static_cast<int>(std::floor(s.y() + 0.5));
       if (sx < 0 || sy < 0 || sx >= options_.slide.width || sy >= options_.slide.height) continue;
       const float value = slide_[static_cast<size_t>(sy) * options_.slide.width + sx];
       if (value <= 0) continue;
@@ -307,7 +326,8 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
     const float w0 = 1 - hit.u - hit.v;
     *n = (w0 * normals[f[0]] + hit.u * normals[f[1]] + hit.v * normals[f[2]]);
     if (n->squaredNorm() < 1e-12f)
-      *n = (mesh.vertices[f[1]] - mesh.vertices[f[0]]).cross(mesh.vertices[f[2]] - mesh.vertices[f[0]]);
+      *n = (mesh.vertices[f[1]] - mesh.vertices[f[0]])
+               .cross(mesh.vertices[f[2]] - mesh.vertices[f[0]]);
     n->normalize();
     if (n->dot(dir) > 0) *n = -*n;
   };
@@ -331,7 +351,8 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
           for (int sy = 0; sy < ss; ++sy)
             for (int sx = 0; sx < ss; ++sx) {
               const double px = x + (sx + 0.5) / ss - 0.5, py = y + (sy + 0.5) / ss - 0.5;
-              const Eigen::Vector3f d = (back * Eigen::Vector3d(px, py, 1)).normalized().cast<float>();
+              const Eigen::Vector3f d =
+                  (back * Eigen::Vector3d(px, py, 1)).normalized().cast<float>();
               RayHit hit;
               if (!caster.Intersect(origin, d, 1.0f, 1e5f, &hit)) continue;
               const Eigen::Vector3f p = origin + hit.t * d;
@@ -374,7 +395,8 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
         for (int c = 0; c < 3; ++c) {
           float value = 200;
           if (!mesh.colours.empty())
-            value = w[0] * mesh.colours[f[0]][c] + w[1] * mesh.colours[f[1]][c] + w[2] * mesh.colours[f[2]][c];
+            value = w[0] * mesh.colours[f[0]][c] + w[1] * mesh.colours[f[1]][c] +
+                    w[2] * mesh.colours[f[2]][c];
           out[c] = static_cast<uint8_t>(std::clamp(std::lround(value * gain), 0L, 255L));
         }
       }
@@ -384,8 +406,8 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
   return frame;
 }
 
-GrayImage RigSimulator::RenderChessboard(const CameraModel& camera, int cols, int rows, double square,
-                                         const Eigen::Isometry3d& pose) const {
+GrayImage RigSimulator::RenderChessboard(const CameraModel& camera, int cols, int rows,
+                                         double square, const Eigen::Isometry3d& pose) const {
   std::vector<float> image(static_cast<size_t>(camera.width) * camera.height, 0.0f);
   const Eigen::Isometry3d to_board = pose.inverse();
   const Eigen::Vector3d origin = to_board * camera.Centre();
@@ -396,16 +418,19 @@ GrayImage RigSimulator::RenderChessboard(const CameraModel& camera, int cols, in
       float acc = 0;
       for (int sy = 0; sy < n; ++sy)
         for (int sx = 0; sx < n; ++sx) {
-          const Eigen::Vector3d d = back * Eigen::Vector3d(x + (sx + 0.5) / n - 0.5, y + (sy + 0.5) / n - 0.5, 1);
+          const Eigen::Vector3d d =
+              back * Eigen::Vector3d(x + (sx + 0.5) / n - 0.5, y + (sy + 0.5) / n - 0.5, 1);
           float value = 40;  // background
           if (std::abs(d.z()) > 1e-12) {
             const double t = -origin.z() / d.z();
             if (t > 0) {
-              const double bx = (origin.x() + t * d.x()) / square, by = (origin.y() + t * d.y()) / square;
+              const double bx = (origin.x() + t * d.x()) / square,
+                           by = (origin.y() + t * d.y()) / square;
               if (bx >= -2 && bx < cols + 1 && by >= -2 && by < rows + 1) {
                 value = 220;  // white margin
                 if (bx >= -1 && bx < cols && by >= -1 && by < rows &&
-                    ((static_cast<int>(std::floor(bx)) + static_cast<int>(std::floor(by))) & 1) == 0)
+                    ((static_cast<int>(std::floor(bx)) + static_cast<int>(std::floor(by))) & 1) ==
+                        0)
                   value = 25;
               }
             }
@@ -416,12 +441,14 @@ GrayImage RigSimulator::RenderChessboard(const CameraModel& camera, int cols, in
     }
   });
   GaussianBlur(&image, camera.width, camera.height, options_.blur_sigma_px * options_.scale);
-  return Quantise(image, camera.width, camera.height, options_.noise_sigma,
-                  options_.noise_seed + static_cast<uint32_t>(std::abs(pose.translation().x()) * 1000));
+  return Quantise(
+      image, camera.width, camera.height, options_.noise_sigma,
+      options_.noise_seed + static_cast<uint32_t>(std::abs(pose.translation().x()) * 1000));
 }
 
-std::vector<Eigen::Isometry3d> CalibrationBoardPoses(const RigUnit& unit, int count, int cols, int rows,
-                                                     double square, double tilt_deg, uint32_t seed) {
+std::vector<Eigen::Isometry3d> CalibrationBoardPoses(const RigUnit& unit, int count, int cols,
+                                                     int rows, double square, double tilt_deg,
+                                                     uint32_t seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
   const Eigen::Vector3d centre = 0.5 * (unit.left.Centre() + unit.right.Centre());
@@ -435,15 +462,17 @@ std::vector<Eigen::Isometry3d> CalibrationBoardPoses(const RigUnit& unit, int co
   std::vector<Eigen::Isometry3d> poses;
   for (int k = 0; k < count; ++k) {
     const double tilt = tilt_deg * kPi / 180;
-    const Eigen::Matrix3d r = base * (Eigen::AngleAxisd(uniform(rng) * tilt, Eigen::Vector3d::UnitX()) *
-                                      Eigen::AngleAxisd(uniform(rng) * tilt, Eigen::Vector3d::UnitY()) *
-                                      Eigen::AngleAxisd(uniform(rng) * 0.15, Eigen::Vector3d::UnitZ()))
-                                         .toRotationMatrix();
-    const Eigen::Vector3d target = Eigen::Vector3d(uniform(rng) * 40, uniform(rng) * 30, 0) +
-                                   forward * (uniform(rng) * 80);
+    const Eigen::Matrix3d r =
+        base * (Eigen::AngleAxisd(uniform(rng) * tilt, Eigen::Vector3d::UnitX()) *
+                Eigen::AngleAxisd(uniform(rng) * tilt, Eigen::Vector3d::UnitY()) *
+                Eigen::AngleAxisd(uniform(rng) * 0.15, Eigen::Vector3d::UnitZ()))
+                   .toRotationMatrix();
+    const Eigen::Vector3d target =
+        Eigen::Vector3d(uniform(rng) * 40, uniform(rng) * 30, 0) + forward * (uniform(rng) * 80);
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
     pose.linear() = r;
-    pose.translation() = target - r * Eigen::Vector3d((cols - 1) * square / 2, (rows - 1) * square / 2, 0);
+    pose.translation() =
+        target - r * Eigen::Vector3d((cols - 1) * square / 2, (rows - 1) * square / 2, 0);
     poses.push_back(pose);
   }
   return poses;

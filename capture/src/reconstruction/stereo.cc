@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <memory>
 #include <mutex>
-#include <cmath>
 #include <thread>
 #include <vector>
 
@@ -23,7 +23,8 @@ constexpr int kPeaks = 4;
 constexpr float kNone = -2.0f;
 
 double Ms(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since).count();
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since)
+      .count();
 }
 
 // CPU ms consumed so far by the calling thread.
@@ -65,8 +66,10 @@ WindowStats ComputeStats(const GrayImage& image, int w, double min_texture) {
       const uint64_t v = image.At(x, y);
       rs += v;
       rq += v * v;
-      s[(y + 1) * static_cast<size_t>(W + 1) + x + 1] = s[y * static_cast<size_t>(W + 1) + x + 1] + rs;
-      q[(y + 1) * static_cast<size_t>(W + 1) + x + 1] = q[y * static_cast<size_t>(W + 1) + x + 1] + rq;
+      s[(y + 1) * static_cast<size_t>(W + 1) + x + 1] =
+          s[y * static_cast<size_t>(W + 1) + x + 1] + rs;
+      q[(y + 1) * static_cast<size_t>(W + 1) + x + 1] =
+          q[y * static_cast<size_t>(W + 1) + x + 1] + rq;
     }
   }
   WindowStats stats;
@@ -76,8 +79,9 @@ WindowStats ComputeStats(const GrayImage& image, int w, double min_texture) {
   const double min_var = min_texture * min_texture * n;
   auto box = [&](const std::vector<uint64_t>& ii, int x, int y) {
     const size_t stride = W + 1;
-    return static_cast<double>(ii[(y + w + 1) * stride + x + w + 1] - ii[(y - w) * stride + x + w + 1] -
-                               ii[(y + w + 1) * stride + x - w] + ii[(y - w) * stride + x - w]);
+    return static_cast<double>(ii[(y + w + 1) * stride + x + w + 1] -
+                               ii[(y - w) * stride + x + w + 1] - ii[(y + w + 1) * stride + x - w] +
+                               ii[(y - w) * stride + x - w]);
   };
   for (int y = w; y < H - w; ++y)
     for (int x = w; x < W - w; ++x) {
@@ -99,14 +103,14 @@ struct Peak {
 struct Sweep {
   int width = 0, height = 0;
   // Inputs per pixel.
-  std::vector<int16_t> lo, hi;   // inclusive range; lo > hi: pixel not matched
-  std::vector<uint8_t> window;   // half-size
+  std::vector<int16_t> lo, hi;  // inclusive range; lo > hi: pixel not matched
+  std::vector<uint8_t> window;  // half-size
   // Outputs per pixel.
-  std::vector<Peak> peaks;       // kPeaks per pixel
+  std::vector<Peak> peaks;  // kPeaks per pixel
   std::vector<uint8_t> npeaks;
-  std::vector<float> best;       // best score, kNone when never evaluated
+  std::vector<float> best;  // best score, kNone when never evaluated
   std::vector<int> best_d;
-  std::vector<float> best_r;     // right-to-left best score per right pixel
+  std::vector<float> best_r;  // right-to-left best score per right pixel
   std::vector<int> best_r_d;
 
   void Init(int w, int h) {
@@ -120,8 +124,9 @@ struct Sweep {
 };
 
 void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_w,
-              const std::vector<WindowStats>& left_stats, const std::vector<WindowStats>& right_stats,
-              int tile, int threads, Sweep* sweep, double* helper_cpu_ms) {
+              const std::vector<WindowStats>& left_stats,
+              const std::vector<WindowStats>& right_stats, int tile, int threads, Sweep* sweep,
+              double* helper_cpu_ms) {
   const int W = left.width, H = left.height;
   const size_t n = static_cast<size_t>(W) * H;
   sweep->peaks.assign(n * kPeaks, Peak{});
@@ -147,7 +152,8 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
     std::vector<float> ring;
     for (int ty = next_row++; ty < tiles_y; ty = next_row++) {
       for (int tx = 0; tx < tiles_x; ++tx) {
-        const int x0 = tx * tile, x1 = std::min(W, x0 + tile), y0 = ty * tile, y1 = std::min(H, y0 + tile);
+        const int x0 = tx * tile, x1 = std::min(W, x0 + tile), y0 = ty * tile,
+                  y1 = std::min(H, y0 + tile);
         int dlo = 1 << 30, dhi = -(1 << 30), wmax = 0;
         for (int y = y0; y < y1; ++y)
           for (int x = x0; x < x1; ++x) {
@@ -196,8 +202,10 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
                 const size_t q = static_cast<size_t>(y) * W + xr;
                 const WindowStats& rs = right_stats[w - min_w];
                 if (rs.inv[q] > 0) {
-                  const int ax = x - w - rx0, bx = x + w + 1 - rx0, ay = y - w - ry0, by = y + w + 1 - ry0;
-                  const uint32_t cross = ii[by * stride + bx] - ii[ay * stride + bx] - ii[by * stride + ax] + ii[ay * stride + ax];
+                  const int ax = x - w - rx0, bx = x + w + 1 - rx0, ay = y - w - ry0,
+                            by = y + w + 1 - ry0;
+                  const uint32_t cross = ii[by * stride + bx] - ii[ay * stride + bx] -
+                                         ii[by * stride + ax] + ii[ay * stride + ax];
                   s = (static_cast<float>(cross) - mean_l[p] * rs.sum[q]) * inv_l[p] * rs.inv[q];
                   if (s > sweep->best[p]) {
                     sweep->best[p] = s;
@@ -239,7 +247,6 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
   RunWorkers(threads, worker, helper_cpu_ms);
   (void)max_w;
 }
-
 
 // ---------------------------------------------------------------------------------------------
 // The fast sweep: the same scores, peaks and best matches as RunSweep, bit for bit, computed
@@ -310,18 +317,21 @@ class WorkspaceLease {
 };
 
 // Box statistics exactly as ComputeStats (same double expressions, same float results).
-inline void BoxStats(const uint32_t* s, const uint32_t* q, size_t stride, int x, int y, int w, double n,
-                     double min_var, float* sum_out, float* inv_out) {
+inline void BoxStats(const uint32_t* s, const uint32_t* q, size_t stride, int x, int y, int w,
+                     double n, double min_var, float* sum_out, float* inv_out) {
   const size_t a = (y - w) * stride, b = (y + w + 1) * stride;
-  const double sum = static_cast<double>(s[b + x + w + 1] - s[a + x + w + 1] - s[b + x - w] + s[a + x - w]);
-  const double sq = static_cast<double>(q[b + x + w + 1] - q[a + x + w + 1] - q[b + x - w] + q[a + x - w]);
+  const double sum =
+      static_cast<double>(s[b + x + w + 1] - s[a + x + w + 1] - s[b + x - w] + s[a + x - w]);
+  const double sq =
+      static_cast<double>(q[b + x + w + 1] - q[a + x + w + 1] - q[b + x - w] + q[a + x - w]);
   const double var = sq - sum * sum / n;
   *sum_out = static_cast<float>(sum);
   *inv_out = var > min_var ? static_cast<float>(1.0 / std::sqrt(var)) : 0.0f;
 }
 
-void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int max_w, double min_texture,
-                  int tile, int threads, Workspace* ws, Sweep* sweep, double* helper_cpu_ms) {
+void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int max_w,
+                  double min_texture, int tile, int threads, Workspace* ws, Sweep* sweep,
+                  double* helper_cpu_ms) {
   const int W = left.width, H = left.height;
   const size_t n = static_cast<size_t>(W) * H, stride = W + 1;
   sweep->peaks.resize(n * kPeaks);  // no reset: npeaks says how many are valid
@@ -349,8 +359,8 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
       if (y < w || y >= H - w || x < w || x >= W - w) continue;
       const double count = (2.0 * w + 1) * (2.0 * w + 1);
       float sum, inv;
-      BoxStats(ws->sum_left.data(), ws->sq_left.data(), stride, x, y, w, count, min_texture * min_texture * count,
-               &sum, &inv);
+      BoxStats(ws->sum_left.data(), ws->sq_left.data(), stride, x, y, w, count,
+               min_texture * min_texture * count, &sum, &inv);
       ws->mean_l[p] = sum / static_cast<float>((2 * w + 1) * (2 * w + 1));
       ws->inv_l[p] = inv;
     }
@@ -364,7 +374,8 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
       if (!ws->rows_needed[w][y]) continue;
       for (int x = w; x < W - w; ++x) {
         const size_t p = static_cast<size_t>(y) * W + x;
-        BoxStats(ws->sum_right.data(), ws->sq_right.data(), stride, x, y, w, count, min_var, &rs[p], &ri[p]);
+        BoxStats(ws->sum_right.data(), ws->sq_right.data(), stride, x, y, w, count, min_var, &rs[p],
+                 &ri[p]);
       }
     }
   }
@@ -378,7 +389,8 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
     std::vector<float> scores;
     for (int ty = next_row++; ty < tiles_y; ty = next_row++) {
       for (int tx = 0; tx < tiles_x; ++tx) {
-        const int x0 = tx * tile, x1 = std::min(W, x0 + tile), y0 = ty * tile, y1 = std::min(H, y0 + tile);
+        const int x0 = tx * tile, x1 = std::min(W, x0 + tile), y0 = ty * tile,
+                  y1 = std::min(H, y0 + tile);
         int dlo = 1 << 30, dhi = -(1 << 30), wmax = 0;
         active.clear();
         for (int y = y0; y < y1; ++y)
@@ -422,9 +434,10 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
             const int p = active[a];
             if (d < sweep->lo[p] || d > sweep->hi[p]) continue;
             const int x = p % W, y = p / W, w = sweep->window[p];
-            const int ax = x - w - rx0, bx = x + w + 1 - rx0, ay = y - w - ry0, by = y + w + 1 - ry0;
-            cross[a * nd + (d - dlo)] = ii[by * istride + bx] - ii[ay * istride + bx] - ii[by * istride + ax] +
-                                        ii[ay * istride + ax];
+            const int ax = x - w - rx0, bx = x + w + 1 - rx0, ay = y - w - ry0,
+                      by = y + w + 1 - ry0;
+            cross[a * nd + (d - dlo)] = ii[by * istride + bx] - ii[ay * istride + bx] -
+                                        ii[by * istride + ax] + ii[ay * istride + ax];
           }
         }
         // Phase B: scores, best matches and correlation peaks per pixel over its own range.
@@ -434,7 +447,7 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
           const float* rsum = ws->right_sum[w].data();
           const float* rinv = ws->right_inv[w].data();
           const float ml = mean_l[p], il = inv_l[p];
-          const uint32_t* cr = cross.data() + a * nd;  // cr[d - dlo]
+          const uint32_t* cr = cross.data() + a * nd;              // cr[d - dlo]
           scores.assign(static_cast<size_t>(hi - lo + 5), kNone);  // d = lo-2 .. hi+2 at d - lo + 2
           float* sc = scores.data();
           float best = sweep->best[p];
@@ -483,7 +496,8 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
   RunWorkers(threads, worker, helper_cpu_ms);
 }
 
-std::vector<WindowStats> StatsFor(const GrayImage& image, int min_w, int max_w, double min_texture) {
+std::vector<WindowStats> StatsFor(const GrayImage& image, int min_w, int max_w,
+                                  double min_texture) {
   std::vector<WindowStats> stats;
   for (int w = min_w; w <= max_w; ++w) stats.push_back(ComputeStats(image, w, min_texture));
   return stats;
@@ -493,8 +507,10 @@ GrayImage Downsample2(const GrayImage& image) {
   GrayImage out(image.width / 2, image.height / 2);
   for (int y = 0; y < out.height; ++y)
     for (int x = 0; x < out.width; ++x)
-      out.At(x, y) = static_cast<uint8_t>((image.At(2 * x, 2 * y) + image.At(2 * x + 1, 2 * y) +
-                                           image.At(2 * x, 2 * y + 1) + image.At(2 * x + 1, 2 * y + 1) + 2) / 4);
+      out.At(x, y) =
+          static_cast<uint8_t>((image.At(2 * x, 2 * y) + image.At(2 * x + 1, 2 * y) +
+                                image.At(2 * x, 2 * y + 1) + image.At(2 * x + 1, 2 * y + 1) + 2) /
+                               4);
   return out;
 }
 
@@ -536,8 +552,9 @@ namespace {
 // Dilate into caller-owned buffers (reused across frames: no fresh pages per call). Each
 // output is the first non-zero value of its square window (left to right, then top to
 // bottom), found in O(1) from the position of the next non-zero value.
-void DilateInto(const std::vector<uint8_t>& mask, int width, int height, int size, std::vector<uint8_t>* out,
-                std::vector<uint8_t>* tmp, std::vector<int>* next_buffer) {
+void DilateInto(const std::vector<uint8_t>& mask, int width, int height, int size,
+                std::vector<uint8_t>* out, std::vector<uint8_t>* tmp,
+                std::vector<int>* next_buffer) {
   const int r = size / 2;
   tmp->resize(mask.size());
   out->resize(mask.size());
@@ -556,22 +573,24 @@ void DilateInto(const std::vector<uint8_t>& mask, int width, int height, int siz
   const uint8_t* t = tmp->data();
   for (int x = 0; x < width; ++x) {
     next[height] = height;
-    for (int y = height - 1; y >= 0; --y) next[y] = t[static_cast<size_t>(y) * width + x] ? y : next[y + 1];
+    for (int y = height - 1; y >= 0; --y)
+      next[y] = t[static_cast<size_t>(y) * width + x] ? y : next[y + 1];
     for (int y = 0; y < height; ++y) {
       const int k = next[std::max(0, y - r)];
-      (*out)[static_cast<size_t>(y) * width + x] = k <= std::min(height - 1, y + r) ? t[static_cast<size_t>(k) * width + x] : 0;
+      (*out)[static_cast<size_t>(y) * width + x] =
+          k <= std::min(height - 1, y + r) ? t[static_cast<size_t>(k) * width + x] : 0;
     }
   }
 }
 
 // Erode(mask) in place: the complement of the dilated complement.
-void ErodeInPlace(std::vector<uint8_t>* mask, int width, int height, int size, std::vector<uint8_t>* scratch,
-                  std::vector<uint8_t>* tmp, std::vector<int>* next) {
+void ErodeInPlace(std::vector<uint8_t>* mask, int width, int height, int size,
+                  std::vector<uint8_t>* scratch, std::vector<uint8_t>* tmp,
+                  std::vector<int>* next) {
   for (uint8_t& v : *mask) v = !v;
   DilateInto(*mask, width, height, size, scratch, tmp, next);
   for (size_t k = 0; k < mask->size(); ++k) (*mask)[k] = !(*scratch)[k];
 }
-
 
 // ---- Sub-pixel refinement and outlier filter (beyond the thesis). ----
 
@@ -587,10 +606,12 @@ bool PlaneFromSums(const PlaneSums& m, double plane[3]) {
   // The symmetric 3x3 normal equations solved by the adjugate (Cramer): this runs once per
   // matched pixel, where a factorisation cost as much as the rest of the filter.
   const double a00 = m.s1, a01 = m.su, a02 = m.sv, a11 = m.suu, a12 = m.suv, a22 = m.svv;
-  const double c00 = a11 * a22 - a12 * a12, c01 = a02 * a12 - a01 * a22, c02 = a01 * a12 - a02 * a11;
+  const double c00 = a11 * a22 - a12 * a12, c01 = a02 * a12 - a01 * a22,
+               c02 = a01 * a12 - a02 * a11;
   const double det = a00 * c00 + a01 * c01 + a02 * c02;
   if (!(std::abs(det) >= 1e-9 * m.s1 * m.s1 * m.s1)) return false;
-  const double c11 = a00 * a22 - a02 * a02, c12 = a01 * a02 - a00 * a12, c22 = a00 * a11 - a01 * a01;
+  const double c11 = a00 * a22 - a02 * a02, c12 = a01 * a02 - a00 * a12,
+               c22 = a00 * a11 - a01 * a01;
   plane[0] = (c00 * m.sd + c01 * m.sdu + c02 * m.sdv) / det;
   plane[1] = (c01 * m.sd + c11 * m.sdu + c12 * m.sdv) / det;
   plane[2] = (c02 * m.sd + c12 * m.sdu + c22 * m.sdv) / det;
@@ -600,7 +621,8 @@ bool PlaneFromSums(const PlaneSums& m, double plane[3]) {
 // Least-squares plane d = c0 + c1 u + c2 v through the matched disparities of the
 // (2r+1)^2 neighbourhood of (x, y) (the centre included); false with fewer than 3 samples or
 // a degenerate layout. *support = matched samples.
-bool FitLocalPlane(const float* disparity, int W, int H, int x, int y, int r, double plane[3], int* support) {
+bool FitLocalPlane(const float* disparity, int W, int H, int x, int y, int r, double plane[3],
+                   int* support) {
   PlaneSums m;
   for (int v = -r; v <= r; ++v) {
     const int yy = y + v;
@@ -633,7 +655,8 @@ bool FitLocalPlane(const float* disparity, int W, int H, int x, int y, int r, do
 // and eval capture figures); smaller disparities may differ in the last bits only.
 // Calls keep(x, y, fitted, support, plane) for every matched pixel.
 template <typename Keep>
-void SlidingPlaneFits(const float* disparity, int W, int H, int r, int y_begin, int y_end, const Keep& keep) {
+void SlidingPlaneFits(const float* disparity, int W, int H, int r, int y_begin, int y_end,
+                      const Keep& keep) {
   constexpr int kMoments = 9;  // 1, X, Y, XX, XY, YY, d, dX, dY
   std::vector<double> column(static_cast<size_t>(kMoments) * W, 0.0);
   auto add_row = [&](int yy, double sign) {
@@ -667,9 +690,11 @@ void SlidingPlaneFits(const float* disparity, int W, int H, int r, int y_begin, 
     const float* row = disparity + static_cast<size_t>(y) * W;
     for (int x = 0; x < W; ++x) {
       if (x + r < W)
-        for (int k = 0; k < kMoments; ++k) window[k] += column[static_cast<size_t>(x + r) * kMoments + k];
+        for (int k = 0; k < kMoments; ++k)
+          window[k] += column[static_cast<size_t>(x + r) * kMoments + k];
       if (x - r - 1 >= 0)
-        for (int k = 0; k < kMoments; ++k) window[k] -= column[static_cast<size_t>(x - r - 1) * kMoments + k];
+        for (int k = 0; k < kMoments; ++k)
+          window[k] -= column[static_cast<size_t>(x - r - 1) * kMoments + k];
       if (row[x] <= 0) continue;
       const double cx = x, cy = y, n = window[0];
       PlaneSums m;
@@ -696,8 +721,9 @@ void SlidingPlaneFits(const float* disparity, int W, int H, int r, int y_begin, 
 // difference derivative), with the gain and offset fitted in closed form (as NCC is
 // invariant to them). Returns false when the window leaves the image, the system is
 // degenerate or d moves more than max_shift from its start.
-bool RefineDisparity(const float* left, const float* right, const float* gradient, int W, int H, int x0, int y0,
-                     int w, int iterations, bool estimate_gx, double max_shift, double gy, double* d, double* gx) {
+bool RefineDisparity(const float* left, const float* right, const float* gradient, int W, int H,
+                     int x0, int y0, int w, int iterations, bool estimate_gx, double max_shift,
+                     double gy, double* d, double* gx) {
   if (x0 - w < 0 || x0 + w >= W || y0 - w < 0 || y0 + w >= H) return false;
   const int side = 2 * w + 1, n = side * side;
   float rs[31 * 31], gs[31 * 31];
@@ -776,8 +802,9 @@ bool RefineDisparity(const float* left, const float* right, const float* gradien
 }
 
 // Refinement and outlier filter in place on `disparity` / `score` (0 = unknown).
-void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image, const StereoOptions& options,
-                     FloatImage* disparity, FloatImage* score, StereoStats* stats, double* helper_cpu_ms) {
+void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image,
+                     const StereoOptions& options, FloatImage* disparity, FloatImage* score,
+                     StereoStats* stats, double* helper_cpu_ms) {
   const int W = disparity->width, H = disparity->height;
   const size_t n = static_cast<size_t>(W) * H;
   const int r = options.plane_radius;
@@ -804,13 +831,15 @@ void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image, 
           if (initial[p] <= 0) continue;
           double plane[3] = {initial[p], 0, 0};
           int support = 0;
-          if (!FitLocalPlane(initial.data(), W, H, x, y, r, plane, &support)) plane[1] = plane[2] = 0;
+          if (!FitLocalPlane(initial.data(), W, H, x, y, r, plane, &support))
+            plane[1] = plane[2] = 0;
           // Where the surface faces both cameras the parabola is as good (measured): refine only
           // where the views are foreshortened differently.
           if (std::hypot(plane[1], plane[2]) < options.refine_min_gradient) continue;
           double d = initial[p], gx = plane[1];
-          if (RefineDisparity(left.data(), right.data(), gradient.data(), W, H, x, y, options.refine_window,
-                              options.refine_iterations, estimate_gx, options.refine_max_shift, plane[2], &d, &gx)) {
+          if (RefineDisparity(left.data(), right.data(), gradient.data(), W, H, x, y,
+                              options.refine_window, options.refine_iterations, estimate_gx,
+                              options.refine_max_shift, plane[2], &d, &gx)) {
             disparity->values[p] = static_cast<float>(d);
             ++local_refined;
           } else {
@@ -825,7 +854,8 @@ void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image, 
   }
   if (options.outlier_max_residual > 0) {
     const std::vector<float> current = disparity->values;
-    const int needed = static_cast<int>(std::ceil(options.outlier_min_support * (2 * r + 1) * (2 * r + 1)));
+    const int needed =
+        static_cast<int>(std::ceil(options.outlier_min_support * (2 * r + 1) * (2 * r + 1)));
     // Bands of rows, so that each worker slides its window sums down its own band.
     constexpr int kBandRows = 32;
     std::atomic<int> next_band{0};
@@ -877,18 +907,26 @@ Status StereoOptions::Validate() const {
     return InvalidArgument("window half-sizes must satisfy 1 <= min <= max <= 15");
   if (!adaptive_window && (fixed_window < 1 || fixed_window > 15))
     return InvalidArgument("fixed window half-size outside 1..15");
-  if (coarse_step < 2 || coarse_step % 2 || coarse_step > 32) return InvalidArgument("coarse step must be even, 2..32");
-  if (coarse_window < 1 || coarse_window > 15) return InvalidArgument("coarse window outside 1..15");
-  if (guided_radius < 0 || guided_radius > 1000) return InvalidArgument("guided radius outside 0..1000");
+  if (coarse_step < 2 || coarse_step % 2 || coarse_step > 32)
+    return InvalidArgument("coarse step must be even, 2..32");
+  if (coarse_window < 1 || coarse_window > 15)
+    return InvalidArgument("coarse window outside 1..15");
+  if (guided_radius < 0 || guided_radius > 1000)
+    return InvalidArgument("guided radius outside 0..1000");
   if (subpixel_samples != 0 && subpixel_samples != 3 && subpixel_samples != 5)
     return InvalidArgument("subpixel samples must be 0, 3 or 5");
   if (threads < 1 || threads > 256) return InvalidArgument("threads outside 1..256");
-  if (refinement != Refinement::kNone && refinement != Refinement::kDisparity && refinement != Refinement::kSlanted)
+  if (refinement != Refinement::kNone && refinement != Refinement::kDisparity &&
+      refinement != Refinement::kSlanted)
     return InvalidArgument("unknown sub-pixel refinement");
-  if (refine_window < 1 || refine_window > 15) return InvalidArgument("refine window half-size outside 1..15");
-  if (refine_iterations < 1 || refine_iterations > 50) return InvalidArgument("refine iterations outside 1..50");
-  if (!(refine_max_shift > 0 && refine_max_shift <= 10)) return InvalidArgument("refine max shift outside (0, 10] px");
-  if (!(refine_min_gradient >= 0 && refine_min_gradient <= 10)) return InvalidArgument("refine min gradient outside 0..10");
+  if (refine_window < 1 || refine_window > 15)
+    return InvalidArgument("refine window half-size outside 1..15");
+  if (refine_iterations < 1 || refine_iterations > 50)
+    return InvalidArgument("refine iterations outside 1..50");
+  if (!(refine_max_shift > 0 && refine_max_shift <= 10))
+    return InvalidArgument("refine max shift outside (0, 10] px");
+  if (!(refine_min_gradient >= 0 && refine_min_gradient <= 10))
+    return InvalidArgument("refine min gradient outside 0..10");
   if (plane_radius < 1 || plane_radius > 15) return InvalidArgument("plane radius outside 1..15");
   if (!(outlier_max_residual >= 0 && outlier_max_residual <= 100))
     return InvalidArgument("outlier max residual outside 0..100 px");
@@ -900,12 +938,14 @@ Status StereoOptions::Validate() const {
   return Status::Ok();
 }
 
-Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, const StereoOptions& options) {
+Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right,
+                                 const StereoOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (left.empty() || right.empty()) return InvalidArgument("stereo: empty image");
   if (left.width != right.width || left.height != right.height)
-    return InvalidArgument("stereo: left " + std::to_string(left.width) + "x" + std::to_string(left.height) +
-                           " and right " + std::to_string(right.width) + "x" + std::to_string(right.height) +
+    return InvalidArgument("stereo: left " + std::to_string(left.width) + "x" +
+                           std::to_string(left.height) + " and right " +
+                           std::to_string(right.width) + "x" + std::to_string(right.height) +
                            " differ in size");
   const int W = left.width, H = left.height;
   if (W < 32 || H < 32) return InvalidArgument("stereo: images smaller than 32x32");
@@ -936,12 +976,14 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
         sweep.window[p] = static_cast<uint8_t>(cw);
       }
     if (options.fast_sweep) {
-      RunSweepFast(hl, hr, cw, cw, options.min_texture, 32, options.threads, &*workspace, &sweep, &helper_cpu);
+      RunSweepFast(hl, hr, cw, cw, options.min_texture, 32, options.threads, &*workspace, &sweep,
+                   &helper_cpu);
     } else {
       const std::vector<WindowStats> cl = StatsFor(hl, cw, cw, options.min_texture);
       const std::vector<WindowStats> cr = StatsFor(hr, cw, cw, options.min_texture);
-      RunSweep(hl, hr, cw, cw, cl, cr, std::max(16, (hl.height + options.threads - 1) / options.threads),
-               options.threads, &sweep, &helper_cpu);
+      RunSweep(hl, hr, cw, cw, cl, cr,
+               std::max(16, (hl.height + options.threads - 1) / options.threads), options.threads,
+               &sweep, &helper_cpu);
     }
     double mean, sigma;
     int64_t count;
@@ -954,7 +996,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
         if (!(sweep.best[p] > kNone) || sweep.best[p] < mean - sigma) continue;
         const int d = sweep.best_d[p];
         const int xr = x - d;
-        if (xr < 0 || std::abs(sweep.best_r_d[static_cast<size_t>(y) * hl.width + xr] - d) > 1) continue;
+        if (xr < 0 || std::abs(sweep.best_r_d[static_cast<size_t>(y) * hl.width + xr] - d) > 1)
+          continue;
         coarse[static_cast<size_t>(gy) * gw + gx] = static_cast<float>(2 * d);
       }
   }
@@ -965,8 +1008,9 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
 
   // ---- Pass 2: dense matching with the adaptive window (Table 3.1). ----
   const auto dense_start = std::chrono::steady_clock::now();
-  const double gmax = options.gradient_max > 0 ? options.gradient_max
-                                               : std::sqrt(2.0) * (options.max_disparity - options.min_disparity);
+  const double gmax = options.gradient_max > 0
+                          ? options.gradient_max
+                          : std::sqrt(2.0) * (options.max_disparity - options.min_disparity);
   auto coarse_at = [&](int gx, int gy) -> float {
     if (gx < 0 || gy < 0 || gx >= gw || gy >= gh) return 0.0f;
     return coarse[static_cast<size_t>(gy) * gw + gx];
@@ -991,7 +1035,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
       const size_t p = static_cast<size_t>(y) * W + x;
-      const int gx = std::min(gw - 1, (x + half_step) / step), gy = std::min(gh - 1, (y + half_step) / step);
+      const int gx = std::min(gw - 1, (x + half_step) / step),
+                gy = std::min(gh - 1, (y + half_step) / step);
       int lo = options.min_disparity, hi = options.max_disparity;
       if (options.guided_radius > 0) {
         float cmin = 1e9f, cmax = -1e9f;
@@ -1014,14 +1059,16 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
                                                 : static_cast<uint8_t>(options.fixed_window);
     }
   if (options.fast_sweep) {
-    RunSweepFast(left, right, min_w, max_w, options.min_texture, options.guided_radius > 0 ? 24 : 32, options.threads,
-                 &*workspace, &sweep, &helper_cpu);
+    RunSweepFast(left, right, min_w, max_w, options.min_texture,
+                 options.guided_radius > 0 ? 24 : 32, options.threads, &*workspace, &sweep,
+                 &helper_cpu);
   } else {
     const std::vector<WindowStats> ls = StatsFor(left, min_w, max_w, options.min_texture);
     const std::vector<WindowStats> rs = StatsFor(right, min_w, max_w, options.min_texture);
-    const int tile = options.guided_radius > 0 ? 32 : std::max(16, (H + options.threads - 1) / options.threads);
-    RunSweep(left, right, min_w, max_w, ls, rs, options.guided_radius > 0 ? 32 : tile, options.threads, &sweep,
-             &helper_cpu);
+    const int tile =
+        options.guided_radius > 0 ? 32 : std::max(16, (H + options.threads - 1) / options.threads);
+    RunSweep(left, right, min_w, max_w, ls, rs, options.guided_radius > 0 ? 32 : tile,
+             options.threads, &sweep, &helper_cpu);
   }
   stats.dense_ms = Ms(dense_start);
   stats.dense_cpu_ms = ThreadCpuMs() - cpu_mark + helper_cpu;
@@ -1053,7 +1100,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       if (best_index < 0 || list[k].s[2] > list[best_index].s[2]) best_index = k;
     }
     if (options.neighbourhood_consistency) {
-      if (strong == 1 && mutual_ok(p, list[strong_index].d)) chosen[p] = static_cast<int8_t>(strong_index);
+      if (strong == 1 && mutual_ok(p, list[strong_index].d))
+        chosen[p] = static_cast<int8_t>(strong_index);
     } else if (best_index >= 0 && list[best_index].s[2] > t2 && mutual_ok(p, list[best_index].d)) {
       chosen[p] = static_cast<int8_t>(best_index);
     }
@@ -1071,7 +1119,8 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       const int count_pending = static_cast<int>(pending.size());
       for (int index = 0; index < count_pending; ++index) {
         {
-          const size_t p = static_cast<size_t>(pending[forward ? index : count_pending - 1 - index]);
+          const size_t p =
+              static_cast<size_t>(pending[forward ? index : count_pending - 1 - index]);
           const int x = static_cast<int>(p % W), y = static_cast<int>(p / W);
           if (chosen[p] >= 0) continue;
           double sum = 0;
@@ -1108,8 +1157,9 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
       stats.resolved += changed;
       stats.iterations = iteration + 1;
       if (changed == 0) break;
-      pending.erase(std::remove_if(pending.begin(), pending.end(), [&](int p) { return chosen[p] >= 0; }),
-                    pending.end());
+      pending.erase(
+          std::remove_if(pending.begin(), pending.end(), [&](int p) { return chosen[p] >= 0; }),
+          pending.end());
     }
   }
   stats.consistency_ms = Ms(nc_start);
@@ -1152,12 +1202,15 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   mask.resize(n);
   for (size_t p = 0; p < n; ++p) mask[p] = result.disparity.values[p] > 0;
   if (options.closing_size > 1) {
-    DilateInto(mask, W, H, options.closing_size, &workspace->mask_scratch, &workspace->mask_tmp, &workspace->next);
+    DilateInto(mask, W, H, options.closing_size, &workspace->mask_scratch, &workspace->mask_tmp,
+               &workspace->next);
     mask.swap(workspace->mask_scratch);
-    ErodeInPlace(&mask, W, H, options.closing_size, &workspace->mask_scratch, &workspace->mask_tmp, &workspace->next);
+    ErodeInPlace(&mask, W, H, options.closing_size, &workspace->mask_scratch, &workspace->mask_tmp,
+                 &workspace->next);
   }
   if (options.erosion_size > 1)
-    ErodeInPlace(&mask, W, H, options.erosion_size, &workspace->mask_scratch, &workspace->mask_tmp, &workspace->next);
+    ErodeInPlace(&mask, W, H, options.erosion_size, &workspace->mask_scratch, &workspace->mask_tmp,
+                 &workspace->next);
   for (size_t p = 0; p < n; ++p)
     if (!mask[p]) result.disparity.values[p] = result.score.values[p] = 0;
   if (options.largest_component) {
@@ -1182,7 +1235,9 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
           if (nx[k] < 0 || ny[k] < 0 || nx[k] >= W || ny[k] >= H) continue;
           const size_t q = static_cast<size_t>(ny[k]) * W + nx[k];
           if (label[q] >= 0 || result.disparity.values[q] == 0) continue;
-          if (std::abs(result.disparity.values[q] - result.disparity.values[p]) > options.component_max_step) continue;
+          if (std::abs(result.disparity.values[q] - result.disparity.values[p]) >
+              options.component_max_step)
+            continue;
           label[q] = next;
           stack.push_back(q);
         }
@@ -1211,12 +1266,14 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right, 
   return result;
 }
 
-Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& right, int min_disparity,
-                                     int max_disparity, OpenCvStereo kind, int block_size) {
+Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& right,
+                                     int min_disparity, int max_disparity, OpenCvStereo kind,
+                                     int block_size) {
   if (left.empty() || right.empty()) return InvalidArgument("stereo: empty image");
   if (left.width != right.width || left.height != right.height)
     return InvalidArgument("stereo: images differ in size");
-  if (block_size < 3 || block_size % 2 == 0) return InvalidArgument("block size must be odd and >= 3");
+  if (block_size < 3 || block_size % 2 == 0)
+    return InvalidArgument("block size must be odd and >= 3");
   const int range = ((max_disparity - min_disparity + 1 + 15) / 16) * 16;
   const cv::Mat l(left.height, left.width, CV_8UC1, const_cast<uint8_t*>(left.pixels.data()));
   const cv::Mat r(right.height, right.width, CV_8UC1, const_cast<uint8_t*>(right.pixels.data()));
@@ -1228,8 +1285,8 @@ Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& rig
       bm->compute(l, r, disparity);
     } else {
       cv::Ptr<cv::StereoSGBM> sgbm = cv::StereoSGBM::create(
-          min_disparity, range, block_size, 8 * block_size * block_size, 32 * block_size * block_size, 1, 63, 10,
-          100, 2, cv::StereoSGBM::MODE_SGBM);
+          min_disparity, range, block_size, 8 * block_size * block_size,
+          32 * block_size * block_size, 1, 63, 10, 100, 2, cv::StereoSGBM::MODE_SGBM);
       sgbm->compute(l, r, disparity);
     }
   } catch (const cv::Exception& e) {

@@ -81,9 +81,12 @@ struct MemoryReader {
     whence &= ~AVSEEK_FORCE;
     if (whence == AVSEEK_SIZE) return static_cast<int64_t>(self->size);
     int64_t base = 0;
-    if (whence == SEEK_CUR) base = static_cast<int64_t>(self->position);
-    else if (whence == SEEK_END) base = static_cast<int64_t>(self->size);
-    else if (whence != SEEK_SET) return AVERROR(EINVAL);
+    if (whence == SEEK_CUR)
+      base = static_cast<int64_t>(self->position);
+    else if (whence == SEEK_END)
+      base = static_cast<int64_t>(self->size);
+    else if (whence != SEEK_SET)
+      return AVERROR(EINVAL);
     const int64_t target = base + offset;
     if (target < 0 || target > static_cast<int64_t>(self->size)) return AVERROR(EINVAL);
     self->position = static_cast<size_t>(target);
@@ -103,8 +106,8 @@ class MonoConverter {
   MonoConverter& operator=(const MonoConverter&) = delete;
 
   // Converts one input block (nullptr data to flush).
-  Status Add(const uint8_t* const* data, int samples, const AVChannelLayout& layout,
-             int format, int rate) {
+  Status Add(const uint8_t* const* data, int samples, const AVChannelLayout& layout, int format,
+             int rate) {
     if (rate <= 0 || rate > kMaxInputRateHz) {
       return InvalidData("audio sample rate " + std::to_string(rate) + " Hz out of range");
     }
@@ -166,8 +169,8 @@ class MonoConverter {
     const size_t old = clip_.samples.size();
     if (old + static_cast<size_t>(capacity) > max_samples_ + rate_hz_) {
       // Allow a little slack for the resampler's rounding, then enforce the exact cap below.
-      return ResourceExhausted("audio longer than the " +
-                               std::to_string(max_samples_ / rate_hz_) + " s limit");
+      return ResourceExhausted("audio longer than the " + std::to_string(max_samples_ / rate_hz_) +
+                               " s limit");
     }
     clip_.samples.resize(old + static_cast<size_t>(capacity));
     uint8_t* out[1] = {reinterpret_cast<uint8_t*>(clip_.samples.data() + old)};
@@ -179,8 +182,8 @@ class MonoConverter {
     }
     clip_.samples.resize(old + static_cast<size_t>(produced));
     if (clip_.samples.size() > max_samples_) {
-      return ResourceExhausted("audio longer than the " +
-                               std::to_string(max_samples_ / rate_hz_) + " s limit");
+      return ResourceExhausted("audio longer than the " + std::to_string(max_samples_ / rate_hz_) +
+                               " s limit");
     }
     return Status::Ok();
   }
@@ -211,12 +214,10 @@ Result<AudioClip> DecodeOpened(AVFormatContext* format, const AudioReadOptions& 
   }
   decoder->thread_count = 1;
   if ((err = avcodec_open2(decoder.get(), codec, nullptr)) < 0) {
-    return InvalidData(std::string("cannot open the ") + codec->name + " decoder: " +
-                       AvError(err));
+    return InvalidData(std::string("cannot open the ") + codec->name + " decoder: " + AvError(err));
   }
 
-  const size_t max_samples =
-      static_cast<size_t>(options.max_duration_s * options.target_rate_hz);
+  const size_t max_samples = static_cast<size_t>(options.max_duration_s * options.target_rate_hz);
   MonoConverter converter(options.target_rate_hz, max_samples);
   PacketPtr packet(av_packet_alloc());
   FramePtr frame(av_frame_alloc());
@@ -378,7 +379,7 @@ std::vector<uint8_t> EncodeWav(const AudioClip& clip) {
     out[at++] = static_cast<uint8_t>(v);
     out[at++] = static_cast<uint8_t>(v >> 8);
   };
-  auto tag = [&](const char (&t)[5]) {
+  auto tag = [&](const char(&t)[5]) {
     for (int i = 0; i < 4; ++i) out[at++] = static_cast<uint8_t>(t[i]);
   };
   const uint32_t rate = static_cast<uint32_t>(clip.sample_rate_hz);
@@ -405,7 +406,8 @@ Status WriteWav(const std::string& path, const AudioClip& clip) {
   const std::vector<uint8_t> bytes = EncodeWav(clip);
   std::ofstream file(path, std::ios::binary | std::ios::trunc);
   if (!file) return IoError("cannot create '" + path + "'");
-  file.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  file.write(reinterpret_cast<const char*>(bytes.data()),
+             static_cast<std::streamsize>(bytes.size()));
   if (!file) return IoError("cannot write '" + path + "'");
   return Status::Ok();
 }

@@ -26,37 +26,100 @@ struct EspeakEntry {
 // ph_english_us). docs/speech.md has the same table with IPA and examples.
 constexpr EspeakEntry kEspeakTable[] = {
     // Consonants.
-    {"p", "p", ""}, {"b", "b", ""}, {"t", "t", ""}, {"t#", "t", ""}, {"t2", "t", ""},
-    {"d", "d", ""}, {"d#", "d", ""}, {"k", "k", ""}, {"g", "g", ""}, {"x", "k", ""},
+    {"p", "p", ""},
+    {"b", "b", ""},
+    {"t", "t", ""},
+    {"t#", "t", ""},
+    {"t2", "t", ""},
+    {"d", "d", ""},
+    {"d#", "d", ""},
+    {"k", "k", ""},
+    {"g", "g", ""},
+    {"x", "k", ""},
     {"?", "t", ""},  // glottal stop in "button": CMU spells it T
-    {"f", "f", ""}, {"v", "v", ""}, {"T", "th", ""}, {"D", "dh", ""}, {"s", "s", ""},
-    {"z", "z", ""}, {"S", "sh", ""}, {"Z", "zh", ""}, {"tS", "ch", ""}, {"dZ", "jh", ""},
-    {"h", "hh", ""}, {"m", "m", ""}, {"n", "n", ""}, {"n-", "n", ""}, {"N", "ng", ""},
-    {"l", "l", ""}, {"l/", "l", ""}, {"l/2", "l", ""}, {"r", "r", ""}, {"r-", "r", ""},
-    {"w", "w", ""}, {"W", "w", ""}, {"j", "y", ""},
+    {"f", "f", ""},
+    {"v", "v", ""},
+    {"T", "th", ""},
+    {"D", "dh", ""},
+    {"s", "s", ""},
+    {"z", "z", ""},
+    {"S", "sh", ""},
+    {"Z", "zh", ""},
+    {"tS", "ch", ""},
+    {"dZ", "jh", ""},
+    {"h", "hh", ""},
+    {"m", "m", ""},
+    {"n", "n", ""},
+    {"n-", "n", ""},
+    {"N", "ng", ""},
+    {"l", "l", ""},
+    {"l/", "l", ""},
+    {"l/2", "l", ""},
+    {"r", "r", ""},
+    {"r-", "r", ""},
+    {"w", "w", ""},
+    {"W", "w", ""},
+    {"j", "y", ""},
     // Schwas and reduced vowels (Table 6.1: ax).
-    {"@", "ax", ""}, {"@2", "ax", ""}, {"@5", "ax", ""}, {"@-", "ax", ""}, {"a#", "ax", ""},
-    {"@L", "ax", "l"}, {"3", "er", ""}, {"3:", "er", ""}, {"VR", "er", ""},
+    {"@", "ax", ""},
+    {"@2", "ax", ""},
+    {"@5", "ax", ""},
+    {"@-", "ax", ""},
+    {"a#", "ax", ""},
+    {"@L", "ax", "l"},
+    {"3", "er", ""},
+    {"3:", "er", ""},
+    {"VR", "er", ""},
     // Monophthongs.
-    {"a", "ae", ""}, {"aa", "ae", ""}, {"A:", "aa", ""}, {"A", "aa", ""}, {"0", "aa", ""},
-    {"0#", "aa", ""}, {"V", "ah", ""}, {"E", "eh", ""}, {"E2", "eh", ""}, {"E#", "eh", ""},
-    {"e", "eh", ""}, {"I", "ih", ""}, {"I#", "ih", ""}, {"I2", "ih", ""}, {"i", "iy", ""},
-    {"i:", "iy", ""}, {"O", "ao", ""}, {"O2", "ao", ""}, {"O:", "ao", ""}, {"U", "uh", ""},
-    {"u", "uw", ""}, {"u:", "uw", ""},
+    {"a", "ae", ""},
+    {"aa", "ae", ""},
+    {"A:", "aa", ""},
+    {"A", "aa", ""},
+    {"0", "aa", ""},
+    {"0#", "aa", ""},
+    {"V", "ah", ""},
+    {"E", "eh", ""},
+    {"E2", "eh", ""},
+    {"E#", "eh", ""},
+    {"e", "eh", ""},
+    {"I", "ih", ""},
+    {"I#", "ih", ""},
+    {"I2", "ih", ""},
+    {"i", "iy", ""},
+    {"i:", "iy", ""},
+    {"O", "ao", ""},
+    {"O2", "ao", ""},
+    {"O:", "ao", ""},
+    {"U", "uh", ""},
+    {"u", "uw", ""},
+    {"u:", "uw", ""},
     // Diphthongs.
-    {"eI", "ey", ""}, {"aI", "ay", ""}, {"aU", "aw", ""}, {"OI", "oy", ""}, {"oU", "ow", ""},
-    {"aI3", "ay", "er"}, {"aI@", "ay", "er"}, {"aU3", "aw", "er"}, {"aU@", "aw", "er"},
+    {"eI", "ey", ""},
+    {"aI", "ay", ""},
+    {"aU", "aw", ""},
+    {"OI", "oy", ""},
+    {"oU", "ow", ""},
+    {"aI3", "ay", "er"},
+    {"aI@", "ay", "er"},
+    {"aU3", "aw", "er"},
+    {"aU@", "aw", "er"},
     {"i@", "iy", "ax"},
     // r-coloured vowels.
-    {"A@", "aa", "r", true}, {"e@", "eh", "r", true}, {"i@3", "ih", "r", true},
-    {"O@", "ao", "r", true}, {"o@", "ao", "r", true}, {"U@", "uh", "r", true},
+    {"A@", "aa", "r", true},
+    {"e@", "eh", "r", true},
+    {"i@3", "ih", "r", true},
+    {"O@", "ao", "r", true},
+    {"o@", "ao", "r", true},
+    {"U@", "uh", "r", true},
 };
 
 // Share of an event's duration given to the first of two phonemes.
 constexpr double kFirstShare = 0.6;
 
 bool IsPause(std::string_view m) { return !m.empty() && m[0] == '_'; }
-bool IsSilentMarker(std::string_view m) { return m == ";" || m == "'" || m == "," || m == "=" || m == "|"; }
+bool IsSilentMarker(std::string_view m) {
+  return m == ";" || m == "'" || m == "," || m == "=" || m == "|";
+}
 
 // espeak-ng is one global engine: one caller at a time, and the callback collects into the
 // collector of the call in progress.
@@ -86,8 +149,8 @@ int SynthCallback(short* wav, int count, espeak_EVENT* events) {
     char name[9] = {0};
     std::memcpy(name, e->id.string, 8);
     // `sample` is the exact position at the engine's rate; audio_position is whole ms.
-    const int64_t at = e->sample > 0 ? e->sample
-                                     : static_cast<int64_t>(e->audio_position) * g_espeak_rate / 1000;
+    const int64_t at =
+        e->sample > 0 ? e->sample : static_cast<int64_t>(e->audio_position) * g_espeak_rate / 1000;
     c->events.emplace_back(name, at);
   }
   return 0;
@@ -96,13 +159,14 @@ int SynthCallback(short* wav, int count, espeak_EVENT* events) {
 // Initialises the engine once and selects `voice`; the caller holds g_espeak_mutex.
 Status InitialiseLocked(const std::string& voice) {
   if (g_espeak_rate == 0) {
-    const int rate = espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, nullptr,
-                                       espeakINITIALIZE_PHONEME_EVENTS |
-                                           espeakINITIALIZE_DONT_EXIT);
+    const int rate =
+        espeak_Initialize(AUDIO_OUTPUT_SYNCHRONOUS, 0, nullptr,
+                          espeakINITIALIZE_PHONEME_EVENTS | espeakINITIALIZE_DONT_EXIT);
     g_espeak_rate = rate > 0 ? rate : -1;
     if (rate > 0) espeak_SetSynthCallback(&SynthCallback);
   }
-  if (g_espeak_rate < 0) return Internal("espeak-ng failed to initialise (espeak-ng-data missing?)");
+  if (g_espeak_rate < 0)
+    return Internal("espeak-ng failed to initialise (espeak-ng-data missing?)");
   if (espeak_SetVoiceByName(voice.c_str()) != EE_OK) {
     return Unsupported("espeak-ng voice '" + voice + "' is not installed");
   }
@@ -183,8 +247,7 @@ Result<SpokenText> SpeakText(std::string_view text, const EspeakOptions& options
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (text.empty()) return InvalidArgument("empty text");
   if (text.size() > options.max_text_bytes) {
-    return InvalidArgument("text longer than " + std::to_string(options.max_text_bytes) +
-                           " bytes");
+    return InvalidArgument("text longer than " + std::to_string(options.max_text_bytes) + " bytes");
   }
   if (text.find('\0') != std::string_view::npos) return InvalidArgument("text contains NUL");
 
@@ -228,8 +291,8 @@ Result<SpokenText> SpeakText(std::string_view text, const EspeakOptions& options
     out.push_back({phoneme, start, end, 1.0});
   };
   const auto& events = collector.events;
-  const double first = events.empty() ? duration
-                                      : std::min(duration, events[0].second / double(g_espeak_rate));
+  const double first =
+      events.empty() ? duration : std::min(duration, events[0].second / double(g_espeak_rate));
   append("sil", 0.0, first);
   for (size_t i = 0; i < events.size(); ++i) {
     const double start = std::min(duration, events[i].second / double(g_espeak_rate));
@@ -245,8 +308,10 @@ Result<SpokenText> SpeakText(std::string_view text, const EspeakOptions& options
     if (!known) ++spoken.unmapped_events;
     if (arpabet.empty()) {
       // No sound of its own: its time belongs to the phoneme before.
-      if (!out.empty()) out.back().end_s = std::max(out.back().end_s, end);
-      else append("sil", start, end);
+      if (!out.empty())
+        out.back().end_s = std::max(out.back().end_s, end);
+      else
+        append("sil", start, end);
       continue;
     }
     if (arpabet.size() == 1) {

@@ -6,7 +6,8 @@
 // alternatives and an optional silence word (ph_sil) between words only (the decoder's own
 // filler insertion, which also puts silences inside words, is off: it turned stop closures
 // into silences and cost 5 ms of mean boundary error). The FSG search then returns one
-// segment per phone, so the decoder's own segmentation gives the phone boundaries. Recognition: the allphone search with the en-us phone trigram model.
+// segment per phone, so the decoder's own segmentation gives the phone boundaries. Recognition: the
+// allphone search with the en-us phone trigram model.
 #include "facecast/capture/phonemes.h"
 
 #include <pocketsphinx.h>
@@ -104,7 +105,7 @@ bool IsModelPhone(const std::string& lower) {
 
 // Decoder segments -> contiguous phonemes over [0, duration].
 struct Segment {
-  std::string phone;  // lower case ARPAbet or "sil"
+  std::string phone;                   // lower case ARPAbet or "sil"
   int start_frame = 0, end_frame = 0;  // inclusive
   int ascr = 0;
 };
@@ -198,8 +199,8 @@ double LoudFractionLabelledSilence(const AudioClip& audio, const std::vector<Tim
 Result<DecoderPtr> MakeDecoder(const std::vector<std::string>& args) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  ConfigPtr config(cmd_ln_parse_r(nullptr, ps_args(), static_cast<int32>(argv.size()),
-                                  argv.data(), TRUE));
+  ConfigPtr config(
+      cmd_ln_parse_r(nullptr, ps_args(), static_cast<int32>(argv.size()), argv.data(), TRUE));
   if (!config) return Internal("PocketSphinx rejected its configuration");
   // ps_init takes its own reference to the configuration.
   DecoderPtr ps(ps_init(config.get()));
@@ -271,8 +272,8 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (input.sample_rate_hz <= 0) return InvalidArgument("audio without a sample rate");
   if (input.DurationSeconds() < options.min_duration_s) {
-    return InvalidArgument("audio too short (" + Number(input.DurationSeconds()) +
-                           " s; at least " + Number(options.min_duration_s) + " s needed)");
+    return InvalidArgument("audio too short (" + Number(input.DurationSeconds()) + " s; at least " +
+                           Number(options.min_duration_s) + " s needed)");
   }
   if (transcript.size() > options.max_transcript_bytes) {
     return InvalidArgument("transcript longer than " +
@@ -385,8 +386,8 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
   // (espeak stops ~70 ms after the last plosive; without the pad the grammar's final state
   // is not reached). Times beyond the clip are cut off below.
   AudioClip padded = audio;
-  padded.samples.resize(audio.samples.size() +
-                        static_cast<size_t>(kEndPaddingSeconds * kSpeechSampleRateHz), 0);
+  padded.samples.resize(
+      audio.samples.size() + static_cast<size_t>(kEndPaddingSeconds * kSpeechSampleRateHz), 0);
   // A search whose beam loses every path through the grammar is repeated once with the
   // square of the beam (espeak's voice is far from the model's training speakers).
   DecoderPtr ps;
@@ -402,9 +403,10 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
   }
   if (hypothesis == nullptr) {
     if (analysis.mode == PhonemeMode::kAligned) {
-      return InvalidData("the transcript cannot be aligned with the audio (no path through "
-                         "its pronunciations survives the search: wrong transcript, or not "
-                         "speech)");
+      return InvalidData(
+          "the transcript cannot be aligned with the audio (no path through "
+          "its pronunciations survives the search: wrong transcript, or not "
+          "speech)");
     }
     return InvalidData("no phones recognised in the audio");
   }
@@ -421,8 +423,8 @@ Result<PhonemeAnalysis> AnalyzePhonemes(const AudioClip& input, std::string_view
     }
   }
   if (analysis.mean_confidence < options.low_confidence) {
-    analysis.warnings.push_back("low confidence (" + Number(analysis.mean_confidence) +
-                                " < " + Number(options.low_confidence) +
+    analysis.warnings.push_back("low confidence (" + Number(analysis.mean_confidence) + " < " +
+                                Number(options.low_confidence) +
                                 "): not clear speech, or not what the transcript says");
   }
   analysis.low_confidence = !analysis.warnings.empty();

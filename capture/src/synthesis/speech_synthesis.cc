@@ -93,7 +93,8 @@ Result<VisemeSynthesiser> VisemeSynthesiser::Create(VisemeLibrary library,
 
 int VisemeSynthesiser::FrameCount(const VisemeTimeline& timeline) const {
   if (timeline.empty()) return 0;
-  return std::max(1, static_cast<int>(std::ceil(timeline.back().end_s * options_.frame_rate - 1e-9)));
+  return std::max(1,
+                  static_cast<int>(std::ceil(timeline.back().end_s * options_.frame_rate - 1e-9)));
 }
 
 SynthesisSample VisemeSynthesiser::Sample(const VisemeTimeline& timeline, double t) const {
@@ -108,8 +109,9 @@ SynthesisSample VisemeSynthesiser::Sample(const VisemeTimeline& timeline, double
     return s;
   }
   // First k with t_k > t; then t_j <= t < t_k with j = k - 1.
-  const auto it = std::upper_bound(timeline.begin(), timeline.end(), t,
-                                   [](double time, const TimedViseme& v) { return time < v.Middle(); });
+  const auto it =
+      std::upper_bound(timeline.begin(), timeline.end(), t,
+                       [](double time, const TimedViseme& v) { return time < v.Middle(); });
   const TimedViseme& k = *it;
   const TimedViseme& j = *(it - 1);
   s.from = j.viseme;
@@ -132,7 +134,8 @@ Status VisemeSynthesiser::Synthesise(const VisemeTimeline& timeline, double t_s,
 Status VisemeSynthesiser::Synthesise(const SynthesisSample& sample, DisplacementMap* displacement,
                                      TextureMap* texture) {
   if (!displacement || !texture) return InvalidArgument("synthesis: null output");
-  if (!(sample.weight >= 0 && sample.weight <= 1)) return InvalidArgument("synthesis: W outside [0, 1]");
+  if (!(sample.weight >= 0 && sample.weight <= 1))
+    return InvalidArgument("synthesis: W outside [0, 1]");
   const VisemeEntry& vj = Entry(sample.from);
   const VisemeEntry& vk = Entry(sample.to);
   const float w = static_cast<float>(sample.weight);
@@ -155,8 +158,10 @@ Status VisemeSynthesiser::Synthesise(const SynthesisSample& sample, Displacement
       for (int x = 0; x < tw; ++x) {
         float px = static_cast<float>(x), py = static_cast<float>(y);
         for (int it = 0; it < options_.inverse_iterations; ++it) {
-          const float ftx = (1 - w) * SampleGrid(fjx, tw, th, px, py) + w * SampleGrid(fkx, tw, th, px, py);
-          const float fty = (1 - w) * SampleGrid(fjy, tw, th, px, py) + w * SampleGrid(fky, tw, th, px, py);
+          const float ftx =
+              (1 - w) * SampleGrid(fjx, tw, th, px, py) + w * SampleGrid(fkx, tw, th, px, py);
+          const float fty =
+              (1 - w) * SampleGrid(fjy, tw, th, px, py) + w * SampleGrid(fky, tw, th, px, py);
           px = x - ftx;
           py = y - fty;
         }
@@ -184,7 +189,8 @@ Status VisemeSynthesiser::Synthesise(const SynthesisSample& sample, Displacement
     }
   }
   const int mw = library_.map.width, mh = library_.map.height;
-  if (displacement->width != mw || displacement->height != mh) *displacement = DisplacementMap(mw, mh);
+  if (displacement->width != mw || displacement->height != mh)
+    *displacement = DisplacementMap(mw, mh);
   const float sx = static_cast<float>(tw) / mw, sy = static_cast<float>(th) / mh;
   for (int j = 0; j < mh; ++j) {
     const float v = (j + 0.5f) * sy - 0.5f;
@@ -313,7 +319,10 @@ Result<VisemeStreamPacket> DecodeVisemePacket(const uint8_t* data, size_t size,
       return InvalidData("viseme packet: bad pose");
     const double step = k < 3 ? kRotationStep : kTranslationStep;
     const double value = (Quantise(PoseComponent(previous, k), step) + delta) * step;
-    if (k < 3) packet.pose.rotation[k] = value; else packet.pose.translation_mm[k - 3] = value;
+    if (k < 3)
+      packet.pose.rotation[k] = value;
+    else
+      packet.pose.translation_mm[k - 3] = value;
   }
   if (pos != size) return InvalidData("viseme packet: trailing bytes");
   return packet;

@@ -146,7 +146,8 @@ Status VisemeLibrary::Validate() const {
   const size_t tex = static_cast<size_t>(texture_width) * texture_height;
   for (const VisemeEntry& e : entries) {
     const auto id = static_cast<size_t>(e.viseme);
-    if (id >= kVisemeCount || seen[id]) return InvalidArgument("viseme library: bad or repeated id");
+    if (id >= kVisemeCount || seen[id])
+      return InvalidArgument("viseme library: bad or repeated id");
     seen[id] = true;
     if (e.displacement.width != map.width || e.displacement.height != map.height ||
         e.displacement.distance_mm.size() != static_cast<size_t>(map.width) * map.height ||
@@ -188,7 +189,8 @@ Result<VisemeLibrary> BuildVisemeLibrary(const std::vector<EllipsoidFrame>& fram
   if (!chosen[0]) return InvalidArgument("viseme library: the timeline has no silence (V_0)");
   auto frame_at = [&](double t) -> const EllipsoidFrame& {
     const long k = std::lround(t * options.frame_rate);
-    return frames[static_cast<size_t>(std::clamp<long>(k, 0, static_cast<long>(frames.size()) - 1))];
+    return frames[static_cast<size_t>(
+        std::clamp<long>(k, 0, static_cast<long>(frames.size()) - 1))];
   };
   const FlowEstimator flow = options.flow ? options.flow : DisFlowEstimator();
   const DisplacementQuantiser quantiser(range_mm);
@@ -257,7 +259,8 @@ Result<std::vector<uint8_t>> EncodeVisemeLibrary(const VisemeLibrary& library) {
     raw.insert(raw.end(), e.texture.pixels.begin(), e.texture.pixels.end());
     for (const std::vector<float>* component : {&e.flow_to_neutral.dx, &e.flow_to_neutral.dy}) {
       for (float v : *component) {
-        const auto q = static_cast<int16_t>(std::clamp(std::lround(v * kFlowScale), -32767L, 32767L));
+        const auto q =
+            static_cast<int16_t>(std::clamp(std::lround(v * kFlowScale), -32767L, 32767L));
         raw.push_back(static_cast<uint8_t>(q & 0xff));
         raw.push_back(static_cast<uint8_t>((static_cast<uint16_t>(q) >> 8) & 0xff));
       }
@@ -267,7 +270,8 @@ Result<std::vector<uint8_t>> EncodeVisemeLibrary(const VisemeLibrary& library) {
     if (e.viseme == Viseme::kSilence) {
       neutral_raw = raw;
     } else {
-      for (size_t n = 0; n < raw.size(); ++n) raw[n] = static_cast<uint8_t>(raw[n] - neutral_raw[n]);
+      for (size_t n = 0; n < raw.size(); ++n)
+        raw[n] = static_cast<uint8_t>(raw[n] - neutral_raw[n]);
     }
     uLongf compressed_size = compressBound(raw.size());
     std::vector<uint8_t> compressed(compressed_size);
@@ -282,7 +286,8 @@ Result<std::vector<uint8_t>> EncodeVisemeLibrary(const VisemeLibrary& library) {
 }
 
 Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
-  if (size > VisemeLibraryLimits::kMaxFileBytes) return InvalidData("viseme library: file too large");
+  if (size > VisemeLibraryLimits::kMaxFileBytes)
+    return InvalidData("viseme library: file too large");
   Reader r(data, size);
   char magic[4];
   if (!r.Raw(magic, 4) || std::memcmp(magic, kMagic, 4) != 0)
@@ -291,7 +296,8 @@ Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
   if (!r.U16(&version) || !r.U16(&count)) return InvalidData("viseme library: truncated header");
   if (version != kVersion)
     return Unsupported("viseme library version " + std::to_string(version) + " (expected 2)");
-  if (count == 0 || count > kVisemeCount) return InvalidData("viseme library: entry count outside 1..17");
+  if (count == 0 || count > kVisemeCount)
+    return InvalidData("viseme library: entry count outside 1..17");
   VisemeLibrary library;
   uint32_t mw = 0, mh = 0, tw = 0, th = 0;
   bool ok = r.U32(&mw) && r.U32(&mh) && r.F64(&library.map.theta_min) &&
@@ -334,12 +340,14 @@ Result<VisemeLibrary> DecodeVisemeLibrary(const uint8_t* data, size_t size) {
     if (expected / 1032 > compressed_size) return InvalidData("viseme library: entry too short");
     raw.assign(expected, 0);
     uLongf out_size = expected;
-    if (uncompress(raw.data(), &out_size, compressed, compressed_size) != Z_OK || out_size != expected)
+    if (uncompress(raw.data(), &out_size, compressed, compressed_size) != Z_OK ||
+        out_size != expected)
       return InvalidData("viseme library: corrupt entry data");
     if (n == 0) {
       neutral_raw = raw;
     } else {
-      for (size_t k = 0; k < raw.size(); ++k) raw[k] = static_cast<uint8_t>(raw[k] + neutral_raw[k]);
+      for (size_t k = 0; k < raw.size(); ++k)
+        raw[k] = static_cast<uint8_t>(raw[k] + neutral_raw[k]);
     }
     VisemeEntry e;
     e.viseme = static_cast<Viseme>(id);
@@ -371,7 +379,8 @@ Status SaveVisemeLibrary(const std::string& path, const VisemeLibrary& library) 
   if (!bytes.ok()) return bytes.status();
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) return IoError("cannot create " + path);
-  out.write(reinterpret_cast<const char*>(bytes->data()), static_cast<std::streamsize>(bytes->size()));
+  out.write(reinterpret_cast<const char*>(bytes->data()),
+            static_cast<std::streamsize>(bytes->size()));
   if (!out.flush()) return IoError("cannot write " + path);
   return Status::Ok();
 }

@@ -33,17 +33,17 @@ enum class FlowRefinement {
 /// in the along-edge component that block matching leaves undetermined on a straight edge (the
 /// aperture problem of §5.3.1: the lip line), from the corners and texture around it.
 struct VariationalOptions {
-  double smoothness = 15;     ///< alpha: grey levels per unit of flow gradient; (0, 1000]
+  double smoothness = 15;  ///< alpha: grey levels per unit of flow gradient; (0, 1000]
   /// Weight of the shape term relative to texture; [0, 100]. Default 0 (texture only),
   /// chosen by measurement: a point's displacement is not conserved when the jaw moves it
   /// (its radius changes with its direction), and with weight 1 the lip-feature error of
   /// `facecast eval alignment` was 1.94 px against 0.11 px without (docs/analysis.md).
   double shape_weight = 0;
-  int levels = 4;             ///< pyramid levels (1 = full resolution only); 1..8
-  int warps = 5;              ///< warping iterations per level; 1..50
-  int irls = 3;               ///< lagged-diffusivity iterations per warp; 1..20
-  int sor = 10;               ///< SOR sweeps per lagged-diffusivity iteration; 1..200
-  int median_size = 5;        ///< median of the flow after every warp (0 = off, odd 3..15)
+  int levels = 4;       ///< pyramid levels (1 = full resolution only); 1..8
+  int warps = 5;        ///< warping iterations per level; 1..50
+  int irls = 3;         ///< lagged-diffusivity iterations per warp; 1..20
+  int sor = 10;         ///< SOR sweeps per lagged-diffusivity iteration; 1..200
+  int median_size = 5;  ///< median of the flow after every warp (0 = off, odd 3..15)
   bool init_from_block_matching = true;  ///< false: start from zero flow (ablation)
 
   Status Validate() const;
@@ -51,8 +51,8 @@ struct VariationalOptions {
 
 /// Options of the flow estimation (§5.3.1). Defaults are the thesis's unless noted.
 struct AlignmentOptions {
-  int texture_block = 5;   ///< |B_t| side, px of the texture grid (thesis 5x5); odd, 1..31
-  int shape_block = 25;    ///< |B_s| side (thesis 25x25); odd, 1..63
+  int texture_block = 5;  ///< |B_t| side, px of the texture grid (thesis 5x5); odd, 1..31
+  int shape_block = 25;   ///< |B_s| side (thesis 25x25); odd, 1..63
   /// Exhaustive search over v in [-r, r]^2 (thesis: +-20 px on 512^2 textures). Given in px of
   /// a 512-wide texture and scaled with the texture width. 1..64.
   int search_radius = 20;
@@ -100,9 +100,9 @@ struct AlignmentWeights {
 /// Eq. 5.8 minimised by exhaustive search: F_{p,q} on p's texture grid such that block B
 /// around x in (T_p, D_p) matches (T_q, D_q) at x + F(x). Texture is compared as grey level
 /// (0..255); shape in mm scaled to grey levels by the ratio of the mean gradient magnitudes of
-/// p's texture (at least 1 grey level per px) and displacement over the region. Textures of one size, displacement maps of
-/// one size (any, resampled onto the texture grid); invalid displacement samples compare as
-/// the region's mean displacement.
+/// p's texture (at least 1 grey level per px) and displacement over the region. Textures of one
+/// size, displacement maps of one size (any, resampled onto the texture grid); invalid displacement
+/// samples compare as the region's mean displacement.
 [[nodiscard]] Result<FlowField> EstimateFlow(const TextureMap& texture_p,
                                              const DisplacementMap& displacement_p,
                                              const TextureMap& texture_q,
@@ -129,15 +129,15 @@ struct SequenceAlignmentOptions {
 
 /// The aligned sequence: every frame warped onto frame 0.
 struct SequenceAlignment {
-  std::vector<FlowField> to_first;               ///< F_{t,0} on the texture grid; [0] = zero
-  std::vector<TextureMap> textures;              ///< forward-warped T_t (aligned to T_0)
-  std::vector<DisplacementMap> displacements;    ///< forward-warped D_t (aligned to D_0)
+  std::vector<FlowField> to_first;             ///< F_{t,0} on the texture grid; [0] = zero
+  std::vector<TextureMap> textures;            ///< forward-warped T_t (aligned to T_0)
+  std::vector<DisplacementMap> displacements;  ///< forward-warped D_t (aligned to D_0)
 };
 
 /// Aligns frames 1..n-1 to frame 0. Needs at least two frames, textures of one size and
 /// displacement maps of one size.
-[[nodiscard]] Result<SequenceAlignment> AlignSequence(const std::vector<TextureMap>& textures,
-                                                      const std::vector<DisplacementMap>& displacements,
-                                                      const SequenceAlignmentOptions& options = {});
+[[nodiscard]] Result<SequenceAlignment> AlignSequence(
+    const std::vector<TextureMap>& textures, const std::vector<DisplacementMap>& displacements,
+    const SequenceAlignmentOptions& options = {});
 
 }  // namespace facecast

@@ -45,7 +45,8 @@ struct SpokenText {
   /// clip's duration. confidence = 1.
   std::vector<TimedPhoneme> phonemes;
   std::vector<EspeakPhoneme> events;  ///< espeak's raw phoneme events, in order
-  int unmapped_events = 0;  ///< events whose mnemonic has no ARPAbet entry (merged into the previous phoneme)
+  int unmapped_events =
+      0;  ///< events whose mnemonic has no ARPAbet entry (merged into the previous phoneme)
 };
 
 /// Speaks `text` with espeak-ng. Thread-safe (espeak-ng is global state; calls are

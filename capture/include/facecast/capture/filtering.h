@@ -22,7 +22,7 @@ struct SpatioTemporalFilterOptions {
   /// Temporal window g (τ from t - g/2 to t + g/2; 0 = no temporal smoothing); with
   /// `adaptive` this is gmax of eq. 5.5. Thesis 10. 0..64.
   int temporal_size = 10;
-  double sigma_spatial_px = 5.0;     ///< σs of eq. 5.4 (px); thesis 5.0
+  double sigma_spatial_px = 5.0;       ///< σs of eq. 5.4 (px); thesis 5.0
   double sigma_temporal_frames = 5.0;  ///< σt of eq. 5.4 (frames); thesis 5.0
   /// Per-pixel g from the registration error (eq. 5.5); false = fixed g everywhere.
   bool adaptive = true;

@@ -36,7 +36,9 @@ struct FlowField {
   FlowField() = default;
   /// A zero (identity) flow of the given size.
   FlowField(int w, int h)
-      : width(w), height(h), dx(static_cast<size_t>(w) * h, 0.f),
+      : width(w),
+        height(h),
+        dx(static_cast<size_t>(w) * h, 0.f),
         dy(static_cast<size_t>(w) * h, 0.f) {}
   size_t Index(int i, int j) const { return static_cast<size_t>(j) * width + i; }
   bool empty() const { return dx.empty(); }

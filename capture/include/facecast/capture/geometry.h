@@ -26,13 +26,13 @@ struct Pose {
 /// The thesis's range [-pi/2, +pi/2] for both angles (a semi-ellipsoid facing +v3) is the
 /// default.
 struct MapGeometry {
-  int width = 256;                   ///< n_i, columns
-  int height = 256;                  ///< n_j, rows
+  int width = 256;                         ///< n_i, columns
+  int height = 256;                        ///< n_j, rows
   double theta_min = -1.5707963267948966;  ///< rad
   double theta_max = 1.5707963267948966;   ///< rad
   double phi_min = -1.5707963267948966;    ///< rad
   double phi_max = 1.5707963267948966;     ///< rad
-  double alpha = 1.5;                ///< |v3| / |v1| (eq. 4.4); thesis uses 1.5
+  double alpha = 1.5;                      ///< |v3| / |v1| (eq. 4.4); thesis uses 1.5
 
   /// Largest width or height accepted anywhere (a cap on untrusted headers too).
   static constexpr int kMaxDimension = 4096;

@@ -37,8 +37,10 @@ struct DisplacementMap {
 
   DisplacementMap() = default;
   DisplacementMap(int w, int h)
-      : width(w), height(h),
-        distance_mm(static_cast<size_t>(w) * h, 0.0), mask(static_cast<size_t>(w) * h, 0) {}
+      : width(w),
+        height(h),
+        distance_mm(static_cast<size_t>(w) * h, 0.0),
+        mask(static_cast<size_t>(w) * h, 0) {}
   size_t Index(int i, int j) const { return static_cast<size_t>(j) * width + i; }
   size_t ValidCount() const;
 };
@@ -74,12 +76,12 @@ inline uint32_t PackedCode(const uint8_t* rgb) {
 
 /// One frame of 3D video: what capture emits and the codec consumes.
 struct EllipsoidFrame {
-  ImageRgb8 displacement;   ///< 24-bit packed displacement map (DisplacementQuantiser)
-  TextureMap texture;       ///< RGB8 texture over the same angular domain
-  Ellipsoid ellipsoid;      ///< primitive the rays of this frame start from (world frame)
-  Pose pose;                ///< head pose relative to frame 0
-  int64_t timestamp_us = 0; ///< capture time
-  uint32_t index = 0;       ///< frame number in its sequence
+  ImageRgb8 displacement;    ///< 24-bit packed displacement map (DisplacementQuantiser)
+  TextureMap texture;        ///< RGB8 texture over the same angular domain
+  Ellipsoid ellipsoid;       ///< primitive the rays of this frame start from (world frame)
+  Pose pose;                 ///< head pose relative to frame 0
+  int64_t timestamp_us = 0;  ///< capture time
+  uint32_t index = 0;        ///< frame number in its sequence
 };
 
 }  // namespace facecast

@@ -82,8 +82,8 @@ struct MeshHit {
 [[nodiscard]] Result<TextureMap> MapMeshTexture(const TriangleMesh& mesh, const ImageRgb8& texture,
                                                 const Eigen::Isometry3d& placement,
                                                 const Ellipsoid& ellipsoid,
-                                                const MapGeometry& geometry, int width,
-                                                int height, std::vector<uint8_t>* covered = nullptr);
+                                                const MapGeometry& geometry, int width, int height,
+                                                std::vector<uint8_t>* covered = nullptr);
 
 /// An ellipsoid suited to a face mesh looking along +z: centred on the bounding box,
 /// |v1| = |v2| = half the box width, |v3| = alpha |v1|.
@@ -125,24 +125,25 @@ struct FaceJawOptions {
 /// A jaw rig fitted to one mesh: vertex k turns about the axis by weight[k] times the
 /// opening angle.
 struct FaceJaw {
-  Eigen::Vector3d pivot = Eigen::Vector3d::Zero();  ///< a point of the jaw axis, mm
-  Eigen::Vector3d axis = Eigen::Vector3d::UnitX();  ///< unit axis; + angle opens the mouth
-  double mouth_y_mm = 0;                            ///< height of the mouth line, mm
+  Eigen::Vector3d pivot = Eigen::Vector3d::Zero();     ///< a point of the jaw axis, mm
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitX();     ///< unit axis; + angle opens the mouth
+  double mouth_y_mm = 0;                               ///< height of the mouth line, mm
   Eigen::Vector3d nose_tip = Eigen::Vector3d::Zero();  ///< frontmost mid-line vertex, mm
-  double chin_y_mm = 0;                             ///< height of the menton, mm
-  std::vector<double> weight;                       ///< per vertex, in [0, 1]
+  double chin_y_mm = 0;                                ///< height of the menton, mm
+  std::vector<double> weight;                          ///< per vertex, in [0, 1]
 };
 
 /// Fits the jaw rig: nose tip = the frontmost vertex within 10 mm of the mid-line (x of the
 /// bounding-box centre); menton = the lowest mid-line vertex less than 45 mm behind the nose
 /// tip; stomion = the deepest dip (below the highest points within 6 mm above and below) of
-/// the profile of the vertices within 3 mm of the mid-line (frontmost z per 2 mm); weight = smoothstep across the mouth line (1
-/// below, over `mouth_band_mm`) times smoothstep across the vertical plane through the axis
-/// (1 in front, over `axis_band_mm`). The motion is therefore smooth: after opening by `a`
-/// rad an edge of length l is at most l (1 + a + a r g) long, r the largest distance from
-/// the axis and g the weight's largest gradient (1.5 / band per factor). Fails on an empty
-/// mesh or a mesh without mid-line vertices below its nose tip.
-[[nodiscard]] Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& options = {});
+/// the profile of the vertices within 3 mm of the mid-line (frontmost z per 2 mm); weight =
+/// smoothstep across the mouth line (1 below, over `mouth_band_mm`) times smoothstep across the
+/// vertical plane through the axis (1 in front, over `axis_band_mm`). The motion is therefore
+/// smooth: after opening by `a` rad an edge of length l is at most l (1 + a + a r g) long, r the
+/// largest distance from the axis and g the weight's largest gradient (1.5 / band per factor).
+/// Fails on an empty mesh or a mesh without mid-line vertices below its nose tip.
+[[nodiscard]] Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh,
+                                         const FaceJawOptions& options = {});
 
 /// `mesh` with its jaw opened by `angle_rad` (vertices turned about the jaw axis by
 /// weight * angle; triangles and uvs unchanged, so the surface stays connected).

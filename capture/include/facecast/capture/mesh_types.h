@@ -45,10 +45,10 @@ struct FloatImage {
 /// An indexed triangle mesh in mm with optional per-vertex RGB colour (the "texture" the
 /// simulator's colour cameras see) and optional per-vertex confidence (stereo NCC score).
 struct TriangleMesh {
-  std::vector<Eigen::Vector3f> vertices;           ///< mm
-  std::vector<std::array<uint32_t, 3>> faces;      ///< vertex indices
-  std::vector<std::array<uint8_t, 3>> colours;     ///< empty or one per vertex
-  std::vector<float> confidence;                   ///< empty or one per vertex, 0..1
+  std::vector<Eigen::Vector3f> vertices;        ///< mm
+  std::vector<std::array<uint32_t, 3>> faces;   ///< vertex indices
+  std::vector<std::array<uint8_t, 3>> colours;  ///< empty or one per vertex
+  std::vector<float> confidence;                ///< empty or one per vertex, 0..1
 
   /// Checks there are vertices and faces, indices in range and finite coordinates.
   Status Validate() const;
@@ -62,8 +62,8 @@ Result<TriangleMesh> LoadPly(const std::string& path);
 
 /// A square plane of side `size_mm` centred at `centre`, facing `normal`, with
 /// `cells` x `cells` quads; coloured with a soft checker so colour images show structure.
-TriangleMesh MakePlane(const Eigen::Vector3d& centre, const Eigen::Vector3d& normal,
-                       double size_mm, int cells);
+TriangleMesh MakePlane(const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double size_mm,
+                       int cells);
 /// A UV sphere of `radius_mm` with `rings` latitude bands and 2 * rings longitude sectors.
 TriangleMesh MakeSphere(const Eigen::Vector3d& centre, double radius_mm, int rings);
 

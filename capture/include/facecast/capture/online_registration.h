@@ -34,7 +34,8 @@ class OnlineRegistration {
   /// Registers frame t, measured on `measured_on` (normally predicted()), to frame 0 and
   /// returns its registered ellipsoid E_t. Fails (the state stays that of frame t-1) when
   /// either ICP fails: too few measurements, lost overlap, an unobservable surface.
-  [[nodiscard]] Result<Ellipsoid> Register(const DisplacementMap& map, const Ellipsoid& measured_on);
+  [[nodiscard]] Result<Ellipsoid> Register(const DisplacementMap& map,
+                                           const Ellipsoid& measured_on);
 
   /// Keeps frame t's map measured on its registered ellipsoid as the next step's previous
   /// frame (without it the map given to Register is kept).
@@ -55,9 +56,9 @@ class OnlineRegistration {
   bool has_reference_ = false;
   DisplacementMap reference_;
   Ellipsoid reference_ellipsoid_;
-  DisplacementMap previous_;       ///< frame t-1 measured on previous_ellipsoid_
+  DisplacementMap previous_;  ///< frame t-1 measured on previous_ellipsoid_
   Ellipsoid previous_ellipsoid_;
-  Ellipsoid registered_;           ///< E_{t-1} until Register, then E_t
+  Ellipsoid registered_;  ///< E_{t-1} until Register, then E_t
   Eigen::Isometry3d to_first_ = Eigen::Isometry3d::Identity();
   Registration last_step_, last_refinement_;
 };

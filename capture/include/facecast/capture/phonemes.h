@@ -63,7 +63,7 @@ struct PhonemeAnalysis {
   /// confidence in [0, 1]: exp(mean per-frame acoustic score / scale), i.e. how close the
   /// chosen phone's senones are to the best-scoring senones of each 10 ms frame.
   std::vector<TimedPhoneme> phonemes;
-  VisemeTimeline visemes;  ///< VisemesFromPhonemes(phonemes)
+  VisemeTimeline visemes;        ///< VisemesFromPhonemes(phonemes)
   double mean_confidence = 0.0;  ///< duration-weighted over non-silence phonemes
   bool low_confidence = false;   ///< mean_confidence < options.low_confidence or a warning below
   /// Why the result is doubtful ("audio is clipped (3.1 % of samples)", ...). Empty if fine.

@@ -45,10 +45,10 @@ MouthShape VisemeMouthShape(Viseme viseme);
 MouthShape CoarticulatedMouthShape(const VisemeTimeline& timeline, double t_s);
 
 struct ProceduralHeadOptions {
-  MapGeometry map;                ///< displacement map geometry; default 256x256, alpha 1.5
-  int texture_width = 512;        ///< px
-  int texture_height = 512;       ///< px
-  double frame_rate = 25.0;       ///< frames per second
+  MapGeometry map;           ///< displacement map geometry; default 256x256, alpha 1.5
+  int texture_width = 512;   ///< px
+  int texture_height = 512;  ///< px
+  double frame_rate = 25.0;  ///< frames per second
   double range_mm = DisplacementQuantiser::kDefaultRangeMm;
   /// Largest rigid motion between consecutive frames (thesis §5.1.2: 5 deg and 15 mm).
   double max_step_rotation_deg = 5.0;
@@ -94,8 +94,7 @@ class ProceduralHead {
   double SurfaceRadius(const Eigen::Vector3d& direction, double mouth_opening) const;
   double SurfaceRadius(const Eigen::Vector3d& direction, const MouthShape& mouth) const;
   /// Skin colour at a head-frame direction.
-  void SurfaceColour(const Eigen::Vector3d& direction, double mouth_opening,
-                     uint8_t rgb[3]) const;
+  void SurfaceColour(const Eigen::Vector3d& direction, double mouth_opening, uint8_t rgb[3]) const;
   void SurfaceColour(const Eigen::Vector3d& direction, const MouthShape& mouth,
                      uint8_t rgb[3]) const;
 

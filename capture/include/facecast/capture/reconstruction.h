@@ -24,7 +24,7 @@ namespace facecast {
 struct RangeImage {
   int width = 0, height = 0;
   std::vector<Eigen::Vector3f> points;
-  std::vector<float> score;    ///< 0 where invalid
+  std::vector<float> score;  ///< 0 where invalid
   std::vector<uint8_t> valid;
 };
 
@@ -65,8 +65,8 @@ Ellipsoid EllipsoidFromPoints(const std::vector<Eigen::Vector3f>& points, double
 /// One view's displacement map with its per-pixel fusion weight.
 struct ViewMap {
   DisplacementMap map;
-  std::vector<float> weight;        ///< interpolated NCC confidence, 0 where invalid
-  std::vector<uint8_t> multiple;    ///< 1 where the ray met surfaces > 2 mm apart (non-injective)
+  std::vector<float> weight;      ///< interpolated NCC confidence, 0 where invalid
+  std::vector<uint8_t> multiple;  ///< 1 where the ray met surfaces > 2 mm apart (non-injective)
   int64_t non_injective = 0;
 };
 /// Projects every triangle into the (theta, phi) domain, tests pixel centres with the
@@ -79,11 +79,11 @@ ViewMap MapMeshToEllipsoid(const TriangleMesh& mesh, const Ellipsoid& ellipsoid,
 DisplacementMap FuseViews(const std::vector<ViewMap>& views);
 
 struct HoleFillingOptions {
-  int closing_size = 9;       ///< px; holes are what a closing of the mask adds (fig. 4.6)
-  int neighbourhood_size = 5; ///< px; dilation of the hole mask giving its support M_n
-  double beta = 0.05;         ///< 1/px^2, the vicinity parameter of eq. 4.11
-  int max_radius = 12;        ///< px; support samples considered around each hole pixel
-  int threads = 1;            ///< rows of hole pixels fitted in parallel (same result for any count)
+  int closing_size = 9;        ///< px; holes are what a closing of the mask adds (fig. 4.6)
+  int neighbourhood_size = 5;  ///< px; dilation of the hole mask giving its support M_n
+  double beta = 0.05;          ///< 1/px^2, the vicinity parameter of eq. 4.11
+  int max_radius = 12;         ///< px; support samples considered around each hole pixel
+  int threads = 1;  ///< rows of hole pixels fitted in parallel (same result for any count)
   Status Validate() const;
 };
 /// §4.2.1: fills the identified holes with a moving-least-squares quadratic (eq. 4.10-4.12)
@@ -91,12 +91,12 @@ struct HoleFillingOptions {
 int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options);
 
 struct TextureOptions {
-  int width = 512;                      ///< texture map px
+  int width = 512;  ///< texture map px
   int height = 512;
   double zone_rad = 3.14159265358979323846 / 8;  ///< theta of the blending bands (eq. 4.15)
-  int band_pixels = 9;                  ///< m of theta_width = m pi / n_i
-  bool gain_correction = true;          ///< eq. 4.13 per side camera and channel
-  int threads = 1;                      ///< texel rows sampled in parallel (same result for any count)
+  int band_pixels = 9;                           ///< m of theta_width = m pi / n_i
+  bool gain_correction = true;                   ///< eq. 4.13 per side camera and channel
+  int threads = 1;  ///< texel rows sampled in parallel (same result for any count)
   Status Validate() const;
 };
 /// §4.3: the texture map over the same angular domain. Each texel's surface point (the
@@ -110,11 +110,11 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
                         const TextureOptions& options);
 
 struct ReconstructionOptions {
-  StereoOptions stereo;         ///< disparity range is set from near/far per unit
-  double near_mm = 450.0;       ///< capture volume, distance from each unit (fig. 3.16)
+  StereoOptions stereo;    ///< disparity range is set from near/far per unit
+  double near_mm = 450.0;  ///< capture volume, distance from each unit (fig. 3.16)
   double far_mm = 950.0;
   MeshingOptions meshing;
-  MapGeometry map;              ///< 256x256, alpha 1.5 by default
+  MapGeometry map;  ///< 256x256, alpha 1.5 by default
   HoleFillingOptions holes;
   TextureOptions texture;
   double range_mm = DisplacementQuantiser::kDefaultRangeMm;
@@ -127,8 +127,8 @@ struct ReconstructionOptions {
 
 struct ReconstructionStats {
   /// Wall-clock ms; the per-unit stages (rectify, stereo, triangulate) are summed over units.
-  double rectify_ms = 0, stereo_ms = 0, triangulate_ms = 0, map_ms = 0, fuse_ms = 0,
-         holes_ms = 0, texture_ms = 0, total_ms = 0;
+  double rectify_ms = 0, stereo_ms = 0, triangulate_ms = 0, map_ms = 0, fuse_ms = 0, holes_ms = 0,
+         texture_ms = 0, total_ms = 0;
   /// CPU ms of the same stages, summed over every thread that worked on them (hole filling
   /// and texture: the process's CPU while they ran).
   double rectify_cpu_ms = 0, stereo_cpu_ms = 0, triangulate_cpu_ms = 0, map_cpu_ms = 0,
@@ -140,9 +140,9 @@ struct ReconstructionStats {
 /// Everything one frame's reconstruction produced (the frame plus intermediates).
 struct Reconstruction {
   EllipsoidFrame frame;
-  DisplacementMap fused;                ///< after hole filling, unquantised
+  DisplacementMap fused;  ///< after hole filling, unquantised
   std::vector<ViewMap> views;
-  std::vector<TriangleMesh> meshes;     ///< per unit, world frame
+  std::vector<TriangleMesh> meshes;  ///< per unit, world frame
   std::vector<StereoResult> disparities;
   ReconstructionStats stats;
 };

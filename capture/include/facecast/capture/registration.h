@@ -115,16 +115,16 @@ struct RegistrationOptions {
 /// Outcome of one registration.
 struct Registration {
   Eigen::Isometry3d transform = Eigen::Isometry3d::Identity();  ///< T_{p,q}, mm
-  int iterations = 0;            ///< all levels (and starts that returned a pose) together
-  size_t correspondences = 0;    ///< pairs fitted in the final iteration (after trimming)
+  int iterations = 0;          ///< all levels (and starts that returned a pose) together
+  size_t correspondences = 0;  ///< pairs fitted in the final iteration (after trimming)
   /// RMS closest-point distance of every pair of the final iteration (trimmed ones too), mm
   double rms_mm = 0;
-  double observability = 0;      ///< see RegistrationOptions::min_observability
+  double observability = 0;  ///< see RegistrationOptions::min_observability
   /// C stopped changing, the energy stalled or the step fell within stop_standard_errors,
   /// before max_iterations.
   bool converged = false;
-  bool set_unchanged = false;    ///< the thesis criterion itself ended the last level
-  int starts = 1;                ///< initial estimates tried (RegistrationOptions::restart_rms_mm)
+  bool set_unchanged = false;  ///< the thesis criterion itself ended the last level
+  int starts = 1;              ///< initial estimates tried (RegistrationOptions::restart_rms_mm)
 };
 
 /// Displacement-map ICP with reusable ray tables and buffers (one per thread).
@@ -144,10 +144,10 @@ class MapRegistrar {
   /// the 8 triangles around the pixel hit (fig. 5.2), the fit Procrustes (appendix A).
   /// Fails on mismatched sizes, invalid ellipsoids, too few measurements and unobservable
   /// (planar, spherical) surfaces.
-  [[nodiscard]] Result<Registration> Register(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,
-                                              const DisplacementMap& q, const Ellipsoid& ellipsoid_q,
-                                              const Eigen::Isometry3d& initial =
-                                                  Eigen::Isometry3d::Identity());
+  [[nodiscard]] Result<Registration> Register(
+      const DisplacementMap& p, const Ellipsoid& ellipsoid_p, const DisplacementMap& q,
+      const Ellipsoid& ellipsoid_q,
+      const Eigen::Isometry3d& initial = Eigen::Isometry3d::Identity());
 
  private:
   struct Impl;
@@ -155,12 +155,11 @@ class MapRegistrar {
 };
 
 /// One-shot Algorithm 2 (builds a MapRegistrar).
-[[nodiscard]] Result<Registration> RegisterMaps(const DisplacementMap& p, const Ellipsoid& ellipsoid_p,
-                                                const DisplacementMap& q, const Ellipsoid& ellipsoid_q,
-                                                const MapGeometry& geometry,
-                                                const RegistrationOptions& options = {},
-                                                const Eigen::Isometry3d& initial =
-                                                    Eigen::Isometry3d::Identity());
+[[nodiscard]] Result<Registration> RegisterMaps(
+    const DisplacementMap& p, const Ellipsoid& ellipsoid_p, const DisplacementMap& q,
+    const Ellipsoid& ellipsoid_q, const MapGeometry& geometry,
+    const RegistrationOptions& options = {},
+    const Eigen::Isometry3d& initial = Eigen::Isometry3d::Identity());
 
 /// Options of the recursive registration (Algorithm 3).
 struct SequenceRegistrationOptions {

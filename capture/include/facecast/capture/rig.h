@@ -52,11 +52,11 @@ enum class SlidePattern { kRandomDots, kLines, kSpaghetti };
 /// on black (grey_levels unused).
 struct SlideOptions {
   SlidePattern pattern = SlidePattern::kRandomDots;
-  int width = 675;        ///< slide pixels
-  int height = 450;       ///< slide pixels
-  int dot_size = 1;       ///< slide pixels per dot side
-  int grey_levels = 10;   ///< 2 = binary
-  uint32_t seed = 1;      ///< generator start, 1..2^31-2
+  int width = 675;       ///< slide pixels
+  int height = 450;      ///< slide pixels
+  int dot_size = 1;      ///< slide pixels per dot side
+  int grey_levels = 10;  ///< 2 = binary
+  uint32_t seed = 1;     ///< generator start, 1..2^31-2
   Status Validate() const;
 };
 /// Random-dot slide intensities in [0, 1], row-major width x height (ignores `pattern`).
@@ -67,29 +67,29 @@ std::vector<float> MakeSlide(const SlideOptions& options);
 uint32_t MinimalStandardNext(uint32_t state);
 
 struct RigOptions {
-  int units = 3;                   ///< capture units, spread symmetrically about the front
-  double distance_mm = 700.0;      ///< unit to head centre (origin)
-  double unit_angle_deg = 50.0;    ///< angle between neighbouring units
-  double baseline_mm = 200.0;      ///< IR stereo baseline
-  bool converge = true;            ///< IR cameras toe in to the head centre
-  int width = 768;                 ///< IR/colour image width, px
-  int height = 576;                ///< IR/colour image height, px
-  double focal_mm = 9.0;           ///< lens focal length
-  double sensor_width_mm = 6.4;    ///< CCD width (height = sensor_width * height / width)
-  double colour_offset_mm = 60.0;  ///< colour camera above the unit centre
+  int units = 3;                       ///< capture units, spread symmetrically about the front
+  double distance_mm = 700.0;          ///< unit to head centre (origin)
+  double unit_angle_deg = 50.0;        ///< angle between neighbouring units
+  double baseline_mm = 200.0;          ///< IR stereo baseline
+  bool converge = true;                ///< IR cameras toe in to the head centre
+  int width = 768;                     ///< IR/colour image width, px
+  int height = 576;                    ///< IR/colour image height, px
+  double focal_mm = 9.0;               ///< lens focal length
+  double sensor_width_mm = 6.4;        ///< CCD width (height = sensor_width * height / width)
+  double colour_offset_mm = 60.0;      ///< colour camera above the unit centre
   double projector_offset_mm = -70.0;  ///< projector below the unit centre
   double projector_width_mm = 550.0;   ///< slide image width at distance_mm (37 cm high)
   SlideOptions slide;
-  double ir_albedo = 0.8;          ///< Lambertian IR reflectance of the surface
-  double ir_ambient = 0.04;        ///< ambient IR irradiance, fraction of one projector
-  double exposure = 120.0;         ///< grey level of albedo 1 lit by one white dot at 700 mm
-  int supersample = 2;             ///< IR rays per pixel = supersample^2 (pixel integration)
-  double blur_sigma_px = 0.5;      ///< Gaussian lens blur
-  double noise_sigma = 1.5;        ///< Gaussian sensor noise, grey levels
+  double ir_albedo = 0.8;      ///< Lambertian IR reflectance of the surface
+  double ir_ambient = 0.04;    ///< ambient IR irradiance, fraction of one projector
+  double exposure = 120.0;     ///< grey level of albedo 1 lit by one white dot at 700 mm
+  int supersample = 2;         ///< IR rays per pixel = supersample^2 (pixel integration)
+  double blur_sigma_px = 0.5;  ///< Gaussian lens blur
+  double noise_sigma = 1.5;    ///< Gaussian sensor noise, grey levels
   uint32_t noise_seed = 7;
   std::vector<double> colour_gains = {1.0, 0.92, 1.06};  ///< per unit (eq. 4.13 tests)
-  int threads = 2;                 ///< render threads
-  double scale = 1.0;              ///< image-size scale (tests render 0.5x)
+  int threads = 2;                                       ///< render threads
+  double scale = 1.0;                                    ///< image-size scale (tests render 0.5x)
 
   Status Validate() const;
   double FocalPx() const { return focal_mm / sensor_width_mm * width * scale; }
@@ -105,8 +105,8 @@ struct RigUnit {
 
 /// One synchronised frame of the rig, with ground truth.
 struct RigUnitImages {
-  GrayImage left, right;   ///< IR images with the projected pattern
-  ImageRgb8 colour;        ///< colour image
+  GrayImage left, right;               ///< IR images with the projected pattern
+  ImageRgb8 colour;                    ///< colour image
   FloatImage left_depth, right_depth;  ///< ground-truth z in each IR camera, mm; 0 = none
 };
 struct RigFrame {
@@ -147,7 +147,7 @@ class RigSimulator {
 /// Random board poses for calibration: boards facing the unit's cameras within +-`tilt_deg`,
 /// centred near the head position; deterministic in `seed`.
 std::vector<Eigen::Isometry3d> CalibrationBoardPoses(const RigUnit& unit, int count, int cols,
-                                                     int rows, double square_mm,
-                                                     double tilt_deg, uint32_t seed);
+                                                     int rows, double square_mm, double tilt_deg,
+                                                     uint32_t seed);
 
 }  // namespace facecast

@@ -87,14 +87,15 @@ class VisemeSynthesiser {
 /// quantised to 1e-4 rad and 0.05 mm, delta-coded against the previous packet (zig-zag
 /// varints). Audio travels beside it (Opus); layout in docs/synthesis.md.
 struct VisemeStreamPacket {
-  int64_t time_ms = 0;          ///< packet start (ms); packets every 1000 / frame_rate ms
+  int64_t time_ms = 0;              ///< packet start (ms); packets every 1000 / frame_rate ms
   std::vector<TimedViseme> events;  ///< visemes starting in this packet
-  Pose pose;                    ///< head pose at time_ms
+  Pose pose;                        ///< head pose at time_ms
 };
 
 /// Encodes one packet; `previous_pose` is the pose of the previous packet (zero for the
 /// first). Times are rounded to 1 ms.
-std::vector<uint8_t> EncodeVisemePacket(const VisemeStreamPacket& packet, const Pose& previous_pose);
+std::vector<uint8_t> EncodeVisemePacket(const VisemeStreamPacket& packet,
+                                        const Pose& previous_pose);
 /// Decodes a packet; `previous_pose` as for the encoder. Rejects malformed bytes (more than
 /// 64 events, varints past the end, times beyond 10^7 ms).
 Result<VisemeStreamPacket> DecodeVisemePacket(const uint8_t* data, size_t size,

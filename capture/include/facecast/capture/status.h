@@ -12,14 +12,14 @@ namespace facecast {
 /// Broad class of an error, stable for programs that branch on it.
 enum class StatusCode {
   kOk = 0,
-  kInvalidArgument,   ///< caller passed a bad value or option
-  kInvalidData,       ///< input bytes are malformed, corrupted or hostile
-  kUnsupported,       ///< valid but not supported (version, codec, pixel format)
-  kIoError,           ///< the operating system failed a read or write
-  kEndOfStream,       ///< no more data (not an error for streaming loops)
-  kNeedMoreInput,     ///< a streaming API wants another input before it can output
-  kResourceExhausted, ///< a configured limit was hit
-  kInternal,          ///< a library (FFmpeg, Draco, ...) failed unexpectedly
+  kInvalidArgument,    ///< caller passed a bad value or option
+  kInvalidData,        ///< input bytes are malformed, corrupted or hostile
+  kUnsupported,        ///< valid but not supported (version, codec, pixel format)
+  kIoError,            ///< the operating system failed a read or write
+  kEndOfStream,        ///< no more data (not an error for streaming loops)
+  kNeedMoreInput,      ///< a streaming API wants another input before it can output
+  kResourceExhausted,  ///< a configured limit was hit
+  kInternal,           ///< a library (FFmpeg, Draco, ...) failed unexpectedly
 };
 
 /// Result of an operation without a value: kOk or a code with a human-readable message.
@@ -45,7 +45,9 @@ class [[nodiscard]] Status {
   std::string message_;
 };
 
-inline Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
+inline Status InvalidArgument(std::string m) {
+  return {StatusCode::kInvalidArgument, std::move(m)};
+}
 inline Status InvalidData(std::string m) { return {StatusCode::kInvalidData, std::move(m)}; }
 inline Status Unsupported(std::string m) { return {StatusCode::kUnsupported, std::move(m)}; }
 inline Status IoError(std::string m) { return {StatusCode::kIoError, std::move(m)}; }
@@ -59,7 +61,7 @@ inline Status ResourceExhausted(std::string m) {
 template <typename T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : value_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
+  Result(T value) : value_(std::move(value)) {}         // NOLINT(google-explicit-constructor)
   Result(Status status) : status_(std::move(status)) {  // NOLINT(google-explicit-constructor)
     assert(!status_.ok() && "Result built from an OK status without a value");
     if (status_.ok()) status_ = Status(StatusCode::kInternal, "Result without value");
@@ -82,8 +84,8 @@ class [[nodiscard]] Result {
 }  // namespace facecast
 
 /// Returns early from the enclosing function when `expr` yields a failed Status.
-#define FACECAST_RETURN_IF_ERROR(expr)          \
-  do {                                          \
-    ::facecast::Status facecast_status_ = (expr); \
+#define FACECAST_RETURN_IF_ERROR(expr)                   \
+  do {                                                   \
+    ::facecast::Status facecast_status_ = (expr);        \
     if (!facecast_status_.ok()) return facecast_status_; \
   } while (0)

@@ -44,8 +44,8 @@ struct StereoOptions {
   /// Mutual constraint: the right-to-left best match must come back within this many px;
   /// negative disables.
   int mutual_tolerance = 1;
-  bool ordering = true;          ///< drop matches whose right positions cross on a row
-  double min_texture = 1.5;      ///< windows with grey-level std-dev below this are unmatched
+  bool ordering = true;      ///< drop matches whose right positions cross on a row
+  double min_texture = 1.5;  ///< windows with grey-level std-dev below this are unmatched
   /// Sub-pixel fit of the correlation peak: 3 = parabola through the peak and its two
   /// neighbours, 5 = least-squares parabola over the 5-sample neighbourhood (§3.3.7), 0 = off.
   int subpixel_samples = 3;
@@ -57,8 +57,8 @@ struct StereoOptions {
   /// the horizontal disparity gradient (the window's foreshortening between the two views).
   enum class Refinement { kNone, kDisparity, kSlanted };
   Refinement refinement = Refinement::kNone;
-  int refine_window = 4;       ///< half-size w of the refinement window ((2w+1)^2 px), 1..15
-  int refine_iterations = 4;   ///< Gauss-Newton steps at most (stops earlier below 0.005 px)
+  int refine_window = 4;      ///< half-size w of the refinement window ((2w+1)^2 px), 1..15
+  int refine_iterations = 4;  ///< Gauss-Newton steps at most (stops earlier below 0.005 px)
   /// A refinement that moves the disparity by more than this (px) from the parabola's, or
   /// leaves the image, is rejected and the pixel dropped.
   double refine_max_shift = 1.0;
@@ -91,19 +91,20 @@ struct StereoOptions {
 };
 
 struct StereoStats {
-  double coarse_ms = 0, dense_ms = 0, consistency_ms = 0, post_ms = 0, total_ms = 0;  ///< wall clock
+  double coarse_ms = 0, dense_ms = 0, consistency_ms = 0, post_ms = 0,
+         total_ms = 0;  ///< wall clock
   /// CPU ms of each stage: the calling thread's plus the sweep worker threads' (all cores).
   double coarse_cpu_ms = 0, dense_cpu_ms = 0, consistency_cpu_ms = 0, post_cpu_ms = 0;
   double refine_ms = 0, refine_cpu_ms = 0;  ///< sub-pixel refinement and outlier filter
-  int64_t refined = 0;            ///< pixels whose disparity the refinement replaced
-  int64_t refine_rejected = 0;    ///< pixels dropped because the refinement failed
-  int64_t outliers = 0;           ///< pixels dropped by the outlier filter
+  int64_t refined = 0;                      ///< pixels whose disparity the refinement replaced
+  int64_t refine_rejected = 0;              ///< pixels dropped because the refinement failed
+  int64_t outliers = 0;                     ///< pixels dropped by the outlier filter
   double mean_best = 0, sigma_best = 0, t1 = 0, t2 = 0;  ///< NCC statistics (Table 3.2)
-  int64_t candidates = 0;    ///< pixels with a textured window
-  int64_t seeds = 0;         ///< single peak above t1 (first iteration)
-  int64_t resolved = 0;      ///< added by the neighbourhood iterations
+  int64_t candidates = 0;                                ///< pixels with a textured window
+  int64_t seeds = 0;                                     ///< single peak above t1 (first iteration)
+  int64_t resolved = 0;                                  ///< added by the neighbourhood iterations
   int iterations = 0;
-  int64_t valid = 0;         ///< non-zero disparities in the output
+  int64_t valid = 0;              ///< non-zero disparities in the output
   int window_histogram[16] = {};  ///< pixels per window half-size
 };
 

@@ -48,10 +48,10 @@ struct VisemeEntry {
 };
 
 struct VisemeLibrary {
-  MapGeometry map;                 ///< geometry of the displacement maps
+  MapGeometry map;                                           ///< geometry of the displacement maps
   double range_mm = DisplacementQuantiser::kDefaultRangeMm;  ///< packing range of frames
-  int texture_width = 0;           ///< px
-  int texture_height = 0;          ///< px
+  int texture_width = 0;                                     ///< px
+  int texture_height = 0;                                    ///< px
   /// The map ellipsoid in the head frame (the training frame's ellipsoid with its head pose
   /// removed); a synthesised frame's ellipsoid is this moved by the frame's pose.
   Ellipsoid ellipsoid;
@@ -83,7 +83,7 @@ Result<VisemeLibrary> BuildVisemeLibrary(const std::vector<EllipsoidFrame>& fram
 
 /// Caps applied when reading a library (external input).
 struct VisemeLibraryLimits {
-  static constexpr int kMaxDimension = 1024;          ///< map / texture width and height
+  static constexpr int kMaxDimension = 1024;             ///< map / texture width and height
   static constexpr uint64_t kMaxFileBytes = 256u << 20;  ///< whole file
 };
 

@@ -32,8 +32,8 @@ struct ClientOptions {
   /// connection is then encrypted but not authenticated). Default false. Excludes
   /// tls_ca_file. Both TLS fields are ignored by tcp:// and ws://.
   bool tls_insecure = false;
-  std::string room;          ///< room to join (required)
-  std::string token;         ///< token for `room` and the role (see `facecast token`)
+  std::string room;                      ///< room to join (required)
+  std::string token;                     ///< token for `room` and the role (see `facecast token`)
   std::string client_name = "facecast";  ///< sent in Hello, shows in the server's log
   /// TCP connect plus Hello/Join reply (ms). Default 5000.
   int connect_timeout_ms = 5000;
@@ -109,11 +109,11 @@ class Publisher {
 };
 
 struct SubscriberStats {
-  std::atomic<uint64_t> frames{0};      ///< frames handed to on_frame
-  std::atomic<uint64_t> bytes{0};       ///< bytes received, prefixes included
+  std::atomic<uint64_t> frames{0};  ///< frames handed to on_frame
+  std::atomic<uint64_t> bytes{0};   ///< bytes received, prefixes included
   std::atomic<uint64_t> keyframes{0};
-  std::atomic<uint64_t> gaps{0};        ///< discontinuities in frame_index
-  std::atomic<uint64_t> skipped{0};     ///< frames skipped while waiting for a keyframe
+  std::atomic<uint64_t> gaps{0};     ///< discontinuities in frame_index
+  std::atomic<uint64_t> skipped{0};  ///< frames skipped while waiting for a keyframe
   std::atomic<uint64_t> keyframe_requests{0};
   std::atomic<uint64_t> reconnects{0};
   std::atomic<uint64_t> streams_ended{0};  ///< EndOfStream messages received
@@ -139,7 +139,8 @@ class Subscriber {
   /// Connects, joins and delivers frames until `until`, Stop(), or a permanent error.
   /// Returns OK when stopped or at `until`; the refusal or the connection error otherwise
   /// (the first connection is not retried, so a wrong address or token fails fast).
-  Status Run(std::chrono::steady_clock::time_point until = std::chrono::steady_clock::time_point::max());
+  Status Run(
+      std::chrono::steady_clock::time_point until = std::chrono::steady_clock::time_point::max());
   /// Makes Run() return soon (thread-safe).
   void Stop();
   const SubscriberStats& stats() const;

@@ -57,7 +57,7 @@ struct VisemePerformance {
   /// Head pose of frame k (world from head frame). Frames past the end hold the last pose;
   /// empty = identity pose throughout.
   std::vector<Pose> poses;
-  AudioClip audio;               ///< mono speech; no samples = no audio track
+  AudioClip audio;  ///< mono speech; no samples = no audio track
 };
 
 /// Builds a performance from files as `facecast publish --source visemes` does: the audio
@@ -79,8 +79,8 @@ class VisemeStreamSource {
  public:
   /// Checks the options, decodes the library (its map geometry goes into the header), checks
   /// and rounds the timeline and encodes the audio (Opus).
-  static Result<std::unique_ptr<VisemeStreamSource>> Create(VisemePerformance performance,
-                                                            const VisemeSourceOptions& options = {});
+  static Result<std::unique_ptr<VisemeStreamSource>> Create(
+      VisemePerformance performance, const VisemeSourceOptions& options = {});
 
   /// Format version, units, map geometry and quantisation range of the library, frame rate,
   /// gop_size = keyframe interval, mesh parameters, audio track (when there is audio) and
@@ -137,10 +137,10 @@ struct VisemeReceiverOptions {
 
 /// One decoded frame of a viseme-mode stream, ready to synthesise.
 struct VisemeFrameInfo {
-  int64_t pts = 0;          ///< frame number (FrameHeader.pts)
-  uint32_t index = 0;       ///< FrameHeader.frame_index
+  int64_t pts = 0;     ///< frame number (FrameHeader.pts)
+  uint32_t index = 0;  ///< FrameHeader.frame_index
   bool keyframe = false;
-  Pose pose;                ///< decoded (quantised) head pose
+  Pose pose;                       ///< decoded (quantised) head pose
   std::vector<AudioPacket> audio;  ///< this frame's Opus packets with their pts
 };
 

@@ -56,8 +56,8 @@ class ArchiveReader {
   static Result<std::unique_ptr<ArchiveReader>> Open(const std::string& path,
                                                      const ArchiveReaderOptions& options = {});
   /// Same, over bytes in memory (used by the fuzz target); `data` must outlive the reader.
-  static Result<std::unique_ptr<ArchiveReader>> OpenMemory(const uint8_t* data, size_t size,
-                                                           const ArchiveReaderOptions& options = {});
+  static Result<std::unique_ptr<ArchiveReader>> OpenMemory(
+      const uint8_t* data, size_t size, const ArchiveReaderOptions& options = {});
   virtual ~ArchiveReader() = default;
 
   virtual const proto::StreamHeader& header() const = 0;

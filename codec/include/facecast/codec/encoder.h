@@ -32,10 +32,11 @@ struct EncoderStats {
   double displacement_crf = 0;          ///< error-bound mode: current quality setting
   int frames_over_bound = 0;            ///< error-bound mode: frames whose RMS exceeded it
   double texture_crf = 0;               ///< closed-loop modes: current texture quality
-  double last_texture_psnr_db = 0;      ///< automatic split: PSNR of the last measured texture (every 2nd inter frame, dB)
-  int64_t bits_spent = 0;               ///< bits of every coded frame so far (all tracks +
-                                        ///< frame headers)
-  int64_t frames_coded = 0;             ///< frames whose bits are in bits_spent
+  double last_texture_psnr_db =
+      0;  ///< automatic split: PSNR of the last measured texture (every 2nd inter frame, dB)
+  int64_t bits_spent = 0;    ///< bits of every coded frame so far (all tracks +
+                             ///< frame headers)
+  int64_t frames_coded = 0;  ///< frames whose bits are in bits_spent
 };
 
 class FrameEncoder {

@@ -16,9 +16,9 @@ namespace facecast {
 /// world frame; uv in [0, 1] with v = 0 at the top row of the texture (image convention).
 struct Mesh {
   std::vector<std::array<float, 3>> positions;
-  std::vector<std::array<float, 2>> uvs;        ///< one per position
-  std::vector<std::array<uint32_t, 3>> faces;   ///< counter-clockwise seen from outside
-  TextureMap texture;                           ///< may be empty
+  std::vector<std::array<float, 2>> uvs;       ///< one per position
+  std::vector<std::array<uint32_t, 3>> faces;  ///< counter-clockwise seen from outside
+  TextureMap texture;                          ///< may be empty
 };
 
 struct TriangulationOptions {
@@ -37,8 +37,8 @@ Result<Mesh> TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& ge
                               const TriangulationOptions& options);
 /// Same, into `mesh`, reusing its buffers (for decoding loops). The texture is copied.
 Status TriangulateFrame(const EllipsoidFrame& frame, const MapGeometry& geometry,
-                        const DisplacementQuantiser& quantiser,
-                        const TriangulationOptions& options, Mesh* mesh);
+                        const DisplacementQuantiser& quantiser, const TriangulationOptions& options,
+                        Mesh* mesh);
 
 /// Binary little-endian PLY with float x y z, float u v (texture_u/texture_v) and faces.
 /// EncodePly returns the file's bytes (used for conformance md5s).

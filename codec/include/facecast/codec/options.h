@@ -26,12 +26,12 @@ Result<VideoCodec> FromProtoCodec(proto::Codec codec);
 
 /// What a stream carries, independent of how it is coded.
 struct StreamParams {
-  MapGeometry map;                                            ///< displacement map geometry
-  double range_mm = DisplacementQuantiser::kDefaultRangeMm;   ///< 24-bit packing range
-  int texture_width = 512;                                    ///< px
-  int texture_height = 512;                                   ///< px
-  int frame_rate_num = 25;                                    ///< frames per second =
-  int frame_rate_den = 1;                                     ///<   num / den
+  MapGeometry map;                                           ///< displacement map geometry
+  double range_mm = DisplacementQuantiser::kDefaultRangeMm;  ///< 24-bit packing range
+  int texture_width = 512;                                   ///< px
+  int texture_height = 512;                                  ///< px
+  int frame_rate_num = 25;                                   ///< frames per second =
+  int frame_rate_den = 1;                                    ///<   num / den
   Status Validate() const;
 };
 
