@@ -1,15 +1,14 @@
-# facecast::capture — data model (ellipsoid, maps, 24-bit packing, EllipsoidFrame), the
-# procedural head and sequence folders; later the stereo reconstruction core (thesis ch. 3-5).
+# The data model (facecast::model) sits under everything; see data_model/CMakeLists.txt.
+add_subdirectory(data_model)
+
+# facecast::capture — the procedural head, the stereo reconstruction core (thesis ch. 3-4),
+# the spatio-temporal analysis (ch. 5), speech and visual speech synthesis (ch. 6).
 add_library(facecast_capture STATIC
-  src/geometry.cc
-  src/maps.cc
-  src/procedural_head.cc
-  src/proto_convert.cc
-  src/sequence.cc)
+  src/procedural_head.cc)
 add_library(facecast::capture ALIAS facecast_capture)
 target_include_directories(facecast_capture PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facecast_capture
-  PUBLIC facecast::proto Eigen3::Eigen
+  PUBLIC facecast::model facecast::proto Eigen3::Eigen
   PRIVATE facecast::opencv)
 facecast_target_defaults(facecast_capture)
 

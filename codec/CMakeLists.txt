@@ -1,7 +1,11 @@
 # facecast::codec — stream header, encoder, decoder, Matroska archive, live framing,
 # reference mesh triangulation, mesh writers (PLY/OBJ/Draco) and the preview renderer.
+add_subdirectory(av)
+
 add_library(facecast_codec STATIC
   src/options.cc
+  src/frame_header.cc
+  src/sequence.cc
   src/av_util.cc
   src/video_track.cc
   src/pictures.cc
@@ -20,6 +24,6 @@ add_library(facecast::codec ALIAS facecast_codec)
 target_include_directories(facecast_codec PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(facecast_codec
-  PUBLIC facecast::capture facecast::proto
-  PRIVATE PkgConfig::FFMPEG draco::draco facecast::opencv ZLIB::ZLIB)
+  PUBLIC facecast::model facecast::proto
+  PRIVATE facecast::av PkgConfig::FFMPEG draco::draco facecast::opencv ZLIB::ZLIB)
 facecast_target_defaults(facecast_codec)

@@ -15,7 +15,7 @@ add_library(facecast::server ALIAS facecast_server)
 target_include_directories(facecast_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(facecast_server
-  PUBLIC facecast::capture facecast::proto
+  PUBLIC facecast::model facecast::proto
   PRIVATE facecast::codec Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
 facecast_target_defaults(facecast_server)
 

@@ -15,9 +15,9 @@
 #include <string_view>
 #include <vector>
 
-#include "facecast/capture/status.h"
 #include "facecast/client/client.h"
 #include "facecast/codec/framing.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast::client {

@@ -10,8 +10,8 @@
 
 #include "facecast/capture/phonemes.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/proto_convert.h"
 #include "facecast/codec/encoder.h"
+#include "facecast/model/proto_geometry.h"
 
 namespace facecast::client {
 namespace {

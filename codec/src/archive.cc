@@ -237,46 +237,6 @@ class ArchiveWriterImpl final : public ArchiveWriter {
   bool header_written_ = false;
 };
 
-// Reads from a memory buffer for OpenMemory.
-struct MemorySource {
-  const uint8_t* data;
-  size_t size;
-  size_t position = 0;
-
-  static int Read(void* opaque, uint8_t* buffer, int size) {
-    auto* self = static_cast<MemorySource*>(opaque);
-    const size_t left = self->size - self->position;
-    if (left == 0) return AVERROR_EOF;
-    const size_t n = std::min(left, static_cast<size_t>(size));
-    std::memcpy(buffer, self->data + self->position, n);
-    self->position += n;
-    return static_cast<int>(n);
-  }
-  static int64_t Seek(void* opaque, int64_t offset, int whence) {
-    auto* self = static_cast<MemorySource*>(opaque);
-    if (whence == AVSEEK_SIZE) return static_cast<int64_t>(self->size);
-    int64_t target = offset;
-    if ((whence & ~AVSEEK_FORCE) == SEEK_CUR)
-      target += static_cast<int64_t>(self->position);
-    else if ((whence & ~AVSEEK_FORCE) == SEEK_END)
-      target += static_cast<int64_t>(self->size);
-    if (target < 0 || target > static_cast<int64_t>(self->size)) return AVERROR(EINVAL);
-    self->position = static_cast<size_t>(target);
-    return target;
-  }
-};
-
-struct InputContextDeleter {
-  void operator()(AVFormatContext* context) const { avformat_close_input(&context); }
-};
-struct IoContextDeleter {
-  void operator()(AVIOContext* io) const {
-    if (!io) return;
-    av_freep(&io->buffer);
-    avio_context_free(&io);
-  }
-};
-
 class ArchiveReaderImpl final : public ArchiveReader {
  public:
   Status Init(const std::string* path, const uint8_t* data, size_t size,
@@ -286,20 +246,13 @@ class ArchiveReaderImpl final : public ArchiveReader {
     AVFormatContext* raw = avformat_alloc_context();
     if (!raw) return ResourceExhausted("cannot allocate demuxer");
     if (!path) {
-      memory_ = std::make_unique<MemorySource>(MemorySource{data, size});
-      constexpr int kBufferSize = 1 << 16;
-      auto* buffer = static_cast<uint8_t*>(av_malloc(kBufferSize));
-      if (!buffer) {
+      memory_ = std::make_unique<av::MemoryReader>(av::MemoryReader{data, size, 0});
+      Result<av::IoContextPtr> io = av::OpenMemoryIo(memory_.get());
+      if (!io.ok()) {
         avformat_free_context(raw);
-        return ResourceExhausted("cannot allocate I/O buffer");
+        return io.status();
       }
-      io_.reset(avio_alloc_context(buffer, kBufferSize, 0, memory_.get(), &MemorySource::Read,
-                                   nullptr, &MemorySource::Seek));
-      if (!io_) {
-        av_free(buffer);
-        avformat_free_context(raw);
-        return ResourceExhausted("cannot allocate I/O context");
-      }
+      io_ = std::move(*io);
       raw->pb = io_.get();
       raw->flags |= AVFMT_FLAG_CUSTOM_IO;
     }
@@ -472,9 +425,9 @@ class ArchiveReaderImpl final : public ArchiveReader {
   }
 
   ArchiveReaderOptions options_;
-  std::unique_ptr<MemorySource> memory_;
-  std::unique_ptr<AVIOContext, IoContextDeleter> io_;
-  std::unique_ptr<AVFormatContext, InputContextDeleter> context_;
+  std::unique_ptr<av::MemoryReader> memory_;
+  av::IoContextPtr io_;
+  av::InputContextPtr context_;
   av::PacketPtr packet_;
   proto::StreamHeader header_;
   int displacement_stream_ = -1, texture_stream_ = -1, mask_stream_ = -1, audio_stream_ = -1;

@@ -21,10 +21,7 @@ constexpr size_t kMaxExtradataBytes = 1024;
 // Opus packets are at most 120 ms; 60 ms at 510 kbit/s is under 4 KiB. Larger is corruption.
 constexpr size_t kMaxPacketBytes = 1 << 16;
 
-struct ResamplerDeleter {
-  void operator()(SwrContext* context) const { swr_free(&context); }
-};
-using ResamplerPtr = std::unique_ptr<SwrContext, ResamplerDeleter>;
+using av::ResamplerPtr;
 
 class AudioEncoderImpl final : public AudioEncoder {
  public:

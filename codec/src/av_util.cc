@@ -1,26 +1,8 @@
 #include "av_util.h"
 
 #include <cstring>
-#include <mutex>
 
 namespace facecast::av {
-
-std::string ErrorString(int error) {
-  char buffer[AV_ERROR_MAX_STRING_SIZE] = {};
-  av_strerror(error, buffer, sizeof(buffer));
-  return buffer;
-}
-
-Status ToStatus(int error, const std::string& what) {
-  if (error >= 0) return Status::Ok();
-  if (error == AVERROR_EOF) return EndOfStream();
-  if (error == AVERROR(EAGAIN)) return {StatusCode::kNeedMoreInput, what + ": needs more input"};
-  if (error == AVERROR_INVALIDDATA) return InvalidData(what + ": " + ErrorString(error));
-  if (error == AVERROR(ENOMEM)) return ResourceExhausted(what + ": out of memory");
-  if (error == AVERROR_ENCODER_NOT_FOUND || error == AVERROR_DECODER_NOT_FOUND)
-    return Unsupported(what + ": " + ErrorString(error));
-  return Internal(what + ": " + ErrorString(error));
-}
 
 Status FillFrameFromRgb(const ImageRgb8& image, AVFrame* frame) {
   if (frame->width != image.width || frame->height != image.height)
@@ -99,11 +81,6 @@ Status CopyFrameToRgb(const AVFrame* frame, ImageRgb8* image) {
     }
   }
   return Status::Ok();
-}
-
-void QuietLogs() {
-  static std::once_flag once;
-  std::call_once(once, [] { av_log_set_level(AV_LOG_ERROR); });
 }
 
 }  // namespace facecast::av

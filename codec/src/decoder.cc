@@ -7,8 +7,9 @@
 #include <map>
 #include <optional>
 
-#include "facecast/capture/proto_convert.h"
+#include "facecast/codec/frame_header.h"
 #include "facecast/codec/options.h"
+#include "facecast/model/proto_geometry.h"
 #include "pictures.h"
 #include "video_track.h"
 

@@ -5,8 +5,10 @@
 #include <limits>
 #include <optional>
 
-#include "facecast/capture/proto_convert.h"
 #include "facecast/codec/decoder.h"
+#include "facecast/codec/frame_header.h"
+#include "facecast/model/metrics.h"
+#include "facecast/model/proto_geometry.h"
 #include "pictures.h"
 #include "video_track.h"
 
@@ -383,8 +385,7 @@ class FrameEncoderImpl final : public FrameEncoder {
       }
     }
     if (count == 0) return kNan;
-    const double mse = static_cast<double>(sum) / static_cast<double>(count);
-    return mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99;
+    return PsnrDb(static_cast<double>(sum) / static_cast<double>(count));
   }
 
   // Automatic split: decode the texture packet just produced and move the texture's

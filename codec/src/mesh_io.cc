@@ -11,8 +11,8 @@
 #include <string>
 #include <system_error>
 
-#include "facecast/capture/sequence.h"
 #include "facecast/codec/mesh.h"
+#include "facecast/codec/sequence.h"
 
 namespace facecast {
 namespace {

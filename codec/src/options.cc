@@ -5,7 +5,7 @@
 #include <cmath>
 #include <string>
 
-#include "facecast/capture/proto_convert.h"
+#include "facecast/model/proto_geometry.h"
 
 namespace facecast {
 namespace {

@@ -9,7 +9,7 @@ extern "C" {
 #include <vector>
 
 #include "av_util.h"
-#include "facecast/capture/maps.h"
+#include "facecast/model/maps.h"
 #include "yuv_to_rgb.h"
 
 namespace facecast::av {

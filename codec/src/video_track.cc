@@ -111,7 +111,7 @@ Result<TrackEncoder> TrackEncoder::Open(VideoCodec codec, const EncoderOptions& 
       break;
     }
   }
-  std::unique_ptr<AVDictionary, DictionaryDeleter> dictionary(raw);
+  DictionaryPtr dictionary(raw);
   AVDictionary* opened = dictionary.release();
   const int error = avcodec_open2(c, encoder, &opened);
   dictionary.reset(opened);

@@ -8,8 +8,6 @@
 #include <fstream>
 #include <random>
 
-#include <unistd.h>
-
 #include "facecast/capture/kdtree_icp.h"
 #include "facecast/capture/mesh_mapping.h"
 #include "facecast/capture/procedural_head.h"
@@ -341,10 +339,10 @@ TEST(AnalysisMeshMapping, PlyRoundTripAndMapping) {
     f.write(reinterpret_cast<const char*>(&n), 1);
     f.write(reinterpret_cast<const char*>(idx), sizeof(idx));
   }
-  Result<TriangleMesh> mesh = ReadPly(path);
+  Result<TriangleMesh> mesh = LoadPly(path);
   ASSERT_TRUE(mesh.ok()) << mesh.status().message();
   EXPECT_EQ(mesh->vertices.size(), 4u);
-  EXPECT_EQ(mesh->triangles.size(), 2u);  // the quad is fanned
+  EXPECT_EQ(mesh->faces.size(), 2u);  // the quad is fanned
   const MapGeometry g = Geometry(64);
   const Ellipsoid e = Ellipsoid::AxisAligned(Eigen::Vector3d::Zero(), 50, g.alpha);
   Result<DisplacementMap> map = MapMesh(*mesh, Eigen::Isometry3d::Identity(), e, g);
@@ -362,20 +360,20 @@ TEST(AnalysisMeshMapping, PlyRoundTripAndMapping) {
     f << "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\n"
          "property float y\nproperty float z\nend_header\n1234";
   }
-  EXPECT_FALSE(ReadPly(path).ok());
+  EXPECT_FALSE(LoadPly(path).ok());
   {
     std::ofstream f(path, std::ios::trunc);
     f << "not a ply";
   }
-  EXPECT_FALSE(ReadPly(path).ok());
-  EXPECT_FALSE(ReadPly(path + ".missing").ok());
+  EXPECT_FALSE(LoadPly(path).ok());
+  EXPECT_FALSE(LoadPly(path + ".missing").ok());
   std::filesystem::remove(path);
 }
 
 TEST(AnalysisMeshMapping, SharedFaceRegistersBack) {
   const std::string path = std::string(FACECAST_SHARED_DATA) + "/faces/m26.ply";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shared face data at " << path;
-  Result<TriangleMesh> mesh = ReadPly(path);
+  Result<TriangleMesh> mesh = LoadPly(path);
   ASSERT_TRUE(mesh.ok()) << mesh.status().message();
   EXPECT_EQ(mesh->vertices.size(), 30204u);
   const MapGeometry g = Geometry(128);
@@ -401,7 +399,7 @@ TEST(AnalysisMeshMapping, LargeTranslationIsRecoveredByTheFurtherStarts) {
   // the further starts (centroid start, every row of q) find the pose.
   const std::string path = std::string(FACECAST_SHARED_DATA) + "/faces/f18.ply";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shared face data at " << path;
-  Result<TriangleMesh> mesh = ReadPly(path);
+  Result<TriangleMesh> mesh = LoadPly(path);
   ASSERT_TRUE(mesh.ok()) << mesh.status().message();
   const MapGeometry g = Geometry(128);
   const Ellipsoid e = FaceEllipsoid(*mesh, g.alpha);
@@ -438,86 +436,15 @@ TEST(AnalysisMeshMapping, LargeTranslationIsRecoveredByTheFurtherStarts) {
   EXPECT_FALSE(bad.Validate().ok());
 }
 
-// A file in the temporary folder, named per process (test binaries may run side by side).
-std::string WriteTemp(const std::string& name, const std::string& text) {
-  const std::string path =
-      (std::filesystem::temp_directory_path() / (std::to_string(::getpid()) + "_" + name)).string();
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  f << text;
-  return path;
-}
-
-TEST(AnalysisMeshMapping, ObjReaderGoodFile) {
-  // A textured quad (v/vt), a triangle with normals (v/vt/vn, relative indices) and comments.
-  const std::string path = WriteTemp("facecast_obj_good.obj",
-                                     "# quad\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
-                                     "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\n"
-                                     "mtllib x.mtl\ng g1\nf 1/1 2/2 3/3 4/4\n"
-                                     "v 0 0 5\nvt 0.5 0.5\nf -1/-1/1 1/1/1 2/2/1  # comment\r\n");
-  Result<TriangleMesh> mesh = ReadObj(path);
-  ASSERT_TRUE(mesh.ok()) << mesh.status().message();
-  ASSERT_EQ(mesh->vertices.size(), 5u);
-  ASSERT_EQ(mesh->triangles.size(), 3u);  // the quad is fanned into two
-  ASSERT_TRUE(mesh->textured());
-  ASSERT_EQ(mesh->uv_triangles.size(), 3u);
-  EXPECT_EQ(mesh->triangles[0], (std::array<int, 3>{0, 1, 2}));
-  EXPECT_EQ(mesh->triangles[1], (std::array<int, 3>{0, 2, 3}));
-  EXPECT_EQ(mesh->triangles[2], (std::array<int, 3>{4, 0, 1}));
-  EXPECT_EQ(mesh->uv_triangles[2], (std::array<int, 3>{4, 0, 1}));
-  EXPECT_DOUBLE_EQ(mesh->vertices[4].z(), 5);
-  EXPECT_DOUBLE_EQ(mesh->uvs[2].x(), 1);
-  EXPECT_DOUBLE_EQ(mesh->uvs[2].y(), 1);
-  // Untextured faces (v and v//vn) give an untextured mesh.
-  const std::string plain =
-      WriteTemp("facecast_obj_plain.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//1 2//1 3//1\n");
-  Result<TriangleMesh> untextured = ReadObj(plain);
-  ASSERT_TRUE(untextured.ok()) << untextured.status().message();
-  EXPECT_FALSE(untextured->textured());
-  EXPECT_EQ(untextured->triangles.size(), 1u);
-  std::filesystem::remove(path);
-  std::filesystem::remove(plain);
-}
-
-TEST(AnalysisMeshMapping, ObjReaderRejectsBadFiles) {
-  const std::string head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n";
-  const struct {
-    const char* name;
-    std::string text;
-    const char* message;  // part of the expected error
-  } cases[] = {
-      {"truncated vertex", "v 0 0 0\nv 1 0\n", ":2: bad vertex"},
-      {"truncated face", head + "f 1/1 2/2 3/", "bad texture index"},
-      {"two corners", head + "f 1 2\n", "fewer than 3 corners"},
-      {"bad vertex index", head + "f 1 2 9\n", "vertex index 9 out of range"},
-      {"zero index", head + "f 0 1 2\n", "out of range"},
-      {"bad texture index", head + "f 1/1 2/2 3/7\n", "texture index 7 out of range"},
-      {"relative index too far back", head + "f -4 -1 -2\n", "out of range"},
-      {"mixed corners", head + "f 1/1 2 3/3\n", "mixes corners"},
-      {"mixed faces", head + "f 1/1 2/2 3/3\nf 1 2 3\n", "some faces have texture"},
-      {"garbage number", "v 0 0 x\n", "bad vertex"},
-      {"no faces", "v 0 0 0\n", "no vertices or no faces"},
-      {"empty", "", "no vertices or no faces"},
-  };
-  for (const auto& c : cases) {
-    const std::string path = WriteTemp("facecast_obj_bad.obj", c.text);
-    Result<TriangleMesh> mesh = ReadObj(path);
-    ASSERT_FALSE(mesh.ok()) << c.name;
-    EXPECT_NE(mesh.status().message().find(c.message), std::string::npos)
-        << c.name << ": " << mesh.status().message();
-    std::filesystem::remove(path);
-  }
-  EXPECT_FALSE(ReadObj("/nonexistent/facecast.obj").ok());
-}
-
 TEST(AnalysisMeshMapping, TexturedQuadGivesTheExpectedTexels) {
   // A 30 x 30 mm quad at z = 60 in front of the ellipsoid, uv (0, 0) at its bottom-left, and
   // a texture whose red grows with the column and green with the row: bilinear sampling of
   // a linear ramp returns the ramp, so every texel is predictable from where its ray hits.
   TriangleMesh quad;
   quad.vertices = {{-15, -15, 60}, {15, -15, 60}, {15, 15, 60}, {-15, 15, 60}};
-  quad.triangles = {{0, 1, 2}, {0, 2, 3}};
+  quad.faces = {{0, 1, 2}, {0, 2, 3}};
   quad.uvs = {{0, 0}, {1, 0}, {1, 1}, {0, 1}};
-  quad.uv_triangles = quad.triangles;
+  quad.uv_faces = quad.faces;
   ImageRgb8 texture(64, 64);
   for (int y = 0; y < 64; ++y)
     for (int x = 0; x < 64; ++x) {
@@ -576,17 +503,18 @@ TEST(AnalysisMeshMapping, TexturedQuadGivesTheExpectedTexels) {
       const size_t n = d->Index(i, j);
       ASSERT_EQ(d->mask[n] != 0, mesh_hits[n].triangle >= 0);
       if (!d->mask[n]) continue;
-      const auto& t = quad.triangles[static_cast<size_t>(mesh_hits[n].triangle)];
-      const Eigen::Vector3d x = (1.0 - mesh_hits[n].b1 - mesh_hits[n].b2) * quad.vertices[t[0]] +
-                                mesh_hits[n].b1 * quad.vertices[t[1]] +
-                                mesh_hits[n].b2 * quad.vertices[t[2]];
+      const auto& t = quad.faces[static_cast<size_t>(mesh_hits[n].triangle)];
+      const Eigen::Vector3d x =
+          (1.0 - mesh_hits[n].b1 - mesh_hits[n].b2) * quad.vertices[t[0]].cast<double>() +
+          mesh_hits[n].b1 * quad.vertices[t[1]].cast<double>() +
+          mesh_hits[n].b2 * quad.vertices[t[2]].cast<double>();
       EXPECT_LT((x - e.Ray(g.Theta(i), g.Phi(j)) * d->distance_mm[n]).norm(), 1e-4);
       ++checked;
     }
   EXPECT_GT(checked, 5);
   // An untextured mesh, an empty texture and a bad size fail.
   TriangleMesh plain = quad;
-  plain.uv_triangles.clear();
+  plain.uv_faces.clear();
   EXPECT_FALSE(MapMeshTexture(plain, texture, Eigen::Isometry3d::Identity(), e, g, 48, 40).ok());
   EXPECT_FALSE(MapMeshTexture(quad, ImageRgb8(), Eigen::Isometry3d::Identity(), e, g, 48, 40).ok());
   EXPECT_FALSE(MapMeshTexture(quad, texture, Eigen::Isometry3d::Identity(), e, g, 0, 40).ok());
@@ -608,8 +536,8 @@ TriangleMesh SyntheticFace() {
   for (int j = 0; j + 1 < ny; ++j)
     for (int i = 0; i + 1 < nx; ++i) {
       const int a = j * nx + i;
-      mesh.triangles.push_back({a, a + 1, a + nx + 1});
-      mesh.triangles.push_back({a, a + nx + 1, a + nx});
+      mesh.faces.push_back({a, a + 1, a + nx + 1});
+      mesh.faces.push_back({a, a + nx + 1, a + nx});
     }
   return mesh;
 }
@@ -624,11 +552,11 @@ void ExpectJawOpensChinOnly(const TriangleMesh& mesh, double min_drop_mm, double
   const double angle = 12 * kDeg;
   const TriangleMesh open = OpenJaw(mesh, *jaw, angle);
   ASSERT_EQ(open.vertices.size(), mesh.vertices.size());
-  EXPECT_EQ(open.triangles, mesh.triangles);
+  EXPECT_EQ(open.faces, mesh.faces);
   size_t fixed = 0, chin = 0;
   for (size_t k = 0; k < mesh.vertices.size(); ++k) {
-    const Eigen::Vector3d& before = mesh.vertices[k];
-    const Eigen::Vector3d& after = open.vertices[k];
+    const Eigen::Vector3d before = mesh.vertices[k].cast<double>();
+    const Eigen::Vector3d after = open.vertices[k].cast<double>();
     ASSERT_GE(jaw->weight[k], 0);
     ASSERT_LE(jaw->weight[k], 1);
     if (before.y() > jaw->mouth_y_mm + options.mouth_band_mm / 2) {  // the upper face stays put
@@ -649,11 +577,11 @@ void ExpectJawOpensChinOnly(const TriangleMesh& mesh, double min_drop_mm, double
   // l (1 + a + a r g) (a the angle, r the largest distance from the axis, g the weight's
   // largest gradient); a step in the weights would break this on the edges across it.
   double r_max = 0;
-  for (const Eigen::Vector3d& v : mesh.vertices)
-    r_max = std::max(r_max, (v - jaw->pivot).cross(jaw->axis).norm());
+  for (const Eigen::Vector3f& v : mesh.vertices)
+    r_max = std::max(r_max, (v.cast<double>() - jaw->pivot).cross(jaw->axis).norm());
   const double g = std::hypot(1.5 / options.mouth_band_mm, 1.5 / options.axis_band_mm);
   double worst = 0;
-  for (const auto& t : mesh.triangles)
+  for (const auto& t : mesh.faces)
     for (int e = 0; e < 3; ++e) {
       const double l0 = (mesh.vertices[t[e]] - mesh.vertices[t[(e + 1) % 3]]).norm();
       const double l1 = (open.vertices[t[e]] - open.vertices[t[(e + 1) % 3]]).norm();
@@ -683,10 +611,10 @@ TEST(AnalysisFaceAnimation, JawKeepsTheUpperFaceAndMovesTheChin) {
 TEST(AnalysisFaceAnimation, SharedTexturedFaceOpensItsJaw) {
   const std::string path = std::string(FACECAST_SHARED_DATA) + "/faces/textured_face.obj";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << "no shared face data at " << path;
-  Result<TriangleMesh> mesh = ReadObj(path);
+  Result<TriangleMesh> mesh = LoadObj(path);
   ASSERT_TRUE(mesh.ok()) << mesh.status().message();
   EXPECT_EQ(mesh->vertices.size(), 30204u);
-  EXPECT_EQ(mesh->triangles.size(), 59697u);
+  EXPECT_EQ(mesh->faces.size(), 59697u);
   EXPECT_TRUE(mesh->textured());
   Result<FaceJaw> jaw = FitFaceJaw(*mesh);
   ASSERT_TRUE(jaw.ok()) << jaw.status().message();

@@ -10,9 +10,9 @@
 #include <set>
 
 #include "codec_test_util.h"
-#include "facecast/capture/proto_convert.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/mesh.h"
+#include "facecast/model/proto_geometry.h"
 
 namespace facecast {
 namespace {

@@ -20,8 +20,8 @@
 
 #include <unistd.h>
 
-#include "facecast/capture/sequence.h"
 #include "facecast/codec/mesh.h"
+#include "facecast/codec/sequence.h"
 
 namespace facecast {
 namespace {

@@ -23,14 +23,14 @@ endif()
 foreach(target fuzz_archive fuzz_framing fuzz_viseme_library)
   string(REPLACE "fuzz_" "" corpus ${target})
   add_executable(${target}_replay ${target}.cc replay_main.cc)
-  target_link_libraries(${target}_replay PRIVATE facecast::codec)
+  target_link_libraries(${target}_replay PRIVATE facecast::codec facecast::capture)
   facecast_target_defaults(${target}_replay)
   add_test(NAME ${target}_replay
            COMMAND ${target}_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${corpus})
   set_tests_properties(${target}_replay PROPERTIES TIMEOUT 120)
   if(FACECAST_FUZZ)
     add_executable(${target} ${target}.cc)
-    target_link_libraries(${target} PRIVATE facecast::codec)
+    target_link_libraries(${target} PRIVATE facecast::codec facecast::capture)
     facecast_target_defaults(${target})
     target_compile_options(${target} PRIVATE -fsanitize=fuzzer)
     target_link_options(${target} PRIVATE -fsanitize=fuzzer)
@@ -67,8 +67,8 @@ set(facecast_handshake_definitions
 add_library(facecast_fuzz_handshake STATIC ${facecast_handshake_sources}
   ${PROJECT_SOURCE_DIR}/codec/src/framing.cc)
 target_include_directories(facecast_fuzz_handshake PUBLIC ${facecast_handshake_includes}
-  ${PROJECT_SOURCE_DIR}/codec/include ${PROJECT_SOURCE_DIR}/capture/include)
-# framing.h reaches the capture headers, which need Eigen (header-only).
+  ${PROJECT_SOURCE_DIR}/codec/include ${PROJECT_SOURCE_DIR}/capture/data_model/include)
+# framing.h reaches the model headers, which need Eigen (header-only).
 target_link_libraries(facecast_fuzz_handshake PUBLIC facecast::proto Eigen3::Eigen
   PRIVATE OpenSSL::Crypto)
 target_compile_definitions(facecast_fuzz_handshake PUBLIC ${facecast_handshake_definitions})

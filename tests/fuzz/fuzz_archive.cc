@@ -4,11 +4,11 @@
 #include <cstdint>
 #include <memory>
 
-#include "facecast/capture/proto_convert.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/mesh.h"
 #include "facecast/codec/options.h"
+#include "facecast/model/proto_geometry.h"
 
 namespace {
 constexpr int kMaxFrames = 48;  // frames read per input

@@ -16,11 +16,12 @@
 #include "commands.h"
 #include "facecast/capture/mesh_mapping.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/sequence.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/experiments.h"
 #include "facecast/codec/mesh.h"
+#include "facecast/codec/sequence.h"
+#include "facecast/model/metrics.h"
 #include "head_options.h"
 #include "pipeline.h"
 
@@ -29,132 +30,6 @@ namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
-// Closest distance from a point to a triangle mesh through a uniform grid of triangle
-// references (each triangle listed in every cell its bounding box touches); the search grows
-// ring by ring until no unvisited cell can hold anything closer.
-class SurfaceGrid {
- public:
-  explicit SurfaceGrid(TriangleMesh mesh) : mesh_(std::move(mesh)) {
-    mesh_.uvs.clear();
-    mesh_.uv_triangles.clear();
-    lo_ = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
-    Eigen::Vector3d hi = -lo_;
-    for (const Eigen::Vector3d& v : mesh_.vertices) {
-      lo_ = lo_.cwiseMin(v);
-      hi = hi.cwiseMax(v);
-    }
-    for (int a = 0; a < 3; ++a)
-      size_[a] = std::max(1, static_cast<int>(std::ceil((hi[a] - lo_[a]) / kCell)) + 1);
-    const size_t cells = static_cast<size_t>(size_[0]) * size_[1] * size_[2];
-    start_.assign(cells + 1, 0);
-    // Two passes: count, then fill (CSR layout).
-    for (int pass = 0; pass < 2; ++pass) {
-      std::vector<uint32_t> fill;
-      if (pass == 1) {
-        for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
-        items_.resize(start_[cells]);
-        fill.assign(start_.begin(), start_.end() - 1);
-      }
-      for (uint32_t t = 0; t < mesh_.triangles.size(); ++t) {
-        std::array<int, 3> a, b;
-        Box(t, &a, &b);
-        for (int z = a[2]; z <= b[2]; ++z)
-          for (int y = a[1]; y <= b[1]; ++y)
-            for (int x = a[0]; x <= b[0]; ++x) {
-              const size_t c = Cell(x, y, z);
-              if (pass == 0)
-                ++start_[c + 1];
-              else
-                items_[fill[c]++] = t;
-            }
-      }
-    }
-  }
-
-  /// Distance in mm from `p` to the surface (capped at 100 mm).
-  double Distance(const Eigen::Vector3d& p) const {
-    std::array<int, 3> centre;
-    double outside = 0;  // how far p lies outside the grid's box
-    for (int a = 0; a < 3; ++a) {
-      const double g = std::clamp((p[a] - lo_[a]) / kCell, -1e6, 1e6);  // cast stays in range
-      centre[a] = std::clamp(static_cast<int>(std::floor(g)), 0, size_[a] - 1);
-      outside = std::max(outside, std::max(-g, g - size_[a]) * kCell);
-    }
-    double best = kCap * kCap;
-    const int rings = std::max({size_[0], size_[1], size_[2]});
-    for (int r = 0; r < rings; ++r) {
-      for (int z = centre[2] - r; z <= centre[2] + r; ++z)
-        for (int y = centre[1] - r; y <= centre[1] + r; ++y)
-          for (int x = centre[0] - r; x <= centre[0] + r; ++x) {
-            if (std::max({std::abs(x - centre[0]), std::abs(y - centre[1]),
-                          std::abs(z - centre[2])}) != r)
-              continue;  // inner cells were searched in earlier rings
-            if (x < 0 || y < 0 || z < 0 || x >= size_[0] || y >= size_[1] || z >= size_[2])
-              continue;
-            const size_t c = Cell(x, y, z);
-            for (uint32_t k = start_[c]; k < start_[c + 1]; ++k)
-              best = std::min(best, SquaredDistance(p, items_[k]));
-          }
-      // Every cell within ring r is searched: anything unseen lies farther than r cells.
-      const double reach = std::max(0.0, r * kCell - outside);
-      if (best <= reach * reach || reach > kCap) break;
-    }
-    return std::sqrt(best);
-  }
-
- private:
-  static constexpr double kCell = 3.0;  // mm
-  static constexpr double kCap = 100.0;
-
-  size_t Cell(int x, int y, int z) const {
-    return (static_cast<size_t>(z) * size_[1] + y) * size_[0] + x;
-  }
-  void Box(uint32_t t, std::array<int, 3>* a, std::array<int, 3>* b) const {
-    const auto& tri = mesh_.triangles[t];
-    for (int axis = 0; axis < 3; ++axis) {
-      double lo = mesh_.vertices[tri[0]][axis], hi = lo;
-      for (int k = 1; k < 3; ++k) {
-        lo = std::min(lo, mesh_.vertices[tri[k]][axis]);
-        hi = std::max(hi, mesh_.vertices[tri[k]][axis]);
-      }
-      (*a)[axis] =
-          std::clamp(static_cast<int>(std::floor((lo - lo_[axis]) / kCell)), 0, size_[axis] - 1);
-      (*b)[axis] =
-          std::clamp(static_cast<int>(std::floor((hi - lo_[axis]) / kCell)), 0, size_[axis] - 1);
-    }
-  }
-  // Squared distance from p to triangle t (closest point by Voronoi regions).
-  double SquaredDistance(const Eigen::Vector3d& p, uint32_t t) const {
-    const auto& tri = mesh_.triangles[t];
-    const Eigen::Vector3d& a = mesh_.vertices[tri[0]];
-    const Eigen::Vector3d& b = mesh_.vertices[tri[1]];
-    const Eigen::Vector3d& c = mesh_.vertices[tri[2]];
-    const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
-    const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-    if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
-    const Eigen::Vector3d bp = p - b;
-    const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-    if (d3 >= 0 && d4 <= d3) return bp.squaredNorm();
-    const double vc = d1 * d4 - d3 * d2;
-    if (vc <= 0 && d1 >= 0 && d3 <= 0) return (p - (a + d1 / (d1 - d3) * ab)).squaredNorm();
-    const Eigen::Vector3d cp = p - c;
-    const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-    if (d6 >= 0 && d5 <= d6) return cp.squaredNorm();
-    const double vb = d5 * d2 - d1 * d6;
-    if (vb <= 0 && d2 >= 0 && d6 <= 0) return (p - (a + d2 / (d2 - d6) * ac)).squaredNorm();
-    const double va = d3 * d6 - d5 * d4;
-    if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0)
-      return (p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b))).squaredNorm();
-    const double denom = 1 / (va + vb + vc);
-    return (p - (a + ab * (vb * denom) + ac * (vc * denom))).squaredNorm();
-  }
-
-  TriangleMesh mesh_;
-  Eigen::Vector3d lo_;
-  int size_[3] = {1, 1, 1};
-  std::vector<uint32_t> start_, items_;
-};
-
 struct Sequence {
   std::string source = "procedural";
   std::vector<EllipsoidFrame> frames;
@@ -162,23 +37,11 @@ struct Sequence {
   // Real faces: frame k shows `surfaces[k]` (head frame; null where not evaluated) moved into
   // the world by poses[k]; `covered[k]` marks the texture pixels that see the face.
   std::vector<Eigen::Isometry3d> poses;
-  std::vector<std::shared_ptr<const SurfaceGrid>> surfaces;
+  std::vector<std::shared_ptr<const SurfaceDistance>> surfaces;
   std::vector<std::vector<uint8_t>> covered;
   bool textured = true;
   StreamParams params;
   double fps = 25;
-};
-
-// Error of decoded points against a surface: RMS and maximum distance, mm.
-struct DistanceError {
-  double sum_squares = 0, max_mm = 0;
-  int64_t count = 0;
-  void Add(double d) {
-    sum_squares += d * d;
-    max_mm = std::max(max_mm, d);
-    ++count;
-  }
-  double rms() const { return count ? std::sqrt(sum_squares / count) : kNan; }
 };
 
 // Distances from the points of a decoded map (centre + D ray, eq. 4.9, on the frame's own
@@ -195,39 +58,6 @@ void AccumulateSurfaceError(const Sequence& seq, size_t k, const DisplacementMap
           ellipsoid.centre + map.distance_mm[n] * ellipsoid.Ray(g.Theta(i), g.Phi(j));
       error->Add(seq.surfaces[k]->Distance(to_head * world));
     }
-}
-
-// SSIM of the luma (BT.601) of two RGB images, Gaussian 11x11 window, sigma 1.5; the mean
-// over the pixels `covered` marks (all when empty).
-double Ssim(const ImageRgb8& a, const ImageRgb8& b, const std::vector<uint8_t>& covered = {}) {
-  auto luma = [](const ImageRgb8& image) {
-    cv::Mat y(image.height, image.width, CV_64F);
-    for (int r = 0; r < image.height; ++r)
-      for (int c = 0; c < image.width; ++c) {
-        const uint8_t* p = image.At(c, r);
-        y.at<double>(r, c) = 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
-      }
-    return y;
-  };
-  const cv::Mat x = luma(a), y = luma(b);
-  const double c1 = 6.5025, c2 = 58.5225;
-  cv::Mat mx, my, sxx, syy, sxy;
-  const cv::Size window(11, 11);
-  cv::GaussianBlur(x, mx, window, 1.5);
-  cv::GaussianBlur(y, my, window, 1.5);
-  cv::GaussianBlur(x.mul(x), sxx, window, 1.5);
-  cv::GaussianBlur(y.mul(y), syy, window, 1.5);
-  cv::GaussianBlur(x.mul(y), sxy, window, 1.5);
-  sxx -= mx.mul(mx);
-  syy -= my.mul(my);
-  sxy -= mx.mul(my);
-  cv::Mat numerator = (2 * mx.mul(my) + c1).mul(2 * sxy + c2);
-  cv::Mat denominator = (mx.mul(mx) + my.mul(my) + c1).mul(sxx + syy + c2);
-  cv::Mat map;
-  cv::divide(numerator, denominator, map);
-  if (covered.size() != static_cast<size_t>(a.width) * a.height) return cv::mean(map)[0];
-  const cv::Mat mask(a.height, a.width, CV_8U, const_cast<uint8_t*>(covered.data()));
-  return cv::mean(map, mask)[0];
 }
 
 struct RdRow {
@@ -302,8 +132,9 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
   }
   MapError vs_input, vs_truth;
   DistanceError vs_surface;
-  double squared = 0, ssim = 0;
-  int64_t samples = 0, ssim_frames = 0;
+  ImageError texture_error;
+  double ssim = 0;
+  int64_t ssim_frames = 0;
   for (size_t k = 0; k < decoded.size(); ++k) {
     const DisplacementMap map = quantiser.Unpack(decoded[k].displacement);
     vs_input.Accumulate(map, quantiser.Unpack(seq.frames[k].displacement));
@@ -311,15 +142,10 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
     if (k < seq.surfaces.size() && seq.surfaces[k])
       AccumulateSurfaceError(seq, k, map, decoded[k].ellipsoid, &vs_surface);
     if (!seq.textured) continue;
-    const auto& a = decoded[k].texture.pixels;
-    const auto& b = seq.frames[k].texture.pixels;
+    // Faces: only the pixels that see the face.
     const std::vector<uint8_t>* covered = k < seq.covered.size() ? &seq.covered[k] : nullptr;
-    for (size_t n = 0; n < a.size(); ++n) {
-      if (covered && !(*covered)[n / 3]) continue;  // faces: the pixels that see the face
-      const double e = static_cast<double>(a[n]) - b[n];
-      squared += e * e;
-      ++samples;
-    }
+    texture_error.Add(decoded[k].texture, seq.frames[k].texture,
+                      covered ? *covered : std::vector<uint8_t>{});
     if (k % 10 == 0) {
       ssim += Ssim(decoded[k].texture, seq.frames[k].texture,
                    covered ? *covered : std::vector<uint8_t>{});
@@ -338,9 +164,8 @@ Result<RdRow> RunSetting(const Sequence& seq, const std::string& name,
     row.max_vs_truth = vs_surface.count ? vs_surface.max_mm : kNan;
   }
   row.mask_mismatches = vs_input.mask_mismatches;
-  if (seq.textured && samples > 0) {
-    const double mse = squared / static_cast<double>(samples);
-    row.psnr = mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99;
+  if (seq.textured && texture_error.samples() > 0) {
+    row.psnr = texture_error.psnr_db();
     row.ssim = ssim / std::max<int64_t>(ssim_frames, 1);
   } else {
     row.psnr = row.ssim = kNan;
@@ -511,13 +336,13 @@ Result<Sequence> BuildFaceSequence(const std::string& name, const TriangleMesh& 
     }
     seq.frames.push_back(std::move(frame));
     seq.poses.push_back(pose);
-    seq.surfaces.push_back(k % surface_every == 0 ? std::make_shared<const SurfaceGrid>(moved)
+    seq.surfaces.push_back(k % surface_every == 0 ? std::make_shared<const SurfaceDistance>(moved)
                                                   : nullptr);
   }
   info->source = name;
   info->frames = count;
   info->vertices = mesh.vertices.size();
-  info->triangles = mesh.triangles.size();
+  info->triangles = mesh.faces.size();
   info->mouth_y = jaw->mouth_y_mm;
   info->jaw_max_deg = motion.jaw_max_deg;
   info->valid_fraction = valid / count;
@@ -765,7 +590,7 @@ int RunBenchRd(int argc, char** argv) {
   ImageRgb8 template_texture;
   for (const FaceSource& source : face_sources) {
     Result<TriangleMesh> mesh =
-        source.texture_path.empty() ? ReadPly(source.mesh_path) : ReadObj(source.mesh_path);
+        source.texture_path.empty() ? LoadPly(source.mesh_path) : LoadObj(source.mesh_path);
     if (!mesh.ok()) return Fail("bench", mesh.status());
     std::string texture_note = "none (texture metrics null)";
     const ImageRgb8* texture = nullptr;
@@ -776,10 +601,10 @@ int RunBenchRd(int argc, char** argv) {
       template_mesh = std::make_shared<const TriangleMesh>(*mesh);
       texture = &template_texture;
       texture_note = "own (OBJ vt + PNG)";
-    } else if (template_mesh && !mesh->textured() && mesh->triangles == template_mesh->triangles &&
+    } else if (template_mesh && !mesh->textured() && mesh->faces == template_mesh->faces &&
                mesh->vertices.size() == template_mesh->vertices.size()) {
       mesh->uvs = template_mesh->uvs;
-      mesh->uv_triangles = template_mesh->uv_triangles;
+      mesh->uv_faces = template_mesh->uv_faces;
       texture = &template_texture;
       texture_note = "textured_face's vt + PNG (same template topology)";
     }

@@ -20,9 +20,9 @@
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/reconstruction.h"
 #include "facecast/capture/rig.h"
-#include "facecast/capture/sequence.h"
 #include "facecast/capture/stereo.h"
 #include "facecast/codec/encoder.h"
+#include "facecast/codec/sequence.h"
 #include "pipeline.h"
 
 namespace facecast::tools {

@@ -6,8 +6,8 @@
 #include "args.h"
 #include "commands.h"
 #include "facecast/capture/audio.h"
-#include "facecast/capture/sequence.h"
 #include "facecast/codec/options.h"
+#include "facecast/codec/sequence.h"
 #include "pipeline.h"
 
 namespace facecast::tools {

@@ -11,8 +11,8 @@
 #include "commands.h"
 #include "encoder_flags.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/sequence.h"
 #include "facecast/codec/options.h"
+#include "facecast/codec/sequence.h"
 #include "head_options.h"
 #include "pipeline.h"
 

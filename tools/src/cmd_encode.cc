@@ -7,7 +7,7 @@
 #include "args.h"
 #include "commands.h"
 #include "encoder_flags.h"
-#include "facecast/capture/sequence.h"
+#include "facecast/codec/sequence.h"
 #include "pipeline.h"
 
 namespace facecast::tools {

@@ -232,7 +232,7 @@ Subject ProceduralSubject(const MapGeometry& geometry) {
 }
 
 Result<Subject> MeshSubject(const std::string& path, const MapGeometry& geometry) {
-  Result<TriangleMesh> mesh = ReadPly(path);
+  Result<TriangleMesh> mesh = LoadPly(path);
   if (!mesh.ok()) return mesh.status();
   auto shared = std::make_shared<TriangleMesh>(std::move(*mesh));
   Subject s;

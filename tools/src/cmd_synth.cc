@@ -4,7 +4,7 @@
 #include "args.h"
 #include "commands.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/sequence.h"
+#include "facecast/codec/sequence.h"
 #include "head_options.h"
 
 namespace facecast::tools {

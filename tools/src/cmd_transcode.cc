@@ -12,6 +12,7 @@
 #include "encoder_flags.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/options.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -58,19 +59,10 @@ Result<ArchiveContents> ReadArchive(const std::string& path) {
 /// Texture PSNR (dB) over all pixels of all frames; 99 when identical.
 double TexturePsnr(const std::vector<EllipsoidFrame>& decoded,
                    const std::vector<EllipsoidFrame>& reference) {
-  double sum = 0;
-  size_t n = 0;
-  for (size_t t = 0; t < decoded.size() && t < reference.size(); ++t) {
-    const std::vector<uint8_t>& a = decoded[t].texture.pixels;
-    const std::vector<uint8_t>& b = reference[t].texture.pixels;
-    for (size_t k = 0; k < a.size() && k < b.size(); ++k) {
-      const double d = static_cast<double>(a[k]) - b[k];
-      sum += d * d;
-    }
-    n += std::min(a.size(), b.size());
-  }
-  if (n == 0 || sum == 0) return 99;
-  return 10 * std::log10(255.0 * 255.0 / (sum / n));
+  ImageError error;
+  for (size_t t = 0; t < decoded.size() && t < reference.size(); ++t)
+    error.Add(decoded[t].texture, reference[t].texture);
+  return error.samples() ? error.psnr_db() : 99;
 }
 
 }  // namespace

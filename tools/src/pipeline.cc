@@ -188,25 +188,6 @@ Status WriteMesh(const std::string& path, MeshFormat format, const Mesh& mesh) {
   return InvalidArgument("mesh format");
 }
 
-void MapError::Accumulate(const DisplacementMap& decoded, const DisplacementMap& reference) {
-  for (size_t k = 0; k < decoded.mask.size() && k < reference.mask.size(); ++k) {
-    if (decoded.mask[k] != reference.mask[k]) {
-      ++mask_mismatches;
-      continue;
-    }
-    if (!decoded.mask[k]) continue;
-    const double e = std::abs(decoded.distance_mm[k] - reference.distance_mm[k]);
-    sum_squares_ += e * e;
-    max_mm = std::max(max_mm, e);
-    ++compared;
-  }
-  if (decoded.mask.size() != reference.mask.size())
-    mask_mismatches += static_cast<int64_t>(std::max(decoded.mask.size(), reference.mask.size()) -
-                                            std::min(decoded.mask.size(), reference.mask.size()));
-}
-
-void MapError::Finish() { rms_mm = compared ? std::sqrt(sum_squares_ / compared) : 0; }
-
 std::string FrameFileName(const std::string& prefix, int index, const std::string& extension) {
   char name[64];
   std::snprintf(name, sizeof(name), "%s_%05d.%s", prefix.c_str(), index, extension.c_str());

@@ -5,13 +5,14 @@
 #include <functional>
 #include <string>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/audio.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/mesh.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/metrics.h"
+#include "facecast/model/status.h"
 
 namespace facecast::tools {
 
@@ -57,20 +58,6 @@ enum class MeshFormat { kPly, kObj, kDrc };
 Result<MeshFormat> ParseMeshFormat(const std::string& name);
 const char* MeshExtension(MeshFormat format);
 Status WriteMesh(const std::string& path, MeshFormat format, const Mesh& mesh);
-
-/// Displacement error of a decoded map against a reference (mm, over pixels valid in both)
-/// and the count of pixels whose validity differs.
-struct MapError {
-  double rms_mm = 0;
-  double max_mm = 0;
-  int64_t compared = 0;
-  int64_t mask_mismatches = 0;
-  void Accumulate(const DisplacementMap& decoded, const DisplacementMap& reference);
-  void Finish();
-
- private:
-  double sum_squares_ = 0;
-};
 
 std::string FrameFileName(const std::string& prefix, int index, const std::string& extension);
 

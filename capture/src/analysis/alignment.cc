@@ -6,7 +6,7 @@
 #include <limits>
 #include <string>
 
-#include "facecast/capture/geometry.h"
+#include "facecast/model/geometry.h"
 
 namespace facecast {
 namespace {

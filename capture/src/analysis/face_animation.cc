@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "facecast/capture/mesh_mapping.h"
 
@@ -35,9 +36,11 @@ Status FaceJawOptions::Validate() const {
 Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& options) {
   FACECAST_RETURN_IF_ERROR(options.Validate());
   if (mesh.vertices.empty()) return InvalidArgument("empty mesh");
+  std::vector<Eigen::Vector3d> vertices(mesh.vertices.size());
+  for (size_t k = 0; k < vertices.size(); ++k) vertices[k] = mesh.vertices[k].cast<double>();
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector3d hi = -lo;
-  for (const Eigen::Vector3d& v : mesh.vertices) {
+  for (const Eigen::Vector3d& v : vertices) {
     lo = lo.cwiseMin(v);
     hi = hi.cwiseMax(v);
   }
@@ -45,7 +48,7 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
   constexpr double kMidLine = 10;  // mm either side of the mid-line
   FaceJaw jaw;
   bool found = false;
-  for (const Eigen::Vector3d& v : mesh.vertices)
+  for (const Eigen::Vector3d& v : vertices)
     if (std::abs(v.x() - mid_x) <= kMidLine && (!found || v.z() > jaw.nose_tip.z())) {
       jaw.nose_tip = v;
       found = true;
@@ -54,7 +57,7 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
   // The menton: the lowest mid-line point still facing forwards (less than 45 mm behind the
   // nose tip), so the neck and the underside of the chin do not count.
   jaw.chin_y_mm = jaw.nose_tip.y();
-  for (const Eigen::Vector3d& v : mesh.vertices)
+  for (const Eigen::Vector3d& v : vertices)
     if (std::abs(v.x() - mid_x) <= kMidLine && v.z() > jaw.nose_tip.z() - 45)
       jaw.chin_y_mm = std::min(jaw.chin_y_mm, v.y());
   if (jaw.nose_tip.y() - jaw.chin_y_mm < options.mouth_band_mm)
@@ -70,7 +73,7 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
   const double profile_top = top + kReach * kBin;
   const int bins = static_cast<int>(std::ceil((top - bottom) / kBin)) + 2 * kReach + 1;
   std::vector<double> front(static_cast<size_t>(bins), -std::numeric_limits<double>::infinity());
-  for (const Eigen::Vector3d& v : mesh.vertices)
+  for (const Eigen::Vector3d& v : vertices)
     if (std::abs(v.x() - mid_x) <= 3 && v.y() <= profile_top) {
       const int bin = static_cast<int>((profile_top - v.y()) / kBin);
       if (bin < bins)
@@ -97,7 +100,7 @@ Result<FaceJaw> FitFaceJaw(const TriangleMesh& mesh, const FaceJawOptions& optio
   jaw.axis = Eigen::Vector3d::UnitX();
   jaw.weight.resize(mesh.vertices.size());
   for (size_t k = 0; k < mesh.vertices.size(); ++k) {
-    const Eigen::Vector3d& v = mesh.vertices[k];
+    const Eigen::Vector3d& v = vertices[k];
     jaw.weight[k] = SmoothStep((jaw.mouth_y_mm - v.y()) / options.mouth_band_mm) *
                     SmoothStep((v.z() - jaw.pivot.z()) / options.axis_band_mm);
   }
@@ -111,7 +114,8 @@ TriangleMesh OpenJaw(const TriangleMesh& mesh, const FaceJaw& jaw, double angle_
     const double w = jaw.weight[k];
     if (w <= 0 || angle_rad == 0) continue;  // unmoved vertices stay bit-exact
     const Eigen::AngleAxisd turn(w * angle_rad, jaw.axis);
-    out.vertices[k] = jaw.pivot + turn * (mesh.vertices[k] - jaw.pivot);
+    out.vertices[k] =
+        (jaw.pivot + turn * (mesh.vertices[k].cast<double>() - jaw.pivot)).cast<float>();
   }
   return out;
 }

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <string>
 
-#include "facecast/capture/geometry.h"
+#include "facecast/model/geometry.h"
 
 namespace facecast {
 namespace {

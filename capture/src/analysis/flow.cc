@@ -5,7 +5,7 @@
 #include <cmath>
 #include <string>
 
-#include "facecast/capture/geometry.h"
+#include "facecast/model/geometry.h"
 
 namespace facecast {
 namespace {

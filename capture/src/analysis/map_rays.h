@@ -7,7 +7,7 @@
 
 #include <Eigen/Core>
 
-#include "facecast/capture/geometry.h"
+#include "facecast/model/geometry.h"
 
 namespace facecast::analysis {
 

@@ -7,7 +7,7 @@
 #include <Eigen/Core>
 
 #include "facecast/capture/mesh_types.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -10,51 +10,17 @@
 
 #include <Eigen/Dense>
 
+#include "parallel.h"
+
 namespace facecast {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-double Ms(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since)
-      .count();
-}
-
-// CPU ms consumed so far by the calling thread.
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
-}
-
-// CPU ms consumed so far by the whole process (stages that run their own thread pools).
-double ProcessCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
-}
-
-// body(k) for k in [0, count) on up to `threads` threads (the caller is one); the items are
-// independent, so the result does not depend on the thread count. Returns the CPU ms all
-// participating threads spent.
-template <typename Body>
-double ParallelFor(int count, int threads, const Body& body) {
-  std::atomic<int> next{0};
-  const int workers = std::max(1, std::min(threads, count));
-  std::vector<double> cpu(workers, 0.0);
-  auto worker = [&](int slot) {
-    const double c0 = ThreadCpuMs();
-    for (int k = next++; k < count; k = next++) body(k);
-    cpu[slot] = ThreadCpuMs() - c0;
-  };
-  std::vector<std::thread> pool;
-  for (int k = 1; k < workers; ++k) pool.emplace_back(worker, k);
-  worker(0);
-  for (auto& t : pool) t.join();
-  double total = 0;
-  for (double c : cpu) total += c;
-  return total;
-}
+using parallel::ParallelFor;
+using parallel::ProcessCpuMs;
+using parallel::ThreadCpuMs;
+double Ms(std::chrono::steady_clock::time_point since) { return parallel::ElapsedMs(since); }
 
 // Bilinear sample of a map; false unless all four neighbours are valid.
 bool SampleMap(const DisplacementMap& map, double column, double row, double* value) {

@@ -7,6 +7,7 @@
 #include <string>
 #include <thread>
 
+#include "parallel.h"
 #include "raycaster.h"
 
 namespace facecast {
@@ -17,14 +18,7 @@ constexpr double kPi = 3.14159265358979323846;
 // Runs body(row) for rows [0, rows) on `threads` threads.
 template <typename Body>
 void ParallelRows(int rows, int threads, const Body& body) {
-  std::atomic<int> next{0};
-  auto worker = [&] {
-    for (int row = next++; row < rows; row = next++) body(row);
-  };
-  std::vector<std::thread> pool;
-  for (int k = 1; k < std::max(1, threads); ++k) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+  parallel::ParallelFor(rows, threads, body);
 }
 
 void GaussianBlur(std::vector<float>* image, int width, int height, double sigma) {

@@ -16,39 +16,22 @@
 
 #include <Eigen/Dense>
 
+#include "parallel.h"
+
 namespace facecast {
 namespace {
 
 constexpr int kPeaks = 4;
 constexpr float kNone = -2.0f;
 
-double Ms(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since)
-      .count();
-}
-
-// CPU ms consumed so far by the calling thread.
-double ThreadCpuMs() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
-}
+using parallel::ThreadCpuMs;
+double Ms(std::chrono::steady_clock::time_point since) { return parallel::ElapsedMs(since); }
 
 // Runs `worker` on the calling thread and threads - 1 helpers; adds the helpers' CPU ms to
 // *helper_cpu_ms (the caller's own CPU is measured by the caller).
 template <typename Worker>
 void RunWorkers(int threads, const Worker& worker, double* helper_cpu_ms) {
-  std::vector<double> cpu(std::max(0, threads - 1), 0.0);
-  std::vector<std::thread> pool;
-  for (int k = 1; k < threads; ++k)
-    pool.emplace_back([&, k] {
-      const double c0 = ThreadCpuMs();
-      worker();
-      cpu[k - 1] = ThreadCpuMs() - c0;
-    });
-  worker();
-  for (auto& t : pool) t.join();
-  for (double c : cpu) *helper_cpu_ms += c;
+  *helper_cpu_ms += parallel::RunOnThreads(threads, worker);
 }
 
 // Box mean and 1/sqrt(sum of squared deviations) of every (2w+1)^2 window; inv = 0 where the

@@ -9,9 +9,9 @@
 #include <fstream>
 #include <memory>
 
+#include "facecast/av/ffmpeg.h"
+
 extern "C" {
-#include <libavcodec/avcodec.h>
-#include <libavformat/avformat.h>
 #include <libavutil/channel_layout.h>
 #include <libavutil/error.h>
 #include <libavutil/opt.h>
@@ -21,78 +21,17 @@ extern "C" {
 namespace facecast {
 namespace {
 
-std::string AvError(int code) {
-  char text[AV_ERROR_MAX_STRING_SIZE] = {0};
-  av_strerror(code, text, sizeof(text));
-  return text;
-}
+using av::CodecContextPtr;
+using av::FramePtr;
+using av::PacketPtr;
+using FormatInputPtr = av::InputContextPtr;
+using SwrPtr = av::ResamplerPtr;
 
-struct FormatInputDeleter {
-  void operator()(AVFormatContext* c) const { avformat_close_input(&c); }
-};
-struct CodecContextDeleter {
-  void operator()(AVCodecContext* c) const { avcodec_free_context(&c); }
-};
-struct FrameDeleter {
-  void operator()(AVFrame* f) const { av_frame_free(&f); }
-};
-struct PacketDeleter {
-  void operator()(AVPacket* p) const { av_packet_free(&p); }
-};
-struct SwrDeleter {
-  void operator()(SwrContext* s) const { swr_free(&s); }
-};
-// An AVIOContext owns its buffer through av_malloc; free both.
-struct AvioDeleter {
-  void operator()(AVIOContext* io) const {
-    if (io == nullptr) return;
-    av_freep(&io->buffer);
-    avio_context_free(&io);
-  }
-};
-using FormatInputPtr = std::unique_ptr<AVFormatContext, FormatInputDeleter>;
-using CodecContextPtr = std::unique_ptr<AVCodecContext, CodecContextDeleter>;
-using FramePtr = std::unique_ptr<AVFrame, FrameDeleter>;
-using PacketPtr = std::unique_ptr<AVPacket, PacketDeleter>;
-using SwrPtr = std::unique_ptr<SwrContext, SwrDeleter>;
-using AvioPtr = std::unique_ptr<AVIOContext, AvioDeleter>;
+std::string AvError(int code) { return av::ErrorString(code); }
 
 // Bounds on what a decoded frame may claim before we build a resampler for it.
 constexpr int kMaxInputRateHz = 768000;
 constexpr int kMaxInputChannels = 64;
-
-// A read-only view of a memory buffer for a custom AVIOContext.
-struct MemoryReader {
-  const uint8_t* data = nullptr;
-  size_t size = 0;
-  size_t position = 0;
-
-  static int Read(void* opaque, uint8_t* buffer, int capacity) {
-    auto* self = static_cast<MemoryReader*>(opaque);
-    const size_t left = self->size - self->position;
-    if (left == 0) return AVERROR_EOF;
-    const size_t n = std::min(left, static_cast<size_t>(capacity));
-    std::memcpy(buffer, self->data + self->position, n);
-    self->position += n;
-    return static_cast<int>(n);
-  }
-  static int64_t Seek(void* opaque, int64_t offset, int whence) {
-    auto* self = static_cast<MemoryReader*>(opaque);
-    whence &= ~AVSEEK_FORCE;
-    if (whence == AVSEEK_SIZE) return static_cast<int64_t>(self->size);
-    int64_t base = 0;
-    if (whence == SEEK_CUR)
-      base = static_cast<int64_t>(self->position);
-    else if (whence == SEEK_END)
-      base = static_cast<int64_t>(self->size);
-    else if (whence != SEEK_SET)
-      return AVERROR(EINVAL);
-    const int64_t target = base + offset;
-    if (target < 0 || target > static_cast<int64_t>(self->size)) return AVERROR(EINVAL);
-    self->position = static_cast<size_t>(target);
-    return target;
-  }
-};
 
 // Converts decoded frames of any layout/format/rate to mono s16 at a fixed rate, appending to
 // a clip with a cap on the number of samples.
@@ -327,16 +266,10 @@ Result<AudioClip> ReadAudioMemory(const uint8_t* data, size_t size,
   Status status;
   const AVInputFormat* forced = FindFormat(options, &status);
   FACECAST_RETURN_IF_ERROR(status);
-  MemoryReader reader{data, size, 0};
-  constexpr int kBufferSize = 32768;
-  auto* buffer = static_cast<uint8_t*>(av_malloc(kBufferSize));
-  if (buffer == nullptr) return Internal("out of memory");
-  AvioPtr io(avio_alloc_context(buffer, kBufferSize, 0, &reader, &MemoryReader::Read, nullptr,
-                                &MemoryReader::Seek));
-  if (!io) {
-    av_free(buffer);
-    return Internal("avio_alloc_context failed");
-  }
+  av::MemoryReader reader{data, size, 0};
+  Result<av::IoContextPtr> opened = av::OpenMemoryIo(&reader);
+  if (!opened.ok()) return opened.status();
+  av::IoContextPtr io = std::move(*opened);
   AVFormatContext* raw = avformat_alloc_context();
   if (raw == nullptr) return Internal("avformat_alloc_context failed");
   raw->pb = io.get();

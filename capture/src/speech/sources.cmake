@@ -6,7 +6,7 @@ target_sources(facecast_capture PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/audio.cc
   ${CMAKE_CURRENT_LIST_DIR}/espeak.cc
   ${CMAKE_CURRENT_LIST_DIR}/phonemes.cc)
-target_link_libraries(facecast_capture PRIVATE PkgConfig::FFMPEG PkgConfig::ESPEAK_NG)
+target_link_libraries(facecast_capture PRIVATE facecast::av PkgConfig::FFMPEG PkgConfig::ESPEAK_NG)
 # Debian's sphinxbase.pc names /usr/include/sphinxbase, which the package does not ship
 # (its headers are under the multiarch folder), and CMake refuses an imported target with a
 # missing include folder; so PocketSphinx is linked from the pkg-config variables instead.

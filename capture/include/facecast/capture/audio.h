@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -10,7 +10,7 @@
 
 #include "facecast/capture/mesh_types.h"
 #include "facecast/capture/rig.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

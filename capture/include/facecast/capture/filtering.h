@@ -9,8 +9,8 @@
 
 #include <vector>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

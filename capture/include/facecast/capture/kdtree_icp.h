@@ -5,10 +5,10 @@
 
 #include <Eigen/Geometry>
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
 #include "facecast/capture/registration.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -12,39 +12,13 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/mesh.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
-
-/// An indexed triangle mesh, vertices in mm, with optional texture coordinates.
-struct TriangleMesh {
-  std::vector<Eigen::Vector3d> vertices;
-  std::vector<std::array<int, 3>> triangles;
-  /// Texture coordinates in OBJ convention: u to the right, v upwards, (0, 0) at the
-  /// bottom-left corner of the texture image. Empty for an untextured mesh.
-  std::vector<Eigen::Vector2d> uvs;
-  /// Empty, or one entry per triangle: indices into `uvs` of its three corners.
-  std::vector<std::array<int, 3>> uv_triangles;
-
-  bool textured() const { return !uv_triangles.empty(); }
-};
-
-/// Reads a PLY file (binary little/big endian or ASCII) with float/double x, y, z vertex
-/// properties (others skipped) and faces given as lists of vertex indices (polygons are
-/// fanned into triangles). Rejects truncated files, bad indices and more than 50 million
-/// elements.
-[[nodiscard]] Result<TriangleMesh> ReadPly(const std::string& path);
-
-/// Reads a Wavefront OBJ file: `v x y z` vertices, `vt u v` texture coordinates and `f`
-/// faces whose corners are `v`, `v/vt`, `v/vt/vn` or `v//vn` (1-based, or negative =
-/// relative to the end; polygons are fanned into triangles); other statements are ignored.
-/// The mesh is textured when every face gives vt indices. Rejects files over 1 GiB, more than
-/// 50 million elements, polygons over 1000 corners, truncated or non-numeric lines, faces
-/// that mix corners with and without vt, and out-of-range indices; errors name the line.
-[[nodiscard]] Result<TriangleMesh> ReadObj(const std::string& path);
 
 /// Maps `mesh`, moved into the world by `placement`, onto the rays of `ellipsoid` (world):
 /// each triangle is projected into the (theta, phi) domain and the rays of the pixels it
@@ -55,7 +29,7 @@ struct TriangleMesh {
                                               const Ellipsoid& ellipsoid,
                                               const MapGeometry& geometry);
 
-/// Where a map pixel's ray hits a mesh: the triangle (index into TriangleMesh::triangles,
+/// Where a map pixel's ray hits a mesh: the triangle (index into TriangleMesh::faces,
 /// -1 for no hit) and the barycentric weights b1, b2 of its second and third corners (the
 /// first corner weighs 1 - b1 - b2).
 struct MeshHit {

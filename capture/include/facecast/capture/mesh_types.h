@@ -1,6 +1,6 @@
-// Small image and mesh types of the reconstruction core (thesis ch. 3-4): 8-bit grey and
-// float images, and the textured triangle mesh the rig simulator renders and the stereo
-// pipeline produces. capture does not depend on codec, so this is not codec's Mesh.
+// Small image types of the reconstruction core (thesis ch. 3-4), 8-bit grey and float
+// images, and the scenes the rig simulator renders, as facecast::TriangleMesh
+// (facecast/model/mesh.h, the one mesh type).
 #pragma once
 
 #include <array>
@@ -11,7 +11,8 @@
 #include <Eigen/Core>
 
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/mesh.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 
@@ -41,24 +42,6 @@ struct FloatImage {
   float At(int x, int y) const { return values[static_cast<size_t>(y) * width + x]; }
   bool empty() const { return values.empty(); }
 };
-
-/// An indexed triangle mesh in mm with optional per-vertex RGB colour (the "texture" the
-/// simulator's colour cameras see) and optional per-vertex confidence (stereo NCC score).
-struct TriangleMesh {
-  std::vector<Eigen::Vector3f> vertices;        ///< mm
-  std::vector<std::array<uint32_t, 3>> faces;   ///< vertex indices
-  std::vector<std::array<uint8_t, 3>> colours;  ///< empty or one per vertex
-  std::vector<float> confidence;                ///< empty or one per vertex, 0..1
-
-  /// Checks there are vertices and faces, indices in range and finite coordinates.
-  Status Validate() const;
-  /// Applies world = R * p + t to every vertex.
-  void Transform(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& translation_mm);
-};
-
-/// Reads a PLY mesh (ASCII or binary little-endian; vertex x y z as float or double, optional
-/// red green blue uchar; faces as a list of int/uint vertex indices, polygons fanned).
-Result<TriangleMesh> LoadPly(const std::string& path);
 
 /// A square plane of side `size_mm` centred at `centre`, facing `normal`, with
 /// `cells` x `cells` quads; coloured with a soft checker so colour images show structure.

@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "facecast/capture/audio.h"
-#include "facecast/capture/status.h"
 #include "facecast/capture/viseme.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -11,12 +11,12 @@
 #include <Eigen/Core>
 
 #include "facecast/capture/calibration.h"
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
 #include "facecast/capture/mesh_types.h"
 #include "facecast/capture/rig.h"
-#include "facecast/capture/status.h"
 #include "facecast/capture/stereo.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -13,9 +13,9 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -12,9 +12,9 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "facecast/capture/maps.h"
 #include "facecast/capture/mesh_types.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -7,11 +7,11 @@
 #include <cstdint>
 #include <vector>
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
 #include "facecast/capture/viseme.h"
 #include "facecast/capture/viseme_library.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

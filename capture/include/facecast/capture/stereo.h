@@ -8,7 +8,7 @@
 #pragma once
 
 #include "facecast/capture/mesh_types.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

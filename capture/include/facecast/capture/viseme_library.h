@@ -10,10 +10,10 @@
 #include <vector>
 
 #include "facecast/capture/flow.h"
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
 #include "facecast/capture/viseme.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

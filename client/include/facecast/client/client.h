@@ -14,8 +14,8 @@
 #include <memory>
 #include <string>
 
-#include "facecast/capture/status.h"
 #include "facecast/codec/encoder.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast::client {

@@ -19,13 +19,13 @@
 #include <vector>
 
 #include "facecast/capture/audio.h"
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
 #include "facecast/capture/speech_synthesis.h"
-#include "facecast/capture/status.h"
 #include "facecast/capture/viseme.h"
 #include "facecast/capture/viseme_library.h"
 #include "facecast/codec/audio.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast::client {

@@ -13,8 +13,8 @@
 #include <memory>
 #include <string>
 
-#include "facecast/capture/status.h"
 #include "facecast/codec/encoder.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {

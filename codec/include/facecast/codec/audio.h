@@ -11,7 +11,7 @@
 #include <memory>
 #include <vector>
 
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {

@@ -4,9 +4,9 @@
 
 #include <memory>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
 #include "facecast/codec/encoder.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {

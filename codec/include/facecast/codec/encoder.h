@@ -6,10 +6,10 @@
 #include <memory>
 #include <vector>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
 #include "facecast/codec/audio.h"
 #include "facecast/codec/options.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {

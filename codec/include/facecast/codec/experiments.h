@@ -4,8 +4,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

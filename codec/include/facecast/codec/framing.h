@@ -6,8 +6,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "facecast/capture/status.h"
 #include "facecast/codec/encoder.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {

@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -3,9 +3,9 @@
 
 #include <string>
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {

@@ -10,7 +10,7 @@
 #include <string>
 #include <string_view>
 
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast::server {

@@ -6,7 +6,7 @@
 #include <string>
 #include <string_view>
 
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 
 namespace facecast::server {
 

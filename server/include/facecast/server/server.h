@@ -20,7 +20,7 @@
 #include <memory>
 #include <string>
 
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 #include "facecast/server/options.h"
 
 namespace facecast::server {

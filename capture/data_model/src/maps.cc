@@ -1,4 +1,4 @@
-#include "facecast/capture/maps.h"
+#include "facecast/model/maps.h"
 
 #include <algorithm>
 #include <cmath>

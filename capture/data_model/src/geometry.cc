@@ -1,4 +1,4 @@
-#include "facecast/capture/geometry.h"
+#include "facecast/model/geometry.h"
 
 #include <cmath>
 #include <string>

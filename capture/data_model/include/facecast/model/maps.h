@@ -5,8 +5,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -6,7 +6,7 @@
 #include <limits>
 #include <random>
 
-#include "facecast/capture/maps.h"
+#include "facecast/model/maps.h"
 
 namespace facecast {
 namespace {

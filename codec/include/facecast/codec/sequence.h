@@ -6,8 +6,9 @@
 #include <string>
 #include <vector>
 
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/image_io.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 
@@ -60,11 +61,5 @@ class SequenceReader {
   SequenceInfo info_;
   std::vector<FrameEntry> frames_;
 };
-
-/// PNG and PFM helpers shared by the tools (8-bit RGB PNG; float32 single-channel PFM).
-Status WritePng(const std::string& path, const ImageRgb8& image);
-Result<ImageRgb8> ReadPng(const std::string& path);
-Status WritePfm(const std::string& path, int width, int height, const std::vector<float>& values);
-Result<std::vector<float>> ReadPfm(const std::string& path, int* width, int* height);
 
 }  // namespace facecast

@@ -6,7 +6,7 @@
 #include <limits>
 #include <numbers>
 
-#include "facecast/capture/geometry.h"
+#include "facecast/model/geometry.h"
 
 namespace facecast {
 namespace {

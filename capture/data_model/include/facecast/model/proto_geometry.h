@@ -1,9 +1,11 @@
-// Conversions between the capture data model and the protobuf stream messages.
+// Conversions between the geometric vocabulary types (vectors, map geometry, ellipsoid,
+// pose) and their protobuf messages (proto/stream.proto). The frame header built from them
+// is the codec's: facecast/codec/frame_header.h.
 #pragma once
 
-#include "facecast/capture/geometry.h"
-#include "facecast/capture/maps.h"
-#include "facecast/capture/status.h"
+#include "facecast/model/geometry.h"
+#include "facecast/model/maps.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast {
@@ -18,12 +20,5 @@ void ToProto(const Ellipsoid& e, proto::Ellipsoid* out);
 Result<Ellipsoid> FromProto(const proto::Ellipsoid& e);
 void ToProto(const Pose& pose, proto::Pose* out);
 Pose FromProto(const proto::Pose& pose);
-
-/// Frame header of an EllipsoidFrame (pts = index unless the caller overrides it). With
-/// `compact`, ellipsoid and pose travel as float32 in compact_geometry (lossy streams).
-proto::FrameHeader MakeFrameHeader(const EllipsoidFrame& frame, bool keyframe,
-                                   bool compact = false);
-/// Copies ellipsoid, pose, timestamp and index from a header into `frame`.
-Status ApplyFrameHeader(const proto::FrameHeader& header, EllipsoidFrame* frame);
 
 }  // namespace facecast

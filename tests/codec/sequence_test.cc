@@ -12,7 +12,7 @@
 #include <string>
 
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/sequence.h"
+#include "facecast/codec/sequence.h"
 
 namespace facecast {
 namespace {

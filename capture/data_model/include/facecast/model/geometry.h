@@ -5,7 +5,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "facecast/capture/status.h"
+#include "facecast/model/status.h"
 
 namespace facecast {
 

@@ -1,0 +1,78 @@
+// Error metrics written once for every evaluation, benchmark and encoder that reports them:
+// PSNR and SSIM of texture maps, RMS / maximum error of displacement maps, and the distance of
+// points to a triangle mesh. Units: mm for lengths, dB for PSNR.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "facecast/model/maps.h"
+#include "facecast/model/mesh.h"
+
+namespace facecast {
+
+/// PSNR of 8-bit samples, 10 log10(255^2 / mse) dB; 99 dB for mse 0 (identical), NaN for NaN
+/// (nothing compared).
+double PsnrDb(double mse);
+
+/// Squared error of 8-bit RGB samples accumulated over images (one PSNR for a sequence).
+class ImageError {
+ public:
+  /// Adds every pixel of `a` against `b`, or only those whose `mask` byte (one per pixel) is
+  /// non-zero when `mask` has one entry per pixel; sizes that differ compare the common prefix.
+  void Add(const ImageRgb8& a, const ImageRgb8& b, const std::vector<uint8_t>& mask = {});
+  int64_t samples() const { return samples_; }
+  /// Mean squared error per sample; NaN when nothing was compared.
+  double mse() const;
+  /// PsnrDb(mse()).
+  double psnr_db() const;
+
+ private:
+  int64_t sum_squares_ = 0;
+  int64_t samples_ = 0;
+};
+
+/// SSIM of the luma (BT.601) of two RGB images of one size, Gaussian 11x11 window, sigma 1.5
+/// (Wang et al. 2004 constants); the mean over the pixels `covered` marks (all when empty).
+double Ssim(const ImageRgb8& a, const ImageRgb8& b, const std::vector<uint8_t>& covered = {});
+
+/// Error of a decoded displacement map against a reference, accumulated over frames: RMS and
+/// maximum over the pixels valid in both, and the pixels whose validity differs.
+struct MapError {
+  double rms_mm = 0;  ///< after Finish; 0 when nothing was compared
+  double max_mm = 0;
+  int64_t compared = 0;
+  int64_t mask_mismatches = 0;
+  void Accumulate(const DisplacementMap& decoded, const DisplacementMap& reference);
+  void Finish();
+
+ private:
+  double sum_squares_ = 0;
+};
+
+/// RMS and maximum of distances (mm) added one at a time.
+struct DistanceError {
+  double sum_squares = 0, max_mm = 0;
+  int64_t count = 0;
+  void Add(double distance_mm);
+  /// NaN when nothing was added.
+  double rms() const;
+};
+
+class SurfaceGridImpl;
+
+/// Distance from points to a triangle mesh (mm), through a uniform 3 mm grid of triangle
+/// references; exact closest-point distances, capped at 100 mm. Copies share the grid.
+class SurfaceDistance {
+ public:
+  explicit SurfaceDistance(const TriangleMesh& mesh);
+  double Distance(const Eigen::Vector3d& point) const;
+
+ private:
+  std::shared_ptr<const SurfaceGridImpl> impl_;
+};
+
+}  // namespace facecast
