@@ -719,6 +719,35 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images,
     if (points.empty()) return InvalidData("reconstruction: no surface points were matched");
     e = EllipsoidFromPoints(points, options_.map.alpha);
   }
+  MapOntoEllipsoid(images, e, index, timestamp_us, &out);
+  out.stats.total_ms = Ms(start);
+  return out;
+}
+
+Result<Reconstruction> Reconstructor::Remap(const RigFrame& images, Reconstruction measured,
+                                            const Ellipsoid& ellipsoid, uint32_t index,
+                                            int64_t timestamp_us) const {
+  const auto start = std::chrono::steady_clock::now();
+  const size_t units = pairs_.size();
+  if (images.units.size() != units || measured.meshes.size() != units)
+    return InvalidArgument("remap: " + std::to_string(images.units.size()) + " units of images, " +
+                           std::to_string(measured.meshes.size()) + " measured meshes for " +
+                           std::to_string(units) + " calibrated pairs");
+  FACECAST_RETURN_IF_ERROR(ellipsoid.Validate().WithContext("remap"));
+  ReconstructionStats& st = measured.stats;
+  st.map_ms = st.fuse_ms = st.holes_ms = st.texture_ms = 0;
+  st.map_cpu_ms = st.fuse_cpu_ms = st.holes_cpu_ms = st.texture_cpu_ms = 0;
+  st.mapped = st.filled = st.non_injective = 0;
+  const double measured_ms = st.total_ms;
+  MapOntoEllipsoid(images, ellipsoid, index, timestamp_us, &measured);
+  st.total_ms = measured_ms + Ms(start);
+  return measured;
+}
+
+void Reconstructor::MapOntoEllipsoid(const RigFrame& images, const Ellipsoid& e, uint32_t index,
+                                     int64_t timestamp_us, Reconstruction* out_ptr) const {
+  Reconstruction& out = *out_ptr;
+  const int units = static_cast<int>(pairs_.size());
   auto t0 = std::chrono::steady_clock::now();
   out.views.resize(units);
   out.stats.map_cpu_ms = ParallelFor(units, options_.threads, [&](int u) {
@@ -753,8 +782,6 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images,
   out.frame.ellipsoid = e;
   out.frame.index = index;
   out.frame.timestamp_us = timestamp_us;
-  out.stats.total_ms = Ms(start);
-  return out;
 }
 
 }  // namespace facecast

@@ -161,7 +161,22 @@ class Reconstructor {
   Result<Reconstruction> Reconstruct(const RigFrame& images, const Ellipsoid* ellipsoid,
                                      uint32_t index, int64_t timestamp_us) const;
 
+  /// Maps a frame already measured by Reconstruct (`measured`: its per-unit meshes and
+  /// disparities are kept, rectification, stereo and triangulation are not run again) onto
+  /// `ellipsoid` (world frame, mm): the views, fused map, texture and frame are computed
+  /// anew, bit-identical to Reconstruct(images, &ellipsoid, index, timestamp_us). `images`
+  /// are the frame's own (their colour images give the texture). The stats keep the
+  /// measurement's stages and take this mapping's; total_ms is the sum of both calls.
+  Result<Reconstruction> Remap(const RigFrame& images, Reconstruction measured,
+                               const Ellipsoid& ellipsoid, uint32_t index,
+                               int64_t timestamp_us) const;
+
  private:
+  /// The ellipsoid-dependent stages (mapping, fusion, hole filling, texture, packing) of
+  /// `out`'s meshes onto `e`; adds their times to out->stats.
+  void MapOntoEllipsoid(const RigFrame& images, const Ellipsoid& e, uint32_t index,
+                        int64_t timestamp_us, Reconstruction* out) const;
+
   std::vector<StereoCalibration> pairs_;
   std::vector<CameraModel> colour_;
   std::vector<Rectification> rectifications_;
