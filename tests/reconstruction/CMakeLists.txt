@@ -4,6 +4,8 @@
 facecast_add_test(reconstruction_rig_test SOURCES rig_test.cc LIBS facecast::capture)
 facecast_add_test(reconstruction_stereo_test SOURCES stereo_test.cc LIBS facecast::capture)
 facecast_add_test(reconstruction_pipeline_test SOURCES pipeline_test.cc LIBS facecast::capture)
+facecast_add_test(reconstruction_capture_session_test SOURCES capture_session_test.cc
+  LIBS facecast::capture)
 add_test(NAME reconstruction_capture_cli
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/capture_cli_test.sh $<TARGET_FILE:facecast>)
 set_tests_properties(reconstruction_capture_cli PROPERTIES TIMEOUT 300)

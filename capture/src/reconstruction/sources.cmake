@@ -2,6 +2,7 @@
 # triangulation, ellipsoidal mapping, fusion, hole filling and texture blending.
 set(_facecast_rec ${CMAKE_CURRENT_LIST_DIR})
 target_sources(facecast_capture PRIVATE
+  ${_facecast_rec}/capture_session.cc
   ${_facecast_rec}/mesh_types.cc
   ${_facecast_rec}/raycaster.cc
   ${_facecast_rec}/rig.cc)
