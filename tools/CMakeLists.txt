@@ -19,7 +19,12 @@ add_executable(facecast
   src/cmd_conformance.cc
   src/cmd_bench.cc
   src/cmd_bench_rd.cc
+  src/capture_tools.cc
   src/cmd_capture.cc
+  src/cmd_calibrate.cc
+  src/cmd_stereo.cc
+  src/cmd_bench_capture.cc
+  src/cmd_eval_capture.cc
   src/cmd_eval.cc
   src/cmd_analysis.cc
   src/cmd_phonemes.cc

@@ -11,7 +11,8 @@ int RunInspect(int argc, char** argv);
 int RunConformance(int argc, char** argv);
 int RunBench(int argc, char** argv);
 int RunBenchRd(int argc, char** argv);  ///< `facecast bench rd ...`
-// Reconstruction core (thesis ch. 3-4), tools/src/cmd_capture.cc.
+// Reconstruction core (thesis ch. 3-4): tools/src/cmd_capture.cc, cmd_calibrate.cc,
+// cmd_stereo.cc and cmd_bench_capture.cc (shared helpers in capture_tools.h).
 int RunCapture(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);
 int RunStereo(int argc, char** argv);
@@ -20,7 +21,7 @@ int RunBenchCapture(int argc, char** argv);  ///< `facecast bench rig|stereo ...
 int RunEval(int argc, char** argv);
 int RunBenchAnalysis(int argc, char** argv);  ///< `facecast bench registration ...`
 // `facecast eval NAME` dispatches to these (cmd_eval.cc holds the table).
-int RunEvalCapture(int argc, char** argv);       ///< cmd_capture.cc
+int RunEvalCapture(int argc, char** argv);       ///< cmd_eval_capture.cc
 int RunEvalRegistration(int argc, char** argv);  ///< cmd_eval.cc
 int RunEvalFilter(int argc, char** argv);        ///< cmd_analysis.cc
 int RunEvalAlignment(int argc, char** argv);     ///< cmd_analysis.cc
