@@ -41,10 +41,9 @@ std::string BinaryQuad(bool big_endian) {
                      "property list uchar int vertex_indices\nend_header\n";
   const float xy[4][2] = {{-15, -15}, {15, -15}, {15, 15}, {-15, 15}};
   for (int k = 0; k < 4; ++k) {
-    text += Bytes(xy[k][0], big_endian) + Bytes(xy[k][1], big_endian) +
-            Bytes(60.0 + k, big_endian);
-    text += std::string{static_cast<char>(10 * k), static_cast<char>(20 * k),
-                        static_cast<char>(200)};
+    text += Bytes(xy[k][0], big_endian) + Bytes(xy[k][1], big_endian) + Bytes(60.0 + k, big_endian);
+    text +=
+        std::string{static_cast<char>(10 * k), static_cast<char>(20 * k), static_cast<char>(200)};
     text += Bytes(0.5f, big_endian);
   }
   text += std::string(1, '\4');
@@ -98,16 +97,19 @@ TEST(ModelMesh, PlyRefusals) {
       {"truncated body", header + "0 0 0\n1 0 0\n", "truncated"},
       {"index out of range", header + "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", "out of range"},
       {"negative index", header + "0 0 0\n1 0 0\n0 1 0\n3 0 1 -1\n", "out of range"},
-      {"no z", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
-               "end_header\n0 0\n",
+      {"no z",
+       "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+       "end_header\n0 0\n",
        "lacks x y z"},
-      {"huge count", "ply\nformat ascii 1.0\nelement vertex 4000000000\nproperty float x\n"
-                     "end_header\n",
+      {"huge count",
+       "ply\nformat ascii 1.0\nelement vertex 4000000000\nproperty float x\n"
+       "end_header\n",
        "bad element line"},
       {"unknown format", "ply\nformat binary_middle_endian 1.0\nend_header\n", "format"},
       {"non-finite", header + "0 0 nan\n1 0 0\n0 1 0\n3 0 1 2\n", "non-finite"},
-      {"no faces", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                   "property float y\nproperty float z\nend_header\n0 0 0\n",
+      {"no faces",
+       "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+       "property float y\nproperty float z\nend_header\n0 0 0\n",
        "no vertices or no faces"},
   };
   for (const auto& c : cases) {

@@ -85,10 +85,10 @@ TEST(ModelMetrics, SurfaceDistanceIsExactForATriangle) {
   mesh.vertices = {{0, 0, 0}, {30, 0, 0}, {0, 30, 0}};
   mesh.faces = {{0, 1, 2}};
   const SurfaceDistance surface(mesh);
-  EXPECT_NEAR(surface.Distance({5, 5, 7}), 7, 1e-9);        // above the inside: the plane
-  EXPECT_NEAR(surface.Distance({-3, -4, 0}), 5, 1e-9);      // beyond a corner: the corner
+  EXPECT_NEAR(surface.Distance({5, 5, 7}), 7, 1e-9);                // above the inside: the plane
+  EXPECT_NEAR(surface.Distance({-3, -4, 0}), 5, 1e-9);              // beyond a corner: the corner
   EXPECT_NEAR(surface.Distance({20, 20, 0}), std::sqrt(50), 1e-9);  // beyond the long edge
-  EXPECT_NEAR(surface.Distance({0, 0, 500}), 100, 1e-9);    // capped at 100 mm
+  EXPECT_NEAR(surface.Distance({0, 0, 500}), 100, 1e-9);            // capped at 100 mm
   DistanceError error;
   EXPECT_TRUE(std::isnan(error.rms()));
   error.Add(3);

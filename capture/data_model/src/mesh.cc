@@ -319,8 +319,9 @@ Result<TriangleMesh> LoadPly(const std::string& path) {
           else if (p.name == "z")
             v.z() = value;
           else if (p.name == "red" || p.name == "green" || p.name == "blue")
-            colour[p.name == "red" ? 0 : p.name == "green" ? 1 : 2] =
-                static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
+            colour[p.name == "red"     ? 0
+                   : p.name == "green" ? 1
+                                       : 2] = static_cast<uint8_t>(std::clamp(value, 0.0, 255.0));
         }
       }
       if (vertices) {
