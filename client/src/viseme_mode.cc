@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <fstream>
 
-#include "facecast/capture/phonemes.h"
 #include "facecast/capture/procedural_head.h"
+#include "facecast/capture/speech/phonemes.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/model/proto_geometry.h"
 

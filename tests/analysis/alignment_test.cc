@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "facecast/capture/alignment.h"
+#include "facecast/capture/analysis/alignment.h"
 
 namespace facecast {
 namespace {

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <random>
 
-#include "facecast/capture/filtering.h"
+#include "facecast/capture/analysis/filtering.h"
 
 namespace facecast {
 namespace {

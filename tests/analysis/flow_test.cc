@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "facecast/capture/flow.h"
+#include "facecast/capture/analysis/flow.h"
 
 namespace facecast {
 namespace {

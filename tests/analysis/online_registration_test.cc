@@ -7,10 +7,10 @@
 
 #include <cmath>
 
-#include "facecast/capture/mesh_mapping.h"
-#include "facecast/capture/online_registration.h"
+#include "facecast/capture/analysis/mesh_mapping.h"
+#include "facecast/capture/analysis/online_registration.h"
+#include "facecast/capture/analysis/registration.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/registration.h"
 
 namespace facecast {
 namespace {

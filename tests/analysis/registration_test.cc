@@ -8,10 +8,10 @@
 #include <fstream>
 #include <random>
 
-#include "facecast/capture/kdtree_icp.h"
-#include "facecast/capture/mesh_mapping.h"
+#include "facecast/capture/analysis/kdtree_icp.h"
+#include "facecast/capture/analysis/mesh_mapping.h"
+#include "facecast/capture/analysis/registration.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/registration.h"
 
 namespace facecast {
 namespace {

@@ -15,8 +15,8 @@
 #include <thread>
 
 #include "../synthesis/synthesis_test_util.h"
-#include "facecast/capture/espeak.h"
 #include "facecast/capture/procedural_head.h"
+#include "facecast/capture/speech/espeak.h"
 #include "facecast/client/client.h"
 #include "facecast/client/commands.h"
 #include "facecast/codec/archive.h"

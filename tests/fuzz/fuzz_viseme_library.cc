@@ -5,8 +5,8 @@
 #include <cstdint>
 #include <cstdlib>
 
-#include "facecast/capture/speech_synthesis.h"
-#include "facecast/capture/viseme_library.h"
+#include "facecast/capture/synthesis/speech_synthesis.h"
+#include "facecast/capture/synthesis/viseme_library.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace facecast;

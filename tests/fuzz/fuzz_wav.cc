@@ -7,7 +7,7 @@
 #include <cstdint>
 #include <cstdlib>
 
-#include "facecast/capture/audio.h"
+#include "facecast/capture/speech/audio.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace facecast;

@@ -7,10 +7,10 @@
 #include <gtest/gtest.h>
 #include <Eigen/Geometry>
 
-#include "facecast/capture/capture_session.h"
+#include "facecast/capture/analysis/registration.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/registration.h"
-#include "facecast/capture/rig.h"
+#include "facecast/capture/reconstruction/capture_session.h"
+#include "facecast/capture/reconstruction/rig.h"
 
 namespace facecast {
 namespace {

@@ -5,8 +5,8 @@
 #include <Eigen/Dense>
 
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/reconstruction.h"
-#include "facecast/capture/rig.h"
+#include "facecast/capture/reconstruction/reconstruction.h"
+#include "facecast/capture/reconstruction/rig.h"
 
 namespace facecast {
 namespace {

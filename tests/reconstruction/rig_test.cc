@@ -4,8 +4,8 @@
 
 #include <gtest/gtest.h>
 
-#include "facecast/capture/calibration.h"
-#include "facecast/capture/rig.h"
+#include "facecast/capture/reconstruction/calibration.h"
+#include "facecast/capture/reconstruction/rig.h"
 
 namespace facecast {
 namespace {

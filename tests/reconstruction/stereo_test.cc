@@ -2,11 +2,11 @@
 
 #include <gtest/gtest.h>
 
-#include "facecast/capture/calibration.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/reconstruction.h"
-#include "facecast/capture/rig.h"
-#include "facecast/capture/stereo.h"
+#include "facecast/capture/reconstruction/calibration.h"
+#include "facecast/capture/reconstruction/reconstruction.h"
+#include "facecast/capture/reconstruction/rig.h"
+#include "facecast/capture/reconstruction/stereo.h"
 
 namespace facecast {
 namespace {

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "facecast/capture/audio.h"
+#include "facecast/capture/speech/audio.h"
 
 namespace facecast {
 namespace {

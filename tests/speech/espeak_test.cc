@@ -5,7 +5,7 @@
 #include <set>
 #include <string>
 
-#include "facecast/capture/espeak.h"
+#include "facecast/capture/speech/espeak.h"
 
 namespace facecast {
 namespace {

@@ -9,8 +9,8 @@
 #include <random>
 #include <string>
 
-#include "facecast/capture/espeak.h"
-#include "facecast/capture/phonemes.h"
+#include "facecast/capture/speech/espeak.h"
+#include "facecast/capture/speech/phonemes.h"
 
 namespace facecast {
 namespace {

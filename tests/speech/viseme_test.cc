@@ -5,7 +5,7 @@
 #include <utility>
 #include <vector>
 
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/speech/viseme.h"
 
 namespace facecast {
 namespace {

@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "facecast/capture/speech_synthesis.h"
+#include "facecast/capture/synthesis/speech_synthesis.h"
 #include "synthesis_test_util.h"
 
 namespace facecast {

@@ -4,7 +4,7 @@
 #include <vector>
 
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/speech/viseme.h"
 
 namespace facecast::testing {
 

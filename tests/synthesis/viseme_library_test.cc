@@ -3,7 +3,7 @@
 
 #include <cmath>
 
-#include "facecast/capture/viseme_library.h"
+#include "facecast/capture/synthesis/viseme_library.h"
 #include "synthesis_test_util.h"
 
 namespace facecast {

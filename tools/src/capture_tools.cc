@@ -8,7 +8,7 @@
 
 #include <Eigen/Geometry>
 
-#include "facecast/capture/calibration.h"
+#include "facecast/capture/reconstruction/calibration.h"
 #include "facecast/codec/sequence.h"
 
 namespace facecast::tools {

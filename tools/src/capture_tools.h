@@ -8,11 +8,11 @@
 #include <vector>
 
 #include "args.h"
-#include "facecast/capture/mesh_types.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/reconstruction.h"
-#include "facecast/capture/rig.h"
-#include "facecast/capture/stereo.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
+#include "facecast/capture/reconstruction/reconstruction.h"
+#include "facecast/capture/reconstruction/rig.h"
+#include "facecast/capture/reconstruction/stereo.h"
 #include "facecast/model/status.h"
 
 namespace facecast::tools {

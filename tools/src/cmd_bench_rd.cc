@@ -14,7 +14,7 @@
 
 #include "args.h"
 #include "commands.h"
-#include "facecast/capture/mesh_mapping.h"
+#include "facecast/capture/analysis/mesh_mapping.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/encoder.h"

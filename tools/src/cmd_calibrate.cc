@@ -11,8 +11,8 @@
 #include "args.h"
 #include "capture_tools.h"
 #include "commands.h"
-#include "facecast/capture/calibration.h"
-#include "facecast/capture/rig.h"
+#include "facecast/capture/reconstruction/calibration.h"
+#include "facecast/capture/reconstruction/rig.h"
 #include "pipeline.h"
 
 namespace facecast::tools {

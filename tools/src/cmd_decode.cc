@@ -5,7 +5,7 @@
 
 #include "args.h"
 #include "commands.h"
-#include "facecast/capture/audio.h"
+#include "facecast/capture/speech/audio.h"
 #include "facecast/codec/options.h"
 #include "facecast/codec/sequence.h"
 #include "pipeline.h"

@@ -10,10 +10,10 @@
 
 #include "args.h"
 #include "commands.h"
-#include "facecast/capture/audio.h"
-#include "facecast/capture/espeak.h"
-#include "facecast/capture/phonemes.h"
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/speech/audio.h"
+#include "facecast/capture/speech/espeak.h"
+#include "facecast/capture/speech/phonemes.h"
+#include "facecast/capture/speech/viseme.h"
 
 namespace facecast::tools {
 namespace {

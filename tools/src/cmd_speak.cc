@@ -12,12 +12,12 @@
 #include "args.h"
 #include "commands.h"
 #include "encoder_flags.h"
-#include "facecast/capture/audio.h"
-#include "facecast/capture/espeak.h"
-#include "facecast/capture/phonemes.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/speech_synthesis.h"
-#include "facecast/capture/viseme_library.h"
+#include "facecast/capture/speech/audio.h"
+#include "facecast/capture/speech/espeak.h"
+#include "facecast/capture/speech/phonemes.h"
+#include "facecast/capture/synthesis/speech_synthesis.h"
+#include "facecast/capture/synthesis/viseme_library.h"
 #include "pipeline.h"
 
 namespace facecast::tools {

@@ -6,7 +6,7 @@
 #include "args.h"
 #include "capture_tools.h"
 #include "commands.h"
-#include "facecast/capture/stereo.h"
+#include "facecast/capture/reconstruction/stereo.h"
 #include "facecast/codec/sequence.h"
 #include "pipeline.h"
 

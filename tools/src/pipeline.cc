@@ -4,7 +4,7 @@
 #include <cstdio>
 
 #include "args.h"
-#include "facecast/capture/audio.h"
+#include "facecast/capture/speech/audio.h"
 
 namespace facecast::tools {
 

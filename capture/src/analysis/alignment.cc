@@ -1,4 +1,4 @@
-#include "facecast/capture/alignment.h"
+#include "facecast/capture/analysis/alignment.h"
 
 #include <algorithm>
 #include <cmath>

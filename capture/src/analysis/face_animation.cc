@@ -5,7 +5,7 @@
 #include <limits>
 #include <vector>
 
-#include "facecast/capture/mesh_mapping.h"
+#include "facecast/capture/analysis/mesh_mapping.h"
 
 namespace facecast {
 namespace {

@@ -1,4 +1,4 @@
-#include "facecast/capture/filtering.h"
+#include "facecast/capture/analysis/filtering.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "facecast/capture/flow.h"
+#include "facecast/capture/analysis/flow.h"
 
 #include <algorithm>
 #include <array>

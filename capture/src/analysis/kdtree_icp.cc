@@ -1,4 +1,4 @@
-#include "facecast/capture/kdtree_icp.h"
+#include "facecast/capture/analysis/kdtree_icp.h"
 
 #include <cmath>
 #include <string>

@@ -1,4 +1,4 @@
-#include "facecast/capture/mesh_mapping.h"
+#include "facecast/capture/analysis/mesh_mapping.h"
 
 #include <algorithm>
 #include <bit>

@@ -1,4 +1,4 @@
-#include "facecast/capture/online_registration.h"
+#include "facecast/capture/analysis/online_registration.h"
 
 #include <string>
 

@@ -6,7 +6,7 @@
 // moved by T^-1 (fig. 5.1b). Looking a q point up through it gives the pixel of p whose ray
 // passes through it: no vertex of either map is ever transformed or resampled.
 // T = [Frame(p) | c_p] * S at the end.
-#include "facecast/capture/registration.h"
+#include "facecast/capture/analysis/registration.h"
 
 #include <algorithm>
 #include <array>

@@ -1,4 +1,4 @@
-#include "facecast/capture/calibration.h"
+#include "facecast/capture/reconstruction/calibration.h"
 
 #include <cmath>
 #include <fstream>

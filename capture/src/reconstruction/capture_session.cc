@@ -1,10 +1,10 @@
-#include "facecast/capture/capture_session.h"
+#include "facecast/capture/reconstruction/capture_session.h"
 
 #include <cmath>
 #include <string>
 #include <utility>
 
-#include "facecast/capture/online_registration.h"
+#include "facecast/capture/analysis/online_registration.h"
 
 namespace facecast {
 

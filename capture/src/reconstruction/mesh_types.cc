@@ -1,4 +1,4 @@
-#include "facecast/capture/mesh_types.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
 
 #include <cmath>
 

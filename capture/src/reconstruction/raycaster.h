@@ -6,7 +6,7 @@
 
 #include <Eigen/Core>
 
-#include "facecast/capture/mesh_types.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
 #include "facecast/model/status.h"
 
 namespace facecast {

@@ -1,4 +1,4 @@
-#include "facecast/capture/reconstruction.h"
+#include "facecast/capture/reconstruction/reconstruction.h"
 
 #include <algorithm>
 #include <atomic>

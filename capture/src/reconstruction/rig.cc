@@ -1,4 +1,4 @@
-#include "facecast/capture/rig.h"
+#include "facecast/capture/reconstruction/rig.h"
 
 #include <algorithm>
 #include <atomic>

@@ -1,4 +1,4 @@
-#include "facecast/capture/stereo.h"
+#include "facecast/capture/reconstruction/stereo.h"
 
 #include <algorithm>
 #include <atomic>

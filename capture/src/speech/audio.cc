@@ -1,6 +1,6 @@
 // Audio I/O with libavformat/libavcodec (demux + decode anything FFmpeg reads) and
 // libswresample (mix to mono, resample, convert to s16), plus a plain WAV writer.
-#include "facecast/capture/audio.h"
+#include "facecast/capture/speech/audio.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,6 +1,6 @@
 // espeak-ng synthesis with phoneme events (synchronous mode: the callback receives the audio
 // and the events in order), mapped to ARPAbet ground truth.
-#include "facecast/capture/espeak.h"
+#include "facecast/capture/speech/espeak.h"
 
 #include <espeak-ng/speak_lib.h>
 

@@ -8,7 +8,7 @@
 // into silences and cost 5 ms of mean boundary error). The FSG search then returns one
 // segment per phone, so the decoder's own segmentation gives the phone boundaries. Recognition: the
 // allphone search with the en-us phone trigram model.
-#include "facecast/capture/phonemes.h"
+#include "facecast/capture/speech/phonemes.h"
 
 #include <pocketsphinx.h>
 
@@ -25,7 +25,7 @@
 #include <set>
 #include <sstream>
 
-#include "facecast/capture/espeak.h"
+#include "facecast/capture/speech/espeak.h"
 
 namespace facecast {
 namespace {

@@ -1,4 +1,4 @@
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/speech/viseme.h"
 
 #include <array>
 #include <cctype>

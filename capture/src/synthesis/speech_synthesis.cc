@@ -1,6 +1,6 @@
 // Visual speech synthesis (thesis §6.2): eq. 6.1 weights, eq. 6.2-6.4 flow-aligned blending,
 // the cross-fade baseline, and the viseme-mode packet format.
-#include "facecast/capture/speech_synthesis.h"
+#include "facecast/capture/synthesis/speech_synthesis.h"
 
 #include <algorithm>
 #include <cmath>

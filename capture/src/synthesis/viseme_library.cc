@@ -1,7 +1,7 @@
 // The viseme library (thesis §6.2): selection of V_i at t_i, DIS flow to V_0, file format.
-#include "facecast/capture/viseme_library.h"
+#include "facecast/capture/synthesis/viseme_library.h"
 
-#include "facecast/capture/alignment.h"
+#include "facecast/capture/analysis/alignment.h"
 
 #include <zlib.h>
 

@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/speech/viseme.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"

@@ -18,10 +18,10 @@
 #include <string>
 #include <vector>
 
-#include "facecast/capture/audio.h"
-#include "facecast/capture/speech_synthesis.h"
-#include "facecast/capture/viseme.h"
-#include "facecast/capture/viseme_library.h"
+#include "facecast/capture/speech/audio.h"
+#include "facecast/capture/speech/viseme.h"
+#include "facecast/capture/synthesis/speech_synthesis.h"
+#include "facecast/capture/synthesis/viseme_library.h"
 #include "facecast/codec/audio.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"

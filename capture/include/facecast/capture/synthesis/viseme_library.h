@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "facecast/capture/flow.h"
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/analysis/flow.h"
+#include "facecast/capture/speech/viseme.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"

@@ -8,8 +8,8 @@
 #include <string_view>
 #include <vector>
 
-#include "facecast/capture/audio.h"
-#include "facecast/capture/viseme.h"
+#include "facecast/capture/speech/audio.h"
+#include "facecast/capture/speech/viseme.h"
 #include "facecast/model/status.h"
 
 namespace facecast {

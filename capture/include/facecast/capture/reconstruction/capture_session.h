@@ -18,10 +18,10 @@
 #include <memory>
 #include <vector>
 
-#include "facecast/capture/calibration.h"
-#include "facecast/capture/reconstruction.h"
-#include "facecast/capture/registration.h"
-#include "facecast/capture/rig.h"
+#include "facecast/capture/analysis/registration.h"
+#include "facecast/capture/reconstruction/calibration.h"
+#include "facecast/capture/reconstruction/reconstruction.h"
+#include "facecast/capture/reconstruction/rig.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"

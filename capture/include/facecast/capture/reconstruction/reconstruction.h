@@ -10,10 +10,10 @@
 
 #include <Eigen/Core>
 
-#include "facecast/capture/calibration.h"
-#include "facecast/capture/mesh_types.h"
-#include "facecast/capture/rig.h"
-#include "facecast/capture/stereo.h"
+#include "facecast/capture/reconstruction/calibration.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
+#include "facecast/capture/reconstruction/rig.h"
+#include "facecast/capture/reconstruction/stereo.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"

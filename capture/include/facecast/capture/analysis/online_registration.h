@@ -11,7 +11,7 @@
 
 #include <Eigen/Geometry>
 
-#include "facecast/capture/registration.h"
+#include "facecast/capture/analysis/registration.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"

@@ -7,8 +7,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "facecast/capture/viseme.h"
-#include "facecast/capture/viseme_library.h"
+#include "facecast/capture/speech/viseme.h"
+#include "facecast/capture/synthesis/viseme_library.h"
 #include "facecast/model/geometry.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"

@@ -12,7 +12,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "facecast/capture/mesh_types.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"
 

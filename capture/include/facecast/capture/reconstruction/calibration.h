@@ -8,8 +8,8 @@
 
 #include <Eigen/Core>
 
-#include "facecast/capture/mesh_types.h"
-#include "facecast/capture/rig.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
+#include "facecast/capture/reconstruction/rig.h"
 #include "facecast/model/status.h"
 
 namespace facecast {

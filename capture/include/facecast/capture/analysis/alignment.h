@@ -10,7 +10,7 @@
 
 #include <vector>
 
-#include "facecast/capture/flow.h"
+#include "facecast/capture/analysis/flow.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"
 

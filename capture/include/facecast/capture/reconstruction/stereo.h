@@ -7,7 +7,7 @@
 // Also OpenCV's StereoBM / StereoSGBM on the same input, for the benchmark.
 #pragma once
 
-#include "facecast/capture/mesh_types.h"
+#include "facecast/capture/reconstruction/mesh_types.h"
 #include "facecast/model/status.h"
 
 namespace facecast {
