@@ -29,9 +29,6 @@ namespace {
 Status CheckMeshForDraco(const Mesh& mesh) {
   // Draco's mesh encoders need at least one non-degenerate triangle.
   if (mesh.faces.empty()) return InvalidArgument("Draco cannot encode a mesh without faces");
-  if (!mesh.uvs.empty() && mesh.uvs.size() != mesh.positions.size())
-    return InvalidArgument("mesh has " + std::to_string(mesh.uvs.size()) + " uvs for " +
-                           std::to_string(mesh.positions.size()) + " positions");
   // Draco indexes points and faces with uint32 and reserves the largest value as invalid.
   if (mesh.positions.size() >= UINT32_MAX || mesh.faces.size() >= UINT32_MAX / 3)
     return InvalidArgument("mesh is too large for Draco");
@@ -43,15 +40,7 @@ Status CheckMeshForDraco(const Mesh& mesh) {
     if (!std::isfinite(uv[0]) || !std::isfinite(uv[1]))
       return InvalidArgument("mesh has a non-finite texture coordinate");
   }
-  const uint64_t n = mesh.positions.size();
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
-    for (uint32_t index : mesh.faces[f]) {
-      if (index >= n)
-        return InvalidArgument("face " + std::to_string(f) + " refers to vertex " +
-                               std::to_string(index) + " of " + std::to_string(n));
-    }
-  }
-  return Status::Ok();
+  return mesh.Validate();
 }
 
 // Adds a per-vertex float attribute with `components` components from `values` (contiguous

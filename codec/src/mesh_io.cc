@@ -17,25 +17,6 @@
 namespace facecast {
 namespace {
 
-// Rejects meshes the writers cannot represent: uvs must be absent or one per position and
-// every face index must name a position.
-Status CheckMesh(const Mesh& mesh) {
-  if (!mesh.uvs.empty() && mesh.uvs.size() != mesh.positions.size())
-    return InvalidArgument("mesh has " + std::to_string(mesh.uvs.size()) + " uvs for " +
-                           std::to_string(mesh.positions.size()) + " positions");
-  if (mesh.positions.size() > UINT32_MAX)
-    return InvalidArgument("mesh has more than 2^32 - 1 positions");
-  const uint64_t n = mesh.positions.size();
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
-    for (uint32_t index : mesh.faces[f]) {
-      if (index >= n)
-        return InvalidArgument("face " + std::to_string(f) + " refers to vertex " +
-                               std::to_string(index) + " of " + std::to_string(n));
-    }
-  }
-  return Status::Ok();
-}
-
 // Writes `bytes` to `path` in one call, replacing any existing file.
 Status WriteWholeFile(const std::string& path, const std::string& bytes) {
   std::FILE* file = std::fopen(path.c_str(), "wb");
@@ -90,8 +71,25 @@ void AppendUint(std::string* out, uint64_t value) {
 
 }  // namespace
 
+Status Mesh::Validate() const {
+  if (!uvs.empty() && uvs.size() != positions.size())
+    return InvalidArgument("mesh has " + std::to_string(uvs.size()) + " uvs for " +
+                           std::to_string(positions.size()) + " positions");
+  if (positions.size() > UINT32_MAX)
+    return InvalidArgument("mesh has more than 2^32 - 1 positions");
+  const uint64_t n = positions.size();
+  for (size_t f = 0; f < faces.size(); ++f) {
+    for (uint32_t index : faces[f]) {
+      if (index >= n)
+        return InvalidArgument("face " + std::to_string(f) + " refers to vertex " +
+                               std::to_string(index) + " of " + std::to_string(n));
+    }
+  }
+  return Status::Ok();
+}
+
 Result<std::string> EncodePly(const Mesh& mesh) {
-  FACECAST_RETURN_IF_ERROR(CheckMesh(mesh));
+  FACECAST_RETURN_IF_ERROR(mesh.Validate());
   std::string header =
       "ply\n"
       "format binary_little_endian 1.0\n"
@@ -139,7 +137,7 @@ Status WriteObj(const std::string& path, const Mesh& mesh) {
   const std::filesystem::path obj_path(path);
   if (obj_path.extension() != ".obj" || obj_path.stem().empty())
     return InvalidArgument("OBJ path " + path + " does not end in <name>.obj");
-  FACECAST_RETURN_IF_ERROR(CheckMesh(mesh).WithContext("cannot write OBJ " + path));
+  FACECAST_RETURN_IF_ERROR(mesh.Validate().WithContext("cannot write OBJ " + path));
 
   std::filesystem::path mtl_path = obj_path;
   mtl_path.replace_extension(".mtl");

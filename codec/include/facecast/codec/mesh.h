@@ -19,6 +19,10 @@ struct Mesh {
   std::vector<std::array<float, 2>> uvs;       ///< one per position
   std::vector<std::array<uint32_t, 3>> faces;  ///< counter-clockwise seen from outside
   TextureMap texture;                          ///< may be empty
+
+  /// Checks that uvs are empty or one per position, that there are fewer than 2^32
+  /// positions and that every face index is in range (the writers' precondition).
+  [[nodiscard]] Status Validate() const;
 };
 
 struct TriangulationOptions {
