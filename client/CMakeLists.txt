@@ -10,5 +10,5 @@ target_include_directories(facecast_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/in
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(facecast_client
   PUBLIC facecast::codec facecast::capture facecast::proto
-  PRIVATE facecast::server Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
+  PRIVATE facecast::net Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
 facecast_target_defaults(facecast_client)

@@ -1,8 +1,7 @@
 # facecast::server — the fan-out server library (rooms, GOP cache, bounded subscriber queues,
-# tokens, Prometheus metrics, TCP/WebSocket/TLS transports, the Hello/Join handshake) and the
-# facecast-server program.
+# token checks with facecast::net, Prometheus metrics, TCP/WebSocket/TLS transports, the
+# Hello/Join handshake) and the facecast-server program.
 add_library(facecast_server STATIC
-  src/auth.cc
   src/handshake.cc
   src/options.cc
   src/log.cc
@@ -16,7 +15,7 @@ target_include_directories(facecast_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/in
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(facecast_server
   PUBLIC facecast::capture facecast::proto
-  PRIVATE facecast::codec Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
+  PRIVATE facecast::net facecast::codec Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads)
 facecast_target_defaults(facecast_server)
 
 add_executable(facecast-server src/main.cc)

@@ -44,7 +44,7 @@ bool IsPermanent(proto::Error::Code code) {
 }
 
 Status ClientOptions::Validate() const {
-  if (Result<ServerUrl> url = ParseServerUrl(server); !url.ok()) return url.status();
+  if (Result<ServerUrl> url = net::ParseServerUrl(server); !url.ok()) return url.status();
   if (tls_insecure && !tls_ca_file.empty())
     return InvalidArgument("tls_ca_file (--ca) and tls_insecure (--insecure) exclude each other");
   if (room.empty()) return InvalidArgument("no room given");

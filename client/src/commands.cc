@@ -22,7 +22,7 @@
 #include "facecast/codec/framing.h"
 #include "facecast/codec/mesh.h"
 #include "facecast/codec/options.h"
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 
 namespace facecast::client {
 namespace {
@@ -144,7 +144,7 @@ int ClientOptionsFromArgs(const char* command, const char* usage, const Args& ar
   options->tls_ca_file = args.Get("--ca");
   options->tls_insecure = args.Has("--insecure");
   options->client_name = std::string("facecast ") + command;
-  if (Status s = server::ValidateRoomName(options->room); !s.ok())
+  if (Status s = net::ValidateRoomName(options->room); !s.ok())
     return Usage(command, usage, s.message());
   if (Status s = options->Validate(); !s.ok()) return Usage(command, usage, s.message());
   return 0;
@@ -164,7 +164,7 @@ int RunTokenCommand(int argc, char** argv) {
   for (const char* required : {"--room", "--role", "--ttl"})
     if (!args.Has(required))
       return Usage("token", kTokenUsage, std::string(required) + " is required");
-  Result<proto::Role> role = server::ParseRole(args.Get("--role"));
+  Result<proto::Role> role = net::ParseRole(args.Get("--role"));
   if (!role.ok()) return Usage("token", kTokenUsage, role.status().message());
   double ttl = 0;
   if (!ParseNumber(args.Get("--ttl"), 1, 315360000, &ttl) || ttl != std::floor(ttl))
@@ -176,11 +176,11 @@ int RunTokenCommand(int argc, char** argv) {
   }
   if (secret.empty())
     return Usage("token", kTokenUsage, "no secret: give --secret or set FACECAST_SECRET");
-  server::TokenClaims claims;
+  net::TokenClaims claims;
   claims.room = args.Get("--room");
   claims.role = *role;
-  claims.expiry_unix = server::UnixNow() + static_cast<int64_t>(ttl);
-  Result<std::string> token = server::MintToken(claims, secret);
+  claims.expiry_unix = net::UnixNow() + static_cast<int64_t>(ttl);
+  Result<std::string> token = net::MintToken(claims, secret);
   if (!token.ok()) return Usage("token", kTokenUsage, token.status().message());
   std::printf("%s\n", token->c_str());
   return 0;

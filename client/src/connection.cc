@@ -10,7 +10,6 @@
 #include <boost/beast/websocket.hpp>
 #include <boost/beast/websocket/ssl.hpp>
 
-#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -26,85 +25,6 @@ using tcp = asio::ip::tcp;
 using boost::system::error_code;
 using Clock = std::chrono::steady_clock;
 using std::chrono::milliseconds;
-
-// ---- URL ----
-
-std::string ServerUrl::Authority() const {
-  const bool v6 = host.find(':') != std::string::npos;
-  return (v6 ? "[" + host + "]" : host) + ":" + std::to_string(port);
-}
-
-Result<ServerUrl> ParseServerUrl(std::string_view text) {
-  const std::string quoted = "server '" + std::string(text) + "'";
-  auto bad = [&](const std::string& why) { return InvalidArgument(quoted + ": " + why); };
-  ServerUrl url;
-  std::string_view rest = text;
-  if (const size_t sep = text.find("://"); sep != std::string_view::npos) {
-    std::string scheme(text.substr(0, sep));
-    for (char& c : scheme) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    if (scheme == "tcp") {
-      url.scheme = ServerUrl::Scheme::kTcp;
-    } else if (scheme == "tls") {
-      url.scheme = ServerUrl::Scheme::kTls;
-    } else if (scheme == "ws") {
-      url.scheme = ServerUrl::Scheme::kWs;
-    } else if (scheme == "wss") {
-      url.scheme = ServerUrl::Scheme::kWss;
-    } else {
-      return bad("unknown scheme '" + scheme + "://' (use tcp://, tls://, ws:// or wss://)");
-    }
-    rest = text.substr(sep + 3);
-  }
-  const size_t slash = rest.find('/');
-  const std::string_view authority = rest.substr(0, slash);
-  if (slash != std::string_view::npos) {
-    if (!url.websocket()) return bad("a path is only allowed with ws:// and wss://");
-    url.path = std::string(rest.substr(slash));
-    for (const char c : url.path)
-      if (static_cast<unsigned char>(c) <= 0x20 || static_cast<unsigned char>(c) >= 0x7f)
-        return bad("the path holds a space, a control or a non-ASCII character");
-  }
-  if (authority.empty()) return bad("no HOST:PORT");
-  std::string_view host, port;
-  bool bracketed = false;
-  if (authority.front() == '[') {
-    const size_t close = authority.find(']');
-    if (close == std::string_view::npos) return bad("'[' without ']' around the address");
-    host = authority.substr(1, close - 1);
-    const std::string_view after = authority.substr(close + 1);
-    if (after.empty()) return bad("no port (HOST:PORT)");
-    if (after.front() != ':') return bad("expected ':PORT' after ']'");
-    port = after.substr(1);
-    bracketed = true;
-  } else {
-    const size_t colon = authority.rfind(':');
-    if (colon == std::string_view::npos) return bad("no port (HOST:PORT)");
-    host = authority.substr(0, colon);
-    port = authority.substr(colon + 1);
-    if (host.find(':') != std::string_view::npos)
-      return bad("an IPv6 address needs brackets: [ADDRESS]:PORT");
-  }
-  if (host.empty()) return bad("no host before the port");
-  for (const char c : host) {
-    const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' ||
-                    c == '_' || (bracketed && (c == ':' || c == '%'));
-    if (!ok)
-      return bad("the host holds a character that is not allowed there ('" + std::string(1, c) +
-                 "')");
-  }
-  if (port.empty()) return bad("no port (HOST:PORT)");
-  uint32_t value = 0;
-  for (const char c : port) {
-    if (c < '0' || c > '9' || value > 65535)
-      return bad("port '" + std::string(port) + "' is not a number in 1..65535");
-    value = value * 10 + static_cast<uint32_t>(c - '0');
-  }
-  if (value < 1 || value > 65535)
-    return bad("port '" + std::string(port) + "' is not a number in 1..65535");
-  url.host = std::string(host);
-  url.port = static_cast<uint16_t>(value);
-  return url;
-}
 
 Status StatusFromServerError(const proto::Error& error) {
   const std::string message =
@@ -431,7 +351,7 @@ void Connection::Abort() {
 }
 
 Status Connection::Connect(const ClientOptions& options, int timeout_ms) {
-  Result<ServerUrl> url = ParseServerUrl(options.server);
+  Result<ServerUrl> url = net::ParseServerUrl(options.server);
   if (!url.ok()) return url.status();
   const Clock::time_point deadline = Clock::now() + milliseconds(timeout_ms);
   peer_ = options.server;

@@ -18,29 +18,13 @@
 #include "facecast/capture/status.h"
 #include "facecast/client/client.h"
 #include "facecast/codec/framing.h"
+#include "facecast/net/address.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast::client {
 
-/// ClientOptions::server, parsed.
-struct ServerUrl {
-  enum class Scheme { kTcp, kTls, kWs, kWss };
-  Scheme scheme = Scheme::kTcp;
-  std::string host;        ///< name or address; an IPv6 address without its brackets
-  uint16_t port = 0;       ///< 1..65535
-  std::string path = "/";  ///< WebSocket request target (ws, wss); "/" for the others
-
-  bool tls() const { return scheme == Scheme::kTls || scheme == Scheme::kWss; }
-  bool websocket() const { return scheme == Scheme::kWs || scheme == Scheme::kWss; }
-  /// "host:port", with brackets around an IPv6 address (WebSocket Host header, messages).
-  std::string Authority() const;
-};
-
-/// Parses "HOST:PORT", "tcp://HOST:PORT", "tls://HOST:PORT", "ws://HOST:PORT[/PATH]" or
-/// "wss://HOST:PORT[/PATH]" (HOST may be "[IPv6]"). kInvalidArgument naming the problem:
-/// unknown scheme, missing host or port, port outside 1..65535, a path on tcp:// or tls://,
-/// control characters or spaces in the path.
-Result<ServerUrl> ParseServerUrl(std::string_view text);
+/// ClientOptions::server, parsed (net::ParseServerUrl).
+using net::ServerUrl;
 
 class Connection {
  public:

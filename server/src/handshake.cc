@@ -1,23 +1,14 @@
 #include "handshake.h"
 
 #include "facecast/codec/framing.h"
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 
 namespace facecast::server {
-namespace {
 
-const char* RoleText(proto::Role role) {
-  switch (role) {
-    case proto::ROLE_PUBLISH:
-      return "publish";
-    case proto::ROLE_SUBSCRIBE:
-      return "subscribe";
-    default:
-      return "none";
-  }
+std::string RoleText(proto::Role role) {
+  const std::string_view name = net::RoleName(role);
+  return name.empty() ? "none" : std::string(name);
 }
-
-}  // namespace
 
 std::string MessageTooLongMessage(uint32_t max_bytes) {
   return "message length exceeds the limit of " + std::to_string(max_bytes) + " bytes";
@@ -74,14 +65,14 @@ HandshakeStep Handshake::OnJoin(const proto::Envelope& envelope, const Handshake
   if (!envelope.has_join())
     return Fail(proto::Error::CODE_BAD_MESSAGE, "expected Join after Hello");
   const proto::Join& join = envelope.join();
-  if (Status s = ValidateRoomName(join.room()); !s.ok())
+  if (Status s = net::ValidateRoomName(join.room()); !s.ok())
     return Fail(proto::Error::CODE_BAD_MESSAGE, s.message());
   if (join.role() != proto::ROLE_PUBLISH && join.role() != proto::ROLE_SUBSCRIBE)
     return Fail(proto::Error::CODE_BAD_MESSAGE, "Join role must be ROLE_PUBLISH or ROLE_SUBSCRIBE");
   if (!policy.allow_anonymous) {
-    const TokenCheck check = VerifyToken(request_.token, policy.secret, policy.now_unix);
+    const net::TokenCheck check = net::VerifyToken(request_.token, policy.secret, policy.now_unix);
     if (!check.ok()) {
-      const proto::Error::Code code = check.error == TokenError::kExpired
+      const proto::Error::Code code = check.error == net::TokenError::kExpired
                                           ? proto::Error::CODE_TOKEN_EXPIRED
                                           : proto::Error::CODE_UNAUTHORIZED;
       return Fail(code, check.message, /*auth=*/true);

@@ -2,7 +2,7 @@
 // validated (protocol version, room name, role, token) before the server does anything else.
 // Session feeds it the messages its transport reads; the fuzz target fuzz_handshake feeds it
 // arbitrary bytes through ParseHandshakeStream. Needs only protobuf, the codec's framing
-// constants and OpenSSL's HMAC (auth.cc), so it builds without Boost.
+// constants and the tokens of facecast::net (net/src/auth.cc), so it builds without Boost.
 #pragma once
 
 #include <cstddef>
@@ -34,6 +34,9 @@ struct HandshakeRequest {
   std::string room;                            ///< valid room name
   proto::Role role = proto::ROLE_UNSPECIFIED;  ///< ROLE_PUBLISH or ROLE_SUBSCRIBE
 };
+
+/// A role for logs and messages: "publish", "subscribe" or "none".
+std::string RoleText(proto::Role role);
 
 /// Outcome of one handshake message.
 struct HandshakeStep {

@@ -7,8 +7,10 @@
 #include <limits>
 #include <map>
 #include <sstream>
+#include <tuple>
 
-#include "facecast/server/auth.h"
+#include "facecast/net/address.h"
+#include "facecast/net/auth.h"
 
 namespace facecast::server {
 namespace {
@@ -55,43 +57,20 @@ Status CheckRange(const char* name, int64_t v, int64_t lo, int64_t hi) {
 
 }  // namespace
 
-Result<HostPort> ParseHostPort(std::string_view text) {
-  HostPort hp;
-  std::string_view port;
-  if (!text.empty() && text.front() == '[') {
-    const size_t close = text.find(']');
-    if (close == std::string_view::npos || close + 1 >= text.size() || text[close + 1] != ':')
-      return InvalidArgument("'" + std::string(text) + "' is not [HOST]:PORT");
-    hp.host = std::string(text.substr(1, close - 1));
-    port = text.substr(close + 2);
-  } else {
-    const size_t colon = text.rfind(':');
-    if (colon == std::string_view::npos || colon == 0)
-      return InvalidArgument("'" + std::string(text) + "' is not HOST:PORT");
-    hp.host = std::string(text.substr(0, colon));
-    port = text.substr(colon + 1);
-  }
-  Status s = ParseInt<uint16_t>("port", port, 0, 65535, &hp.port);
-  if (!s.ok()) return InvalidArgument("'" + std::string(text) + "': " + s.message());
-  return hp;
-}
-
 Status ServerOptions::Validate() const {
-  Result<HostPort> l = ParseHostPort(listen);
-  if (!l.ok()) return l.status().WithContext("listen");
-  if (!metrics_listen.empty()) {
-    Result<HostPort> m = ParseHostPort(metrics_listen);
-    if (!m.ok()) return m.status().WithContext("metrics_listen");
-  }
-  if (!ws_listen.empty()) {
-    Result<HostPort> w = ParseHostPort(ws_listen);
-    if (!w.ok()) return w.status().WithContext("ws_listen");
+  for (const auto& [name, address, optional] :
+       {std::tuple("listen", &listen, false), std::tuple("metrics_listen", &metrics_listen, true),
+        std::tuple("ws_listen", &ws_listen, true)}) {
+    if (optional && address->empty()) continue;
+    Result<net::HostPort> hp = net::ParseHostPort(*address, net::PortZero::kAllowed);
+    if (!hp.ok()) return hp.status().WithContext(name);
   }
   FACECAST_RETURN_IF_ERROR(CheckRange("threads", threads, 1, 256));
   if (!allow_anonymous && secret.empty())
     return InvalidArgument("no token secret: set FACECAST_SECRET or 'secret' in the config file");
-  if (!secret.empty() && secret.size() < kMinSecretBytes)
-    return InvalidArgument("secret shorter than " + std::to_string(kMinSecretBytes) + " bytes");
+  if (!secret.empty() && secret.size() < net::kMinSecretBytes)
+    return InvalidArgument("secret shorter than " + std::to_string(net::kMinSecretBytes) +
+                           " bytes");
   if (tls_cert_file.empty() != tls_key_file.empty())
     return InvalidArgument("tls_cert_file and tls_key_file must be set together");
   FACECAST_RETURN_IF_ERROR(CheckRange("max_message_bytes", max_message_bytes, 1024, 1u << 30));

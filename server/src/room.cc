@@ -1,7 +1,6 @@
 #include "room.h"
 
 #include "facecast/codec/framing.h"
-#include "facecast/server/auth.h"
 #include "log.h"
 #include "session.h"
 
@@ -78,6 +77,13 @@ SharedBuffer EndOfStreamMessage(const std::string& reason, int64_t last_pts) {
   return std::make_shared<const std::vector<uint8_t>>(FrameMessage(envelope));
 }
 
+QueueItem ControlItem(const proto::Envelope& envelope) {
+  QueueItem item;
+  item.buffer = std::make_shared<const std::vector<uint8_t>>(FrameMessage(envelope));
+  item.kind = QueueItem::Kind::kControl;
+  return item;
+}
+
 bool Room::RequestKeyframe(const std::string& reason) {
   std::lock_guard<std::mutex> lock(mutex_);
   const Clock::time_point now = Clock::now();
@@ -91,9 +97,7 @@ bool Room::RequestKeyframe(const std::string& reason) {
   proto::Envelope envelope;
   envelope.mutable_keyframe_request()->set_room(name_);
   envelope.mutable_keyframe_request()->set_reason(reason);
-  QueueItem item;
-  item.buffer = std::make_shared<const std::vector<uint8_t>>(FrameMessage(envelope));
-  item.kind = QueueItem::Kind::kControl;
+  QueueItem item = ControlItem(envelope);
   item.received = now;
   publisher_->Deliver(std::move(item));
   state_->metrics.keyframe_requests_forwarded.fetch_add(1, std::memory_order_relaxed);

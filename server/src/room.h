@@ -46,6 +46,8 @@ struct JoinSnapshot {
 
 /// A framed EndOfStream envelope.
 SharedBuffer EndOfStreamMessage(const std::string& reason, int64_t last_pts);
+/// A control message (Joined, Error, KeyframeRequest) framed into a queue item of kControl.
+QueueItem ControlItem(const proto::Envelope& envelope);
 
 class Room {
  public:

@@ -14,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "facecast/net/address.h"
 #include "log.h"
 #include "room.h"
 #include "session.h"
@@ -117,7 +118,7 @@ struct Server::Impl {
 };
 
 Status Server::Impl::Bind(const std::string& address, ListenerKind kind, uint16_t* bound_port) {
-  Result<HostPort> hp = ParseHostPort(address);
+  Result<net::HostPort> hp = net::ParseHostPort(address, net::PortZero::kAllowed);
   if (!hp.ok()) return hp.status();
   error_code ec;
   tcp::resolver resolver(ioc);

@@ -6,7 +6,7 @@
 #include <algorithm>
 
 #include "facecast/codec/framing.h"
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 #include "log.h"
 
 namespace facecast::server {
@@ -16,17 +16,6 @@ namespace asio = boost::asio;
 using std::chrono::milliseconds;
 
 int64_t Ms(Clock::duration d) { return std::chrono::duration_cast<milliseconds>(d).count(); }
-
-const char* RoleText(proto::Role role) {
-  switch (role) {
-    case proto::ROLE_PUBLISH:
-      return "publish";
-    case proto::ROLE_SUBSCRIBE:
-      return "subscribe";
-    default:
-      return "none";
-  }
-}
 
 /// Watchdog period: fine enough for the shortest configured timeout.
 milliseconds TickPeriod(const ServerOptions& o) {
@@ -185,7 +174,7 @@ void Session::OnHandshakeMessage(const proto::Envelope& envelope) {
   HandshakePolicy policy;
   policy.secret = state_->options.secret;
   policy.allow_anonymous = state_->options.allow_anonymous;
-  policy.now_unix = UnixNow();
+  policy.now_unix = net::UnixNow();
   HandshakeStep step = handshake_.OnMessage(envelope, policy);
   switch (step.state) {
     case HandshakeStep::State::kNeedJoin:
@@ -227,10 +216,7 @@ void Session::OnJoined(const HandshakeRequest& request) {
   joined.mutable_joined()->set_room(room_->name());
   joined.mutable_joined()->set_role(role_);
   joined.mutable_joined()->set_session_id(std::to_string(id_));
-  QueueItem item;
-  item.buffer = std::make_shared<const std::vector<uint8_t>>(FrameMessage(joined));
-  item.kind = QueueItem::Kind::kControl;
-  Enqueue(std::move(item));
+  Enqueue(ControlItem(joined));
   if (role_ == proto::ROLE_SUBSCRIBE) {
     if (snapshot.header) {
       QueueItem header;
@@ -506,9 +492,7 @@ void Session::Fail(proto::Error::Code code, const std::string& message, int grac
   proto::Envelope envelope;
   envelope.mutable_error()->set_code(code);
   envelope.mutable_error()->set_message(message);
-  QueueItem item;
-  item.buffer = std::make_shared<const std::vector<uint8_t>>(FrameMessage(envelope));
-  item.kind = QueueItem::Kind::kControl;
+  QueueItem item = ControlItem(envelope);
   item.enqueued = Clock::now();
   AccountPush(item);
   queue_.push_back(std::move(item));

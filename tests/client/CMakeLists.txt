@@ -1,6 +1,6 @@
 facecast_add_test(client_test SOURCES client_test.cc transport_test.cc
-  LIBS facecast::client facecast::server facecast::codec)
+  LIBS facecast::client facecast::server facecast::net facecast::codec)
 target_include_directories(client_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../server)
 facecast_add_test(client_commands_test SOURCES commands_test.cc lossy_relay_test.cc viseme_mode_test.cc
-  LIBS facecast::client facecast::server facecast::codec)
+  LIBS facecast::client facecast::server facecast::net facecast::codec)
 target_include_directories(client_commands_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../server)

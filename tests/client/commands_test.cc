@@ -27,11 +27,11 @@ TEST(TokenCommand, PrintsAVerifiableToken) {
   ASSERT_FALSE(out.empty());
   ASSERT_EQ(out.back(), '\n');
   out.pop_back();
-  server::TokenCheck check = server::VerifyToken(out, kSecret, server::UnixNow());
+  net::TokenCheck check = net::VerifyToken(out, kSecret, net::UnixNow());
   ASSERT_TRUE(check.ok()) << check.message;
   EXPECT_EQ(check.claims.room, "demo");
   EXPECT_EQ(check.claims.role, proto::ROLE_SUBSCRIBE);
-  EXPECT_LE(check.claims.expiry_unix, server::UnixNow() + 60);
+  EXPECT_LE(check.claims.expiry_unix, net::UnixNow() + 60);
 }
 
 TEST(TokenCommand, UsageErrors) {

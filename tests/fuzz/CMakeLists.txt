@@ -52,16 +52,16 @@ if(FACECAST_FUZZ)
 endif()
 
 # The server's handshake reader (length prefix, Envelope, Hello/Join, token HMAC), built from
-# server/src/handshake.cc and auth.cc and the codec's framing.cc (which needs only protobuf),
+# server/src/handshake.cc, net/src/auth.cc and the codec's framing.cc (which needs only protobuf),
 # so that it needs neither Boost nor FACECAST_NETWORK nor the media libraries. The fixed
 # secret and time are shared with make_corpus.cc's seed tokens.
 set(FACECAST_FUZZ_SECRET "fuzz-secret-0123456789abcdef")
 set(FACECAST_FUZZ_NOW 1800000000)
 set(facecast_handshake_sources
   ${PROJECT_SOURCE_DIR}/server/src/handshake.cc
-  ${PROJECT_SOURCE_DIR}/server/src/auth.cc)
+  ${PROJECT_SOURCE_DIR}/net/src/auth.cc)
 set(facecast_handshake_includes
-  ${PROJECT_SOURCE_DIR}/server/include ${PROJECT_SOURCE_DIR}/server/src)
+  ${PROJECT_SOURCE_DIR}/net/include ${PROJECT_SOURCE_DIR}/server/src)
 set(facecast_handshake_definitions
   FACECAST_FUZZ_SECRET="${FACECAST_FUZZ_SECRET}" FACECAST_FUZZ_NOW=${FACECAST_FUZZ_NOW})
 add_library(facecast_fuzz_handshake STATIC ${facecast_handshake_sources}

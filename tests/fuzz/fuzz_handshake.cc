@@ -11,12 +11,13 @@
 #include <cstdint>
 #include <string>
 
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 #include "handshake.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace facecast;
   using namespace facecast::server;
+  using namespace facecast::net;
   // protobuf logs every string field that is not UTF-8; the verdict is what is checked.
   static const bool quiet = [] {
     google::protobuf::SetLogHandler(nullptr);

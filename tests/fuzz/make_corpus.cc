@@ -18,7 +18,7 @@
 #include "facecast/codec/archive.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/framing.h"
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 #include "handshake.h"
 
 namespace {
@@ -117,11 +117,11 @@ proto::Envelope Join(const std::string& room, proto::Role role) {
 
 std::string FuzzToken(const std::string& room, proto::Role role, int64_t ttl_s,
                       const std::string& secret = FACECAST_FUZZ_SECRET) {
-  server::TokenClaims claims;
+  net::TokenClaims claims;
   claims.room = room;
   claims.role = role;
   claims.expiry_unix = FACECAST_FUZZ_NOW + ttl_s;
-  Result<std::string> token = server::MintToken(claims, secret);
+  Result<std::string> token = net::MintToken(claims, secret);
   return token.ok() ? *token : std::string();
 }
 

@@ -1,8 +1,8 @@
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 
 #include <gtest/gtest.h>
 
-namespace facecast::server {
+namespace facecast::net {
 namespace {
 
 constexpr char kSecret[] = "0123456789abcdef0123";
@@ -90,4 +90,4 @@ TEST(Roles, ParseAndName) {
 }
 
 }  // namespace
-}  // namespace facecast::server
+}  // namespace facecast::net

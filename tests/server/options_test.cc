@@ -5,6 +5,8 @@
 #include <cstdlib>
 #include <fstream>
 
+#include "facecast/net/address.h"
+
 namespace facecast::server {
 namespace {
 
@@ -87,17 +89,17 @@ TEST(ServerOptions, ConfigFileAndEnvironment) {
 }
 
 TEST(HostPort, Parses) {
-  Result<HostPort> a = ParseHostPort("127.0.0.1:7700");
+  Result<net::HostPort> a = net::ParseHostPort("127.0.0.1:7700");
   ASSERT_TRUE(a.ok());
   EXPECT_EQ(a->host, "127.0.0.1");
   EXPECT_EQ(a->port, 7700);
-  Result<HostPort> b = ParseHostPort("[::1]:0");
+  Result<net::HostPort> b = net::ParseHostPort("[::1]:0", net::PortZero::kAllowed);
   ASSERT_TRUE(b.ok());
   EXPECT_EQ(b->host, "::1");
-  EXPECT_FALSE(ParseHostPort("host").ok());
-  EXPECT_FALSE(ParseHostPort("host:65536").ok());
-  EXPECT_FALSE(ParseHostPort(":80").ok());
-  EXPECT_FALSE(ParseHostPort("host:").ok());
+  EXPECT_FALSE(net::ParseHostPort("host").ok());
+  EXPECT_FALSE(net::ParseHostPort("host:65536").ok());
+  EXPECT_FALSE(net::ParseHostPort(":80").ok());
+  EXPECT_FALSE(net::ParseHostPort("host:").ok());
 }
 
 }  // namespace

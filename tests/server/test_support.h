@@ -23,8 +23,8 @@
 #include <gtest/gtest.h>
 
 #include "facecast/codec/framing.h"
+#include "facecast/net/auth.h"
 #include "facecast/proto/stream.pb.h"
-#include "facecast/server/auth.h"
 #include "facecast/server/options.h"
 
 namespace facecast::server::testing {
@@ -160,11 +160,11 @@ inline ServerOptions TestOptions() {
 
 inline std::string Token(const std::string& room, proto::Role role, int64_t ttl_s = 3600,
                          const std::string& secret = kSecret) {
-  TokenClaims claims;
+  net::TokenClaims claims;
   claims.room = room;
   claims.role = role;
-  claims.expiry_unix = UnixNow() + ttl_s;
-  Result<std::string> token = MintToken(claims, secret);
+  claims.expiry_unix = net::UnixNow() + ttl_s;
+  Result<std::string> token = net::MintToken(claims, secret);
   return token.ok() ? *token : std::string();
 }
 

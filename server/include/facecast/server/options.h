@@ -10,16 +10,8 @@
 
 namespace facecast::server {
 
-/// "HOST:PORT" split; "[::1]:7700" for IPv6. Port 0 asks the OS for an ephemeral port.
-struct HostPort {
-  std::string host;
-  uint16_t port = 0;
-};
-/// Parses "HOST:PORT"; kInvalidArgument with a message naming `text` otherwise.
-Result<HostPort> ParseHostPort(std::string_view text);
-
 struct ServerOptions {
-  // ---- listeners ----
+  // ---- listeners (HOST:PORT or [IPv6]:PORT, net::ParseHostPort; port 0: ephemeral) ----
   /// TCP listener (length-prefixed Envelopes; TLS when tls_cert_file is set).
   std::string listen = "127.0.0.1:7700";
   /// HTTP listener of GET /metrics (Prometheus text format); "" disables it.

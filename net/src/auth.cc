@@ -1,4 +1,4 @@
-#include "facecast/server/auth.h"
+#include "facecast/net/auth.h"
 
 #include <openssl/crypto.h>
 #include <openssl/evp.h>
@@ -8,7 +8,7 @@
 #include <charconv>
 #include <chrono>
 
-namespace facecast::server {
+namespace facecast::net {
 namespace {
 
 constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-_";
@@ -178,4 +178,4 @@ TokenCheck VerifyToken(std::string_view token, std::string_view secret, int64_t 
   return check;
 }
 
-}  // namespace facecast::server
+}  // namespace facecast::net

@@ -1,4 +1,5 @@
-// Room-scoped, expiring access tokens for the live server.
+// Room-scoped, expiring access tokens: minted by `facecast token` (tools), checked by the
+// server's handshake. Part of facecast::net, which the server and the client both link.
 //
 // A token is base64url(payload) "." base64url(HMAC-SHA256(secret, payload)) without padding,
 // where payload = room "|" role "|" expiry, role is "publish" or "subscribe" and expiry is
@@ -13,7 +14,7 @@
 #include "facecast/capture/status.h"
 #include "facecast/proto/stream.pb.h"
 
-namespace facecast::server {
+namespace facecast::net {
 
 /// Shortest accepted secret (bytes). HMAC-SHA256 keys shorter than this are guessable.
 constexpr size_t kMinSecretBytes = 16;
@@ -67,4 +68,4 @@ bool Base64UrlDecode(std::string_view text, std::string* out);
 /// Current Unix time in seconds (system clock).
 int64_t UnixNow();
 
-}  // namespace facecast::server
+}  // namespace facecast::net
