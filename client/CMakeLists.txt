@@ -1,9 +1,12 @@
 # facecast::client — publish to / subscribe from a facecast-server (reconnect, keyframe
-# requests) and the token/publish/subscribe subcommands of the facecast program.
+# requests) over TCP, TLS, WebSocket or WebSocket over TLS; what a publisher sends (frame
+# sources: live encoder, archive, viseme mode) and where a subscriber's frames go (mesh folder,
+# archive). The facecast token/publish/subscribe commands (tools/) are built on it.
 add_library(facecast_client STATIC
   src/client.cc
   src/connection.cc
-  src/commands.cc
+  src/sinks.cc
+  src/sources.cc
   src/viseme_mode.cc)
 add_library(facecast::client ALIAS facecast_client)
 target_include_directories(facecast_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include

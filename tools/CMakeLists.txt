@@ -28,7 +28,15 @@ target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto fac
 facecast_target_defaults(facecast)
 
 if(FACECAST_NETWORK)
+  # The live-stream client commands live in the common library so that the client tests
+  # can run them in-process (tests/client).
+  target_sources(facecast_tools_common PRIVATE
+    src/net_flags.cc
+    src/cmd_token.cc
+    src/cmd_publish.cc
+    src/cmd_subscribe.cc)
+  target_link_libraries(facecast_tools_common PRIVATE facecast::client facecast::net)
   target_sources(facecast PRIVATE src/cmd_loadtest.cc)
-  target_link_libraries(facecast PRIVATE facecast::client facecast::server)
+  target_link_libraries(facecast PRIVATE facecast::server)
   target_compile_definitions(facecast PRIVATE FACECAST_HAVE_CLIENT)
 endif()

@@ -1,5 +1,5 @@
 // The token, publish and subscribe subcommands, end to end through an in-process server.
-#include "facecast/client/commands.h"
+#include "commands.h"
 
 #include <gtest/gtest.h>
 
@@ -20,7 +20,7 @@ using namespace facecast::server::testing;  // NOLINT
 
 TEST(TokenCommand, PrintsAVerifiableToken) {
   ::testing::internal::CaptureStdout();
-  const int rc = Invoke(RunTokenCommand, {"token", "--room", "demo", "--role", "subscribe", "--ttl",
+  const int rc = Invoke(tools::RunToken, {"token", "--room", "demo", "--role", "subscribe", "--ttl",
                                           "60", "--secret", kSecret});
   std::string out = ::testing::internal::GetCapturedStdout();
   ASSERT_EQ(rc, 0);
@@ -36,33 +36,33 @@ TEST(TokenCommand, PrintsAVerifiableToken) {
 
 TEST(TokenCommand, UsageErrors) {
   ::testing::internal::CaptureStdout();
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--help"}), 0);
+  EXPECT_EQ(Invoke(tools::RunToken, {"token", "--help"}), 0);
   EXPECT_NE(::testing::internal::GetCapturedStdout().find("usage: facecast token"),
             std::string::npos);
-  EXPECT_EQ(Invoke(RunTokenCommand,
+  EXPECT_EQ(Invoke(tools::RunToken,
                    {"token", "--room", "r", "--role", "admin", "--ttl", "5", "--secret", kSecret}),
             2);
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "-5",
+  EXPECT_EQ(Invoke(tools::RunToken, {"token", "--room", "r", "--role", "publish", "--ttl", "-5",
                                      "--secret", kSecret}),
             2);
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "5",
+  EXPECT_EQ(Invoke(tools::RunToken, {"token", "--room", "r", "--role", "publish", "--ttl", "5",
                                      "--secret", "short"}),
             2);
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--bogus"}), 2);
+  EXPECT_EQ(Invoke(tools::RunToken, {"token", "--bogus"}), 2);
   ::unsetenv("FACECAST_SECRET");
-  EXPECT_EQ(Invoke(RunTokenCommand, {"token", "--room", "r", "--role", "publish", "--ttl", "5"}),
+  EXPECT_EQ(Invoke(tools::RunToken, {"token", "--room", "r", "--role", "publish", "--ttl", "5"}),
             2);
 }
 
 TEST(PublishSubscribeCommands, HelpAndUsage) {
   ::testing::internal::CaptureStdout();
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--help"}), 0);
-  EXPECT_EQ(Invoke(RunSubscribeCommand, {"subscribe", "--help"}), 0);
+  EXPECT_EQ(Invoke(tools::RunPublish, {"publish", "--help"}), 0);
+  EXPECT_EQ(Invoke(tools::RunSubscribe, {"subscribe", "--help"}), 0);
   const std::string out = ::testing::internal::GetCapturedStdout();
   EXPECT_NE(out.find("usage: facecast publish"), std::string::npos);
   EXPECT_NE(out.find("usage: facecast subscribe"), std::string::npos);
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--room", "r"}), 2);
-  EXPECT_EQ(Invoke(RunSubscribeCommand, {"subscribe", "--server", "127.0.0.1:1", "--room", "r",
+  EXPECT_EQ(Invoke(tools::RunPublish, {"publish", "--room", "r"}), 2);
+  EXPECT_EQ(Invoke(tools::RunSubscribe, {"subscribe", "--server", "127.0.0.1:1", "--room", "r",
                                          "--token", "t", "--out", "a", "--stats"}),
             2);
 }
@@ -82,10 +82,10 @@ class CommandsTest : public ::testing::Test {
 };
 
 TEST_F(CommandsTest, RefusedSubscribeExitsNonZero) {
-  EXPECT_EQ(Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "x",
+  EXPECT_EQ(Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "x",
                                          "--token", "bad.token", "--seconds", "5"}),
             1);
-  EXPECT_EQ(Invoke(RunPublishCommand,
+  EXPECT_EQ(Invoke(tools::RunPublish,
                    {"publish", "--server", address_, "--room", "x", "--token",
                     Token("x", proto::ROLE_SUBSCRIBE), "--source", "synth", "--seconds", "1"}),
             1);
@@ -100,20 +100,20 @@ TEST_F(CommandsTest, SynthPublishDecodesIntoMeshesAndArchive) {
   std::filesystem::remove(archive);
   int out_rc = -1, archive_rc = -1;
   std::thread meshes([&] {
-    out_rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live",
+    out_rc = Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "live",
                                           "--token", Token("live", proto::ROLE_SUBSCRIBE),
                                           "--seconds", "30", "--until-end", "--out", dir.string()});
   });
   std::thread muxer([&] {
     archive_rc =
-        Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "live", "--token",
+        Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "live", "--token",
                                      Token("live", proto::ROLE_SUBSCRIBE), "--seconds", "30",
                                      "--until-end", "--archive", archive});
   });
   ASSERT_TRUE(
       WaitUntil([&] { return MetricValue(server_->MetricsText(), "facecast_subscribers") == 2; }));
   const int publish_rc =
-      Invoke(RunPublishCommand,
+      Invoke(tools::RunPublish,
              {"publish", "--server", address_, "--room", "live", "--token",
               Token("live", proto::ROLE_PUBLISH), "--source", "synth", "--seconds", "1"});
   EXPECT_EQ(publish_rc, 0);
@@ -188,14 +188,14 @@ TEST_F(CommandsTest, ArchiveAudioTravelsWithTheFramesAndTheStreamEnds) {
   int subscribe_rc = -1;
   std::thread subscriber([&] {
     // No --seconds: it runs until the publisher ends the stream.
-    subscribe_rc = Invoke(RunSubscribeCommand,
+    subscribe_rc = Invoke(tools::RunSubscribe,
                           {"subscribe", "--server", address_, "--room", "audio", "--token",
                            Token("audio", proto::ROLE_SUBSCRIBE), "--archive", received});
   });
   ASSERT_TRUE(
       WaitUntil([&] { return MetricValue(server_->MetricsText(), "facecast_subscribers") == 1; }));
   EXPECT_EQ(
-      Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "audio", "--token",
+      Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "audio", "--token",
                                  Token("audio", proto::ROLE_PUBLISH), "--source", source}),
       0);
   subscriber.join();

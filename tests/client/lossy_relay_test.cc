@@ -12,8 +12,8 @@
 
 #include <unistd.h>
 
+#include "commands.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/client/commands.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/encoder.h"
@@ -162,13 +162,13 @@ class LossyRelayTest : public ::testing::Test {
   }
   double Metric(const std::string& series) { return MetricValue(server_->MetricsText(), series); }
   int Publish(const std::string& room, const std::string& source) {
-    return Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", room, "--token",
+    return Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", room, "--token",
                                       Token(room, proto::ROLE_PUBLISH), "--source", source});
   }
   // Subscribes until the publisher ends the stream (60 s at most, so a subscriber that
   // missed the stream fails the test instead of hanging it); `mode` is --archive or --out.
   int Subscribe(const std::string& room, const std::string& mode, const std::string& target) {
-    return Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", room,
+    return Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", room,
                                         "--token", Token(room, proto::ROLE_SUBSCRIBE), "--seconds",
                                         "60", "--until-end", mode, target});
   }

@@ -15,8 +15,8 @@
 #include <mutex>
 #include <thread>
 
+#include "commands.h"
 #include "facecast/client/client.h"
-#include "facecast/client/commands.h"
 #include "facecast/server/server.h"
 #include "test_support.h"
 
@@ -371,7 +371,7 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
   const std::string ca = Certificate().cert;
   int subscribe_rc = -1;
   std::thread subscriber([&] {
-    subscribe_rc = Invoke(RunSubscribeCommand,
+    subscribe_rc = Invoke(tools::RunSubscribe,
                           {"subscribe", "--server", Url("wss", server->ws_port()) + "/live", "--ca",
                            ca, "--room", "cli", "--token", Token("cli", proto::ROLE_SUBSCRIBE),
                            "--seconds", "60", "--until-end", "--out", dir.string()});
@@ -379,7 +379,7 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
   ASSERT_TRUE(
       WaitUntil([&] { return MetricValue(server->MetricsText(), "facecast_subscribers") == 1; }));
   EXPECT_EQ(
-      Invoke(RunPublishCommand, {"publish", "--server", Url("tls", server->port()), "--ca", ca,
+      Invoke(tools::RunPublish, {"publish", "--server", Url("tls", server->port()), "--ca", ca,
                                  "--room", "cli", "--token", Token("cli", proto::ROLE_PUBLISH),
                                  "--source", "synth", "--seconds", "0.4"}),
       0);
@@ -390,7 +390,7 @@ TEST(ClientTransports, SubscribeCommandOverWssWithCa) {
     if (entry.path().extension() == ".ply" && entry.file_size() > 1000) ++plys;
   EXPECT_EQ(plys, 10u);  // 0.4 s at 25 fps
   // Without --ca the command refuses the certificate and exits non-zero.
-  EXPECT_EQ(Invoke(RunSubscribeCommand,
+  EXPECT_EQ(Invoke(tools::RunSubscribe,
                    {"subscribe", "--server", Url("wss", server->ws_port()), "--room", "cli",
                     "--token", Token("cli", proto::ROLE_SUBSCRIBE), "--seconds", "5"}),
             1);

@@ -15,10 +15,10 @@
 #include <thread>
 
 #include "../synthesis/synthesis_test_util.h"
+#include "commands.h"
 #include "facecast/capture/espeak.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/client/client.h"
-#include "facecast/client/commands.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/framing.h"
@@ -571,21 +571,21 @@ TEST_F(VisemeModeTest, PublishAndSubscribeCommands) {
   int rc[3] = {-1, -1, -1};
   ::testing::internal::CaptureStderr();
   std::thread meshes([&] {
-    rc[0] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd",
+    rc[0] = Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "cmd",
                                          "--token", sub_token, "--out", dir.string()});
   });
   std::thread muxer([&] {
-    rc[1] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd",
+    rc[1] = Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "cmd",
                                          "--token", sub_token, "--archive", archive});
   });
   std::thread stats([&] {
-    rc[2] = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cmd",
+    rc[2] = Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "cmd",
                                          "--token", sub_token, "--stats"});
   });
   const bool all_there = WaitUntil([&] { return Metric("facecast_subscribers") == 3; });
   const int publish_rc =
       all_there
-          ? Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "cmd", "--token",
+          ? Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "cmd", "--token",
                                        Token("cmd", proto::ROLE_PUBLISH), "--source", "visemes",
                                        "--audio", GetShared().wav_path, "--library",
                                        GetShared().library_path, "--transcript", kSentence})
@@ -664,13 +664,13 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
   const std::string wav = GetShared().wav_path, lib = GetShared().library_path;
   ::testing::internal::CaptureStderr();
   EXPECT_EQ(
-      Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token", "t",
+      Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "bad", "--token", "t",
                                  "--source", "visemes", "--audio", wav, "--library", wav}),
       1);
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
+  EXPECT_EQ(Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "bad", "--token",
                                        "t", "--source", "visemes", "--audio", wav}),
             2);
-  EXPECT_EQ(Invoke(RunPublishCommand, {"publish", "--server", address_, "--room", "bad", "--token",
+  EXPECT_EQ(Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "bad", "--token",
                                        "t", "--source", "synth", "--library", lib}),
             2);
   const std::string usage = ::testing::internal::GetCapturedStderr();
@@ -682,7 +682,7 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
     int rc = -1;
     ::testing::internal::CaptureStderr();
     std::thread sub([&] {
-      rc = Invoke(RunSubscribeCommand,
+      rc = Invoke(tools::RunSubscribe,
                   {"subscribe", "--server", address_, "--room", "bad", "--token",
                    Token("bad", proto::ROLE_SUBSCRIBE), "--seconds", "30", "--stats"});
     });
@@ -709,7 +709,7 @@ TEST_F(VisemeModeTest, CorruptLibraryAndTruncatedPacketThroughTheServer) {
   int rc = -1;
   ::testing::internal::CaptureStderr();
   std::thread sub([&] {
-    rc = Invoke(RunSubscribeCommand, {"subscribe", "--server", address_, "--room", "cut", "--token",
+    rc = Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "cut", "--token",
                                       Token("cut", proto::ROLE_SUBSCRIBE), "--out", dir.string()});
   });
   const bool there = WaitUntil([&] { return Metric("facecast_subscribers") == 1; });

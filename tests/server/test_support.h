@@ -262,7 +262,7 @@ inline bool WaitUntil(const std::function<bool()>& predicate, int timeout_ms = 1
   return predicate();
 }
 
-/// Runs a facecast subcommand's entry point (RunPublishCommand, ...) with `args` as argv
+/// Runs a facecast subcommand's entry point (tools::RunPublish, ...) with `args` as argv
 /// (args[0] is the subcommand name) and returns its exit code.
 inline int Invoke(int (*command)(int, char**), std::vector<std::string> args) {
   std::vector<char*> argv;

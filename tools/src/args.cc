@@ -78,6 +78,7 @@ bool Args::Parse(int argc, char** argv) {
 }
 
 std::string Args::Help() const {
+  if (!help_text_.empty()) return help_text_;
   std::ostringstream out;
   out << "usage: facecast " << command_ << " " << usage_ << "\n\n" << description_ << "\n";
   if (!flags_.empty()) out << "\noptions:\n";

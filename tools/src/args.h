@@ -28,7 +28,11 @@ class Args {
   bool Parse(int argc, char** argv);
   bool help_requested() const { return help_; }
   const std::string& error() const { return error_; }
+  /// The --help text: generated from the usage, description and flags, or set_help's.
   std::string Help() const;
+  /// Replaces the generated --help text (for commands whose help is laid out by hand).
+  void set_help(std::string text) { help_text_ = std::move(text); }
+  const std::string& command() const { return command_; }
 
   bool Has(const std::string& name) const;
   std::string Get(const std::string& name) const;  ///< value or default
@@ -38,7 +42,7 @@ class Args {
 
  private:
   const FlagSpec* Find(const std::string& name) const;
-  std::string command_, usage_, description_;
+  std::string command_, usage_, description_, help_text_;
   std::vector<FlagSpec> flags_;
   std::map<std::string, std::string> values_;
   std::vector<std::string> positionals_;

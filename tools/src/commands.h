@@ -36,6 +36,10 @@ int RunAlign(int argc, char** argv);
 // Speech (thesis ch. 6): tools/src/cmd_phonemes.cc and tools/src/cmd_speak.cc.
 int RunPhonemes(int argc, char** argv);
 int RunSpeak(int argc, char** argv);
-// Server load test (network builds only), tools/src/cmd_loadtest.cc.
+// Network builds only: the live-stream client (cmd_token.cc, cmd_publish.cc,
+// cmd_subscribe.cc) and the server load test (cmd_loadtest.cc).
+int RunToken(int argc, char** argv);
+int RunPublish(int argc, char** argv);
+int RunSubscribe(int argc, char** argv);
 int RunLoadtest(int argc, char** argv);
 }  // namespace facecast::tools

@@ -4,9 +4,6 @@
 #include <string>
 
 #include "commands.h"
-#ifdef FACECAST_HAVE_CLIENT
-#include "facecast/client/commands.h"
-#endif
 
 namespace {
 
@@ -36,9 +33,9 @@ const Command kCommands[] = {
     {"speak", facecast::tools::RunSpeak, "visual speech synthesis from audio (thesis ch. 6)"},
     {"bench", facecast::tools::RunBench, "benchmarks (codec, rd, rig, stereo, registration)"},
 #ifdef FACECAST_HAVE_CLIENT
-    {"token", facecast::client::RunTokenCommand, "mint a room-scoped access token"},
-    {"publish", facecast::client::RunPublishCommand, "publish a live stream to a server"},
-    {"subscribe", facecast::client::RunSubscribeCommand, "receive a live stream from a server"},
+    {"token", facecast::tools::RunToken, "mint a room-scoped access token"},
+    {"publish", facecast::tools::RunPublish, "publish a live stream to a server"},
+    {"subscribe", facecast::tools::RunSubscribe, "receive a live stream from a server"},
     {"loadtest", facecast::tools::RunLoadtest, "fan-out server under load vs raw loopback TCP"},
 #endif
 };

@@ -1,0 +1,175 @@
+// facecast publish: a live stream to a facecast-server room at its native frame rate, from
+// one of the client library's frame sources (live-encoded procedural head, archive, viseme
+// mode).
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "args.h"
+#include "commands.h"
+#include "facecast/client/client.h"
+#include "facecast/client/sources.h"
+#include "facecast/client/viseme_mode.h"
+#include "net_flags.h"
+
+namespace facecast::tools {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr char kPublishHelp[] =
+    "usage: facecast publish --server HOST:PORT --room R --token T --source synth|FILE.mkv\n"
+    "                        [--seconds N]\n"
+    "       facecast publish --server HOST:PORT --room R --token T --source visemes\n"
+    "                        --audio WAV --library LIB [--transcript TEXT] [--audio-kbps K]\n"
+    "                        [--still-head] [--seconds N]\n"
+    "\n"
+    "Publishes a live stream at its native frame rate.\n"
+    "  --source synth  the procedural head, encoded live (default 10 s)\n"
+    "  --source FILE   a facecast archive (whole file unless --seconds)\n"
+    "  --source visemes  viseme mode: the library LIB (from facecast eval speech\n"
+    "                  --save-library) once in the stream header, then per 40 ms frame the\n"
+    "                  viseme events and head pose, with the audio of WAV as Opus (--audio-kbps,\n"
+    "                  default 16); subscribers synthesise the face. The visemes come from\n"
+    "                  PocketSphinx on WAV (forced alignment of --transcript TEXT, phone\n"
+    "                  recognition without it). The pose is the procedural head's slow motion\n"
+    "                  (standing in for a head tracker), or the identity with --still-head.\n"
+    "  --seconds N     stop after N seconds of stream\n"
+    "The server is HOST:PORT or tcp://, tls://, ws://, wss://HOST:PORT[/PATH] (TLS: --ca FILE\n"
+    "trusts that PEM CA file instead of the system store; --insecure skips verification).\n"
+    "Keyframe requests from subscribers make the live encoder (or the viseme packetiser) emit a\n"
+    "keyframe.\n";
+
+/// --source visemes: the performance from --audio, --library and --transcript, packetised.
+/// Returns 0 with `source` set, or the exit code.
+int OpenVisemeSource(const Args& args, std::unique_ptr<client::FrameSource>* source) {
+  if (!args.Has("audio") || !args.Has("library"))
+    return UsageError(args, "--source visemes needs --audio WAV and --library LIB");
+  client::VisemeSourceOptions options;
+  if (args.Has("audio-kbps")) {
+    Result<double> kbps = args.GetDouble("audio-kbps", 6, 510);
+    if (!kbps.ok()) return UsageError(args, "--audio-kbps must be a number in [6, 510]");
+    options.audio.bitrate_bps = static_cast<int>(std::lround(*kbps * 1000));
+  }
+  std::vector<std::string> warnings;
+  Result<client::VisemePerformance> performance =
+      client::LoadVisemePerformance(args.Get("audio"), args.Get("library"), args.Get("transcript"),
+                                    !args.Has("still-head"), &warnings);
+  for (const std::string& w : warnings) NetNote(args, "warning: " + w);
+  if (!performance.ok()) return NetFail(args, performance.status().message());
+  Result<std::unique_ptr<client::VisemeStreamSource>> visemes =
+      client::VisemeStreamSource::Create(std::move(*performance), options);
+  if (!visemes.ok()) return NetFail(args, visemes.status().message());
+  NetNote(args, "viseme mode: " + std::to_string((*visemes)->timeline().size()) + " visemes, " +
+                    std::to_string((*visemes)->frame_count()) + " frames, library " +
+                    std::to_string((*visemes)->header().visemes().library().size()) + " bytes");
+  *source = client::MakeVisemeSource(std::move(*visemes));
+  return 0;
+}
+
+}  // namespace
+
+int RunPublish(int argc, char** argv) {
+  Args args = ClientArgs("publish", kPublishHelp,
+                         {{"source", "SOURCE", "", ""},
+                          {"seconds", "N", "", ""},
+                          {"audio", "WAV", "", ""},
+                          {"library", "LIB", "", ""},
+                          {"transcript", "TEXT", "", ""},
+                          {"audio-kbps", "K", "", ""},
+                          {"still-head", "", "", ""}});
+  client::ClientOptions options;
+  if (int rc = ParseClientArgs(&args, argc, argv, &options); rc >= 0) return rc;
+  if (!args.Has("source")) return UsageError(args, "--source is required");
+  const std::string source_name = args.Get("source");
+  double seconds = -1;
+  if (int rc = SecondsFromArgs(args, &seconds); rc >= 0) return rc;
+  const bool viseme_mode = source_name == "visemes";
+  for (const char* flag : {"audio", "library", "transcript", "audio-kbps", "still-head"})
+    if (!viseme_mode && args.Has(flag))
+      return UsageError(args, std::string("--") + flag + " is for --source visemes");
+
+  std::unique_ptr<client::FrameSource> source;
+  if (viseme_mode) {
+    if (int rc = OpenVisemeSource(args, &source); rc != 0) return rc;
+  } else {
+    Result<std::unique_ptr<client::FrameSource>> opened =
+        source_name == "synth" ? client::MakeLiveHeadSource()
+                               : client::MakeArchiveSource(source_name);
+    if (!opened.ok()) return NetFail(args, opened.status().message());
+    source = std::move(*opened);
+    if (source_name == "synth" && seconds < 0) seconds = 10;
+  }
+  const double fps = source->frame_rate();
+
+  Result<std::unique_ptr<client::Publisher>> connected = client::Publisher::Connect(options);
+  if (!connected.ok()) return NetFail(args, connected.status().message());
+  client::Publisher& publisher = **connected;
+  if (Status s = publisher.SendHeader(source->header()); !s.ok()) return NetFail(args, s.message());
+
+  const Clock::time_point start = Clock::now();
+  const int64_t max_frames = seconds < 0 ? std::numeric_limits<int64_t>::max()
+                                         : static_cast<int64_t>(std::llround(seconds * fps));
+  int64_t sent = 0;
+  int64_t last_pts = -1;
+  bool warned_keyframe = false;
+  Status failure;
+  // Sends a tick's frames; false after a permanent refusal (it goes into `failure`).
+  auto send = [&](std::vector<proto::FramePacket>& packets) -> bool {
+    for (proto::FramePacket& packet : packets) {
+      packet.mutable_header()->set_timestamp_us(UnixMicros());  // for receive latency
+      Status s = publisher.SendFramePacket(packet);
+      ++sent;
+      if (s.ok()) last_pts = packet.header().pts();
+      if (!s.ok() && !publisher.server_error().message.empty() &&
+          client::IsPermanent(publisher.server_error().code)) {
+        failure = s;
+        return false;
+      }
+      if (!s.ok()) NetNote(args, "frame " + std::to_string(sent - 1) + " not sent: " + s.message());
+    }
+    return true;
+  };
+  std::vector<proto::FramePacket> packets;
+  for (int64_t i = 0; i < max_frames && failure.ok(); ++i) {
+    // Native frame rate: frame i leaves at start + i / fps.
+    std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
+                                              1e6 * static_cast<double>(i) / fps)));
+    const bool keyframe_wanted = publisher.TakeKeyframeRequest();
+    if (keyframe_wanted && !source->makes_keyframes() && !warned_keyframe) {
+      NetNote(args, "keyframe requested; an archive keeps its GOPs");
+      warned_keyframe = true;
+    }
+    packets.clear();
+    Status s = source->Next(keyframe_wanted, &packets);
+    if (s.code() == StatusCode::kEndOfStream) break;
+    if (!s.ok()) return NetFail(args, s.message());
+    send(packets);
+  }
+  if (failure.ok()) {
+    packets.clear();
+    if (source->Flush(&packets).ok()) send(packets);
+  }
+  if (failure.ok()) {
+    if (Status s = publisher.SendEndOfStream(source->end_reason(), last_pts); !s.ok())
+      NetNote(args, "end of stream not sent: " + s.message());
+  }
+  const client::PublisherStats& st = publisher.stats();
+  std::fprintf(stderr,
+               "facecast publish: frames_sent=%llu bytes_sent=%llu dropped=%llu "
+               "keyframe_requests=%llu reconnects=%llu\n",
+               static_cast<unsigned long long>(st.frames_sent),
+               static_cast<unsigned long long>(st.bytes_sent),
+               static_cast<unsigned long long>(st.frames_dropped),
+               static_cast<unsigned long long>(st.keyframe_requests),
+               static_cast<unsigned long long>(st.reconnects));
+  if (!failure.ok()) return NetFail(args, failure.message());
+  return 0;
+}
+
+}  // namespace facecast::tools
