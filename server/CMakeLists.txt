@@ -1,6 +1,7 @@
 # facecast::server — the fan-out server library (rooms, GOP cache, bounded subscriber queues,
 # token checks with facecast::net, Prometheus metrics, TCP/WebSocket/TLS transports, the
-# Hello/Join handshake) and the facecast-server program.
+# Hello/Join handshake) and the facecast-server program. The transports are split
+# (transport_*.cc) so that the Beast/OpenSSL instantiations compile in parallel.
 add_library(facecast_server STATIC
   src/handshake.cc
   src/options.cc
@@ -8,7 +9,11 @@ add_library(facecast_server STATIC
   src/metrics.cc
   src/room.cc
   src/session.cc
-  src/transport.cc
+  src/transport_tcp.cc
+  src/transport_tls.cc
+  src/transport_ws_start.cc
+  src/transport_ws_read.cc
+  src/transport_ws_write.cc
   src/server.cc)
 add_library(facecast::server ALIAS facecast_server)
 target_include_directories(facecast_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include

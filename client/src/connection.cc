@@ -1,26 +1,21 @@
 #include "connection.h"
 
-#include <openssl/ssl.h>
-#include <openssl/x509_vfy.h>
 #include <boost/asio/connect.hpp>
-#include <boost/asio/post.hpp>
-#include <boost/asio/ssl.hpp>
-#include <boost/asio/write.hpp>
-#include <boost/beast/core/flat_buffer.hpp>
-#include <boost/beast/websocket.hpp>
-#include <boost/beast/websocket/ssl.hpp>
+#include <boost/asio/ssl/context.hpp>
+#include <boost/asio/ssl/error.hpp>
+#include <boost/beast/websocket/error.hpp>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
-#include <functional>
-#include <type_traits>
+
+#include "stream.h"
 
 namespace facecast::client {
 
 namespace asio = boost::asio;
-namespace beast = boost::beast;
-namespace websocket = beast::websocket;
+namespace websocket = boost::beast::websocket;
 using tcp = asio::ip::tcp;
 using boost::system::error_code;
 using Clock = std::chrono::steady_clock;
@@ -45,243 +40,10 @@ Status StatusFromServerError(const proto::Error& error) {
   }
 }
 
-// ---- transports ----
-
-/// What Connection needs of a transport. Every operation is asynchronous on the
-/// connection's io_context; at most one read and one write (or goodbye) are pending at a time.
-class Connection::Stream {
- public:
-  using Handler = std::function<void(error_code)>;
-  /// Bytes received: a stream chunk, or one whole WebSocket message (`whole`), valid only
-  /// during the call.
-  using ReadHandler = std::function<void(error_code, const uint8_t* data, size_t size, bool whole)>;
-
-  virtual ~Stream() = default;
-  virtual tcp::socket& socket() = 0;
-  virtual bool IsOpen() const = 0;
-  /// TLS handshake and/or WebSocket upgrade; plain TCP completes at once.
-  virtual void AsyncHandshake(const ServerUrl& url, Handler handler) = 0;
-  /// Writes a framed message (WebSocket: without its prefix, as one binary message).
-  virtual void AsyncWrite(const std::vector<uint8_t>& framed, Handler handler) = 0;
-  virtual void AsyncRead(ReadHandler handler) = 0;
-  /// True when there is a goodbye to send (WebSocket close frame, TLS close_notify).
-  virtual bool HasGoodbye() const = 0;
-  /// True when the pending read must be over before the goodbye starts (TLS shutdown reads).
-  virtual bool GoodbyeNeedsIdleReader() const = 0;
-  virtual void AsyncGoodbye(Handler handler) = 0;
-  /// Why the handshake failed, for people: names the step and, for TLS, the certificate check.
-  virtual std::string HandshakeError(error_code ec) const = 0;
-};
-
 namespace {
 
 constexpr uint32_t kProtocolVersion = 1;  // Hello.protocol_version (docs/server.md)
 constexpr auto kGoodbyeTimeout = std::chrono::seconds(1);
-
-bool IsIpAddress(const std::string& host) {
-  error_code ec;
-  asio::ip::make_address(host, ec);
-  return !ec;
-}
-
-/// SNI and certificate checks on a client TLS stream. With `insecure` the context's verify
-/// mode is verify_none and nothing is checked; otherwise the chain is checked against the
-/// context's trust store and the leaf against `host` (DNS name or IP address, RFC 6125).
-/// `reason` receives the first check that failed.
-void PrepareTls(asio::ssl::stream<tcp::socket>& stream, const ServerUrl& url, bool insecure,
-                std::string* reason) {
-  // RFC 6066 §3: SNI carries DNS names only, never address literals.
-  if (!IsIpAddress(url.host)) SSL_set_tlsext_host_name(stream.native_handle(), url.host.c_str());
-  if (insecure) return;
-  stream.set_verify_callback(
-      [verifier = asio::ssl::host_name_verification(url.host), host = url.host, reason](
-          bool preverified, asio::ssl::verify_context& context) mutable {
-        const bool ok = verifier(preverified, context);
-        if (!ok && reason->empty()) {
-          if (!preverified) {
-            const int error = X509_STORE_CTX_get_error(context.native_handle());
-            *reason = X509_verify_cert_error_string(error);
-          } else {
-            *reason = "the certificate is not valid for host '" + host + "'";
-          }
-        }
-        return ok;
-      });
-}
-
-std::string TlsHandshakeError(const ServerUrl& url, error_code ec, const std::string& reason) {
-  std::string message = "TLS handshake with " + url.Authority() + " failed: ";
-  if (!reason.empty()) {
-    message += "certificate rejected: " + reason +
-               " (trust its CA with tls_ca_file / --ca FILE, or skip the check with "
-               "tls_insecure / --insecure)";
-  } else {
-    message += ec.message();
-  }
-  return message;
-}
-
-/// Length-prefixed Envelopes over tcp::socket or ssl::stream<tcp::socket>.
-template <class S>
-class ByteStream final : public Connection::Stream {
- public:
-  static constexpr bool kTls = !std::is_same_v<S, tcp::socket>;
-
-  ByteStream(asio::io_context& ioc, asio::ssl::context* tls, bool insecure)
-      : stream_(Make(ioc, tls)), insecure_(insecure) {}
-
-  tcp::socket& socket() override { return beast::get_lowest_layer(stream_); }
-  bool IsOpen() const override { return beast::get_lowest_layer(stream_).is_open(); }
-
-  void AsyncHandshake(const ServerUrl& url, Handler handler) override {
-    if constexpr (kTls) {
-      url_ = url;
-      PrepareTls(stream_, url, insecure_, &reason_);
-      stream_.async_handshake(asio::ssl::stream_base::client,
-                              [this, handler = std::move(handler)](error_code ec) {
-                                handshaken_ = !ec;
-                                handler(ec);
-                              });
-    } else {
-      asio::post(stream_.get_executor(), [handler = std::move(handler)] { handler({}); });
-    }
-  }
-
-  void AsyncWrite(const std::vector<uint8_t>& framed, Handler handler) override {
-    asio::async_write(stream_, asio::buffer(framed),
-                      [handler = std::move(handler)](error_code ec, size_t) { handler(ec); });
-  }
-
-  void AsyncRead(ReadHandler handler) override {
-    stream_.async_read_some(asio::buffer(buffer_),
-                            [this, handler = std::move(handler)](error_code ec, size_t n) {
-                              handler(ec, buffer_.data(), n, false);
-                            });
-  }
-
-  bool HasGoodbye() const override { return kTls && handshaken_; }
-  bool GoodbyeNeedsIdleReader() const override { return true; }
-
-  void AsyncGoodbye(Handler handler) override {
-    if constexpr (kTls) {
-      handshaken_ = false;
-      stream_.async_shutdown(std::move(handler));
-    } else {
-      asio::post(stream_.get_executor(), [handler = std::move(handler)] { handler({}); });
-    }
-  }
-
-  std::string HandshakeError(error_code ec) const override {
-    return TlsHandshakeError(url_, ec, reason_);
-  }
-
- private:
-  static S Make(asio::io_context& ioc, asio::ssl::context* tls) {
-    if constexpr (kTls) {
-      return S(ioc, *tls);
-    } else {
-      (void)tls;
-      return S(ioc);
-    }
-  }
-
-  S stream_;
-  const bool insecure_;
-  ServerUrl url_;
-  std::string reason_;
-  bool handshaken_ = false;
-  std::array<uint8_t, 64 * 1024> buffer_{};
-};
-
-/// One Envelope per binary WebSocket message, over tcp::socket or ssl::stream<tcp::socket>.
-template <class Next>
-class WsStream final : public Connection::Stream {
- public:
-  static constexpr bool kTls = !std::is_same_v<Next, tcp::socket>;
-
-  WsStream(asio::io_context& ioc, asio::ssl::context* tls, bool insecure, uint32_t max_message)
-      : ws_(Make(ioc, tls)), insecure_(insecure) {
-    ws_.read_message_max(max_message);
-    ws_.binary(true);
-    ws_.set_option(websocket::stream_base::decorator([](websocket::request_type& request) {
-      request.set(beast::http::field::user_agent, "facecast-client");
-    }));
-  }
-
-  tcp::socket& socket() override { return beast::get_lowest_layer(ws_); }
-  bool IsOpen() const override { return beast::get_lowest_layer(ws_).is_open(); }
-
-  void AsyncHandshake(const ServerUrl& url, Handler handler) override {
-    url_ = url;
-    if constexpr (kTls) {
-      PrepareTls(ws_.next_layer(), url, insecure_, &reason_);
-      ws_.next_layer().async_handshake(asio::ssl::stream_base::client,
-                                       [this, handler = std::move(handler)](error_code ec) {
-                                         if (ec) {
-                                           handler(ec);
-                                           return;
-                                         }
-                                         tls_done_ = true;
-                                         Upgrade(std::move(handler));
-                                       });
-    } else {
-      Upgrade(std::move(handler));
-    }
-  }
-
-  void AsyncWrite(const std::vector<uint8_t>& framed, Handler handler) override {
-    if (framed.size() < kFrameLengthBytes) {
-      asio::post(ws_.get_executor(),
-                 [handler = std::move(handler)] { handler(asio::error::invalid_argument); });
-      return;
-    }
-    ws_.async_write(
-        asio::buffer(framed.data() + kFrameLengthBytes, framed.size() - kFrameLengthBytes),
-        [handler = std::move(handler)](error_code ec, size_t) { handler(ec); });
-  }
-
-  void AsyncRead(ReadHandler handler) override {
-    buffer_.clear();
-    ws_.async_read(buffer_, [this, handler = std::move(handler)](error_code ec, size_t) {
-      const auto data = buffer_.data();
-      handler(ec, static_cast<const uint8_t*>(data.data()), ec ? 0 : data.size(), true);
-      buffer_.clear();
-    });
-  }
-
-  bool HasGoodbye() const override { return ws_.is_open(); }
-  bool GoodbyeNeedsIdleReader() const override { return false; }  // Beast reads the answer
-
-  void AsyncGoodbye(Handler handler) override {
-    ws_.async_close(websocket::close_code::normal, std::move(handler));
-  }
-
-  std::string HandshakeError(error_code ec) const override {
-    if (kTls && !tls_done_) return TlsHandshakeError(url_, ec, reason_);
-    return "WebSocket handshake with " + url_.Authority() + url_.path + " failed: " + ec.message();
-  }
-
- private:
-  static websocket::stream<Next> Make(asio::io_context& ioc, asio::ssl::context* tls) {
-    if constexpr (kTls) {
-      return websocket::stream<Next>(ioc, *tls);
-    } else {
-      (void)tls;
-      return websocket::stream<Next>(ioc);
-    }
-  }
-
-  void Upgrade(Handler handler) {
-    ws_.async_handshake(url_.Authority(), url_.path, std::move(handler));
-  }
-
-  websocket::stream<Next> ws_;
-  const bool insecure_;
-  ServerUrl url_;
-  std::string reason_;
-  bool tls_done_ = false;
-  beast::flat_buffer buffer_;
-};
 
 /// The trust settings of ClientOptions in a client TLS context.
 Result<std::unique_ptr<asio::ssl::context>> MakeTlsContext(const ClientOptions& options) {
@@ -362,18 +124,16 @@ Status Connection::Connect(const ClientOptions& options, int timeout_ms) {
   }
   switch (url->scheme) {
     case ServerUrl::Scheme::kTcp:
-      stream_ = std::make_unique<ByteStream<tcp::socket>>(ioc_, nullptr, false);
+      stream_ = MakeTcpStream(ioc_);
       break;
     case ServerUrl::Scheme::kTls:
-      stream_ = std::make_unique<ByteStream<asio::ssl::stream<tcp::socket>>>(ioc_, tls_.get(),
-                                                                             options.tls_insecure);
+      stream_ = MakeTlsStream(ioc_, *tls_, options.tls_insecure);
       break;
     case ServerUrl::Scheme::kWs:
-      stream_ = std::make_unique<WsStream<tcp::socket>>(ioc_, nullptr, false, max_message_bytes_);
+      stream_ = MakeWsStream(ioc_, max_message_bytes_);
       break;
     case ServerUrl::Scheme::kWss:
-      stream_ = std::make_unique<WsStream<asio::ssl::stream<tcp::socket>>>(
-          ioc_, tls_.get(), options.tls_insecure, max_message_bytes_);
+      stream_ = MakeWssStream(ioc_, *tls_, options.tls_insecure, max_message_bytes_);
       break;
   }
 

@@ -6,7 +6,6 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
-#include <boost/asio/ssl/context.hpp>
 
 #include <array>
 #include <cstdint>
@@ -20,6 +19,10 @@
 #include "facecast/codec/framing.h"
 #include "facecast/net/address.h"
 #include "facecast/proto/stream.pb.h"
+
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
 
 namespace facecast::client {
 
@@ -58,7 +61,7 @@ class Connection {
   /// Bytes of the messages received so far, counted as framed (WebSocket messages + 4).
   uint64_t bytes_read() const { return bytes_read_; }
 
-  /// The transport's byte interface (one implementation per scheme, in connection.cc).
+  /// The transport's byte interface (stream.h; one implementation per scheme).
   class Stream;
 
  private:

@@ -4,11 +4,16 @@
 // WebSocket sends the bytes after the prefix as one binary message.
 //
 // All handlers run on the connection's strand (the executor of the socket).
+//
+// The transports are split so that the heavy template instantiations (Beast's WebSocket over
+// OpenSSL above all) compile in parallel: transport_tcp.cc and transport_tls.cc (their shared
+// StreamTransport template is in stream_transport.h), and the WebSocket transports
+// (ws_transport.h) in transport_ws_start.cc, transport_ws_read.cc and transport_ws_write.cc.
+// This header names no TLS or Beast type, so that session.cc and room.cc do not parse them.
 #pragma once
 
 #include <boost/asio/any_io_executor.hpp>
 #include <boost/asio/ip/tcp.hpp>
-#include <boost/asio/ssl/context.hpp>
 #include <boost/system/error_code.hpp>
 
 #include <cstdint>
@@ -16,6 +21,10 @@
 #include <memory>
 #include <string>
 #include <vector>
+
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
 
 namespace facecast::server {
 
@@ -48,6 +57,9 @@ class Transport {
   virtual std::string remote() const = 0;
   virtual const char* name() const = 0;
 };
+
+/// "address:port" of the socket's peer, "unknown" when it has none (transport_tcp.cc).
+std::string RemoteOf(const boost::asio::ip::tcp::socket& socket);
 
 /// Transports over an accepted socket (whose executor is the connection's strand).
 std::unique_ptr<Transport> MakeTcpTransport(boost::asio::ip::tcp::socket socket);
