@@ -6,7 +6,6 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
-#include <boost/asio/ssl/context.hpp>
 
 #include <array>
 #include <cstdint>
@@ -18,29 +17,17 @@
 #include "facecast/client/client.h"
 #include "facecast/codec/framing.h"
 #include "facecast/model/status.h"
+#include "facecast/net/address.h"
 #include "facecast/proto/stream.pb.h"
+
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
 
 namespace facecast::client {
 
-/// ClientOptions::server, parsed.
-struct ServerUrl {
-  enum class Scheme { kTcp, kTls, kWs, kWss };
-  Scheme scheme = Scheme::kTcp;
-  std::string host;        ///< name or address; an IPv6 address without its brackets
-  uint16_t port = 0;       ///< 1..65535
-  std::string path = "/";  ///< WebSocket request target (ws, wss); "/" for the others
-
-  bool tls() const { return scheme == Scheme::kTls || scheme == Scheme::kWss; }
-  bool websocket() const { return scheme == Scheme::kWs || scheme == Scheme::kWss; }
-  /// "host:port", with brackets around an IPv6 address (WebSocket Host header, messages).
-  std::string Authority() const;
-};
-
-/// Parses "HOST:PORT", "tcp://HOST:PORT", "tls://HOST:PORT", "ws://HOST:PORT[/PATH]" or
-/// "wss://HOST:PORT[/PATH]" (HOST may be "[IPv6]"). kInvalidArgument naming the problem:
-/// unknown scheme, missing host or port, port outside 1..65535, a path on tcp:// or tls://,
-/// control characters or spaces in the path.
-Result<ServerUrl> ParseServerUrl(std::string_view text);
+/// ClientOptions::server, parsed (net::ParseServerUrl).
+using net::ServerUrl;
 
 class Connection {
  public:
@@ -74,7 +61,7 @@ class Connection {
   /// Bytes of the messages received so far, counted as framed (WebSocket messages + 4).
   uint64_t bytes_read() const { return bytes_read_; }
 
-  /// The transport's byte interface (one implementation per scheme, in connection.cc).
+  /// The transport's byte interface (stream.h; one implementation per scheme).
   class Stream;
 
  private:
