@@ -19,6 +19,7 @@ add_executable(facecast
   src/cmd_conformance.cc
   src/cmd_bench.cc
   src/cmd_bench_rd.cc
+  src/rd_sequences.cc
   src/capture_tools.cc
   src/cmd_capture.cc
   src/cmd_calibrate.cc
@@ -26,9 +27,19 @@ add_executable(facecast
   src/cmd_bench_capture.cc
   src/cmd_eval_capture.cc
   src/cmd_eval.cc
-  src/cmd_analysis.cc
+  src/registration_tools.cc
+  src/cmd_eval_registration.cc
+  src/cmd_bench_registration.cc
+  src/analysis_tools.cc
+  src/cmd_eval_filter.cc
+  src/cmd_eval_alignment.cc
+  src/cmd_bench_filter_align.cc
+  src/cmd_archive_analysis.cc
   src/cmd_phonemes.cc
-  src/cmd_speak.cc)
+  src/speech_tools.cc
+  src/cmd_speak.cc
+  src/cmd_eval_speech.cc
+  src/cmd_bench_speak.cc)
 target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto facecast::opencv)
 facecast_target_defaults(facecast)
 

@@ -10,26 +10,29 @@ int RunDecode(int argc, char** argv);
 int RunInspect(int argc, char** argv);
 int RunConformance(int argc, char** argv);
 int RunBench(int argc, char** argv);
-int RunBenchRd(int argc, char** argv);  ///< `facecast bench rd ...`
+int RunBenchRd(int argc,
+               char** argv);  ///< `facecast bench rd ...`, cmd_bench_rd.cc + rd_sequences.h
 // Reconstruction core (thesis ch. 3-4): tools/src/cmd_capture.cc, cmd_calibrate.cc,
 // cmd_stereo.cc and cmd_bench_capture.cc (shared helpers in capture_tools.h).
 int RunCapture(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);
 int RunStereo(int argc, char** argv);
 int RunBenchCapture(int argc, char** argv);  ///< `facecast bench rig|stereo ...`
-// Spatio-temporal analysis (thesis ch. 5), tools/src/cmd_eval.cc.
+// Spatio-temporal analysis (thesis ch. 5): one tools/src/cmd_*.cc per command (shared helpers
+// in registration_tools.h, analysis_tools.h).
 int RunEval(int argc, char** argv);
-int RunBenchAnalysis(int argc, char** argv);  ///< `facecast bench registration ...`
+int RunBenchAnalysis(int argc, char** argv);  ///< `bench registration`, cmd_bench_registration.cc
 // `facecast eval NAME` dispatches to these (cmd_eval.cc holds the table).
 int RunEvalCapture(int argc, char** argv);       ///< cmd_eval_capture.cc
-int RunEvalRegistration(int argc, char** argv);  ///< cmd_eval.cc
-int RunEvalFilter(int argc, char** argv);        ///< cmd_analysis.cc
-int RunEvalAlignment(int argc, char** argv);     ///< cmd_analysis.cc
+int RunEvalRegistration(int argc, char** argv);  ///< cmd_eval_registration.cc
+int RunEvalFilter(int argc, char** argv);        ///< cmd_eval_filter.cc
+int RunEvalAlignment(int argc, char** argv);     ///< cmd_eval_alignment.cc
 int RunEvalPhonemes(int argc, char** argv);      ///< cmd_phonemes.cc
-int RunEvalSpeech(int argc, char** argv);        ///< cmd_speak.cc
-int RunBenchFilterAlign(int argc, char** argv);  ///< `bench filter|alignment`, cmd_analysis.cc
-int RunBenchSpeak(int argc, char** argv);        ///< `bench speak`, cmd_speak.cc
-// Archive-to-archive analysis (thesis ch. 5), tools/src/cmd_analysis.cc.
+int RunEvalSpeech(int argc, char** argv);        ///< cmd_eval_speech.cc
+int RunBenchFilterAlign(int argc,
+                        char** argv);      ///< `bench filter|alignment`, cmd_bench_filter_align.cc
+int RunBenchSpeak(int argc, char** argv);  ///< `bench speak`, cmd_bench_speak.cc
+// Archive-to-archive analysis (thesis ch. 5), tools/src/cmd_archive_analysis.cc.
 int RunRegister(int argc, char** argv);
 int RunTranscode(int argc, char** argv);
 int RunFilter(int argc, char** argv);
