@@ -37,6 +37,4 @@ int RunEval(int argc, char** argv) {
   return Fail("eval", InvalidArgument("expected the evaluation name: " + names));
 }
 
-int RunBenchAnalysis(int argc, char** argv) { return BenchRegistration(argc, argv); }
-
 }  // namespace facecast::tools
