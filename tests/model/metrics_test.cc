@@ -1,5 +1,6 @@
 // Tests of the shared error metrics (facecast/model/metrics.h) against values worked out by
-// hand: PSNR of a known error, masks, SSIM's bounds, map errors and point-to-mesh distances.
+// hand: PSNR of a known error, masks, SSIM's bounds, map errors, point-to-mesh distances and
+// sphere / plane fits.
 #include "facecast/model/metrics.h"
 
 #include <gtest/gtest.h>
@@ -95,6 +96,96 @@ TEST(ModelMetrics, SurfaceDistanceIsExactForATriangle) {
   error.Add(4);
   EXPECT_NEAR(error.rms(), std::sqrt(12.5), 1e-12);
   EXPECT_DOUBLE_EQ(error.max_mm, 4);
+}
+
+// The 8 corners of a cube inscribed in the sphere of `radius` about `centre`, each at
+// `radius + offset[k]`: the set is symmetric about the centre when antipodal corners share an
+// offset.
+std::vector<Eigen::Vector3d> CubeCorners(const Eigen::Vector3d& centre, double radius,
+                                         const double offset[8]) {
+  std::vector<Eigen::Vector3d> points;
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3d d(k & 1 ? 1 : -1, k & 2 ? 1 : -1, k & 4 ? 1 : -1);
+    points.push_back(centre + (radius + offset[k]) * d / std::sqrt(3.0));
+  }
+  return points;
+}
+
+TEST(ModelMetrics, SphereFitOfPointsOnASphere) {
+  const Eigen::Vector3d centre(10, -20, 30);
+  const double zero[8] = {};
+  std::vector<Eigen::Vector3d> points = CubeCorners(centre, 70, zero);
+  for (int axis = 0; axis < 3; ++axis)
+    for (const double s : {-70.0, 70.0}) points.push_back(centre + s * Eigen::Vector3d::Unit(axis));
+  const SphereFit fit = FitSphere(points);
+  EXPECT_EQ(fit.points, 14);
+  EXPECT_NEAR(fit.radius_mm, 70, 1e-9);
+  EXPECT_NEAR((fit.centre - centre).norm(), 0, 1e-9);
+  EXPECT_NEAR(fit.rms_mm, 0, 1e-9);
+  EXPECT_NEAR(fit.max_mm, 0, 1e-9);
+  // Fewer than 4 points: no fit.
+  const SphereFit none = FitSphere({points[0], points[1], points[2]});
+  EXPECT_EQ(none.points, 0);
+  EXPECT_EQ(none.radius_mm, 0);
+  EXPECT_EQ(none.rms_mm, 0);
+}
+
+TEST(ModelMetrics, SphereFitOfNoisyPoints) {
+  // Corners k and 7 - k are antipodal; two pairs lie 0.5 mm outside the 70 mm sphere, two
+  // 0.5 mm inside. By the symmetry the algebraic fit keeps the centre, and its radius^2 is the
+  // mean squared distance, 70^2 + 0.5^2; the residuals are |70 +- 0.5 - radius|.
+  const Eigen::Vector3d centre(1, 2, 3);
+  const double d = 0.5;
+  const double offset[8] = {d, d, -d, -d, -d, -d, d, d};  // k and 7 - k alike
+  for (int k = 0; k < 8; ++k) ASSERT_EQ(offset[k], offset[7 - k]);
+  const SphereFit fit = FitSphere(CubeCorners(centre, 70, offset));
+  const double radius = std::sqrt(70.0 * 70 + d * d);
+  const double in = radius - (70 - d), out = (70 + d) - radius;
+  EXPECT_NEAR((fit.centre - centre).norm(), 0, 1e-9);
+  EXPECT_NEAR(fit.radius_mm, radius, 1e-9);
+  EXPECT_NEAR(fit.rms_mm, std::sqrt((in * in + out * out) / 2), 1e-9);
+  EXPECT_NEAR(fit.max_mm, std::max(in, out), 1e-9);
+  EXPECT_NEAR(fit.rms_mm, d, 1e-2 * d);  // the noise, within 1%
+}
+
+// A 4 x 4 grid of points on the plane through `origin` spanned by the unit vectors u and v,
+// offset along the normal u x v by +delta / -delta in a checkerboard.
+std::vector<Eigen::Vector3d> Checkerboard(const Eigen::Vector3d& origin, const Eigen::Vector3d& u,
+                                          const Eigen::Vector3d& v, double delta) {
+  const Eigen::Vector3d n = u.cross(v);
+  std::vector<Eigen::Vector3d> points;
+  for (int j = 0; j < 4; ++j)
+    for (int i = 0; i < 4; ++i)
+      points.push_back(origin + (i - 1.5) * 10 * u + (j - 1.5) * 10 * v +
+                       ((i + j) % 2 ? -delta : delta) * n);
+  return points;
+}
+
+TEST(ModelMetrics, PlaneFitOfPointsOnAPlane) {
+  const Eigen::Vector3d origin(5, 6, 7);
+  const Eigen::Vector3d u = Eigen::Vector3d(1, 1, 0).normalized();
+  const Eigen::Vector3d v = Eigen::Vector3d(-1, 1, 1).normalized();
+  const Eigen::Vector3d n = u.cross(v);
+  const PlaneFit fit = FitPlane(Checkerboard(origin, u, v, 0));
+  EXPECT_EQ(fit.points, 16);
+  EXPECT_NEAR((fit.point - origin).norm(), 0, 1e-9);
+  EXPECT_NEAR(std::abs(fit.normal.dot(n)), 1, 1e-12);
+  EXPECT_NEAR(fit.rms_mm, 0, 1e-9);
+  EXPECT_NEAR(fit.max_mm, 0, 1e-9);
+  EXPECT_EQ(FitPlane({origin, origin + u}).points, 0);
+}
+
+TEST(ModelMetrics, PlaneFitOfNoisyPoints) {
+  // The checkerboard's offsets sum to zero and are uncorrelated with the grid coordinates, so
+  // the fitted plane is the unperturbed one and every distance is exactly delta.
+  const Eigen::Vector3d origin(0, 0, 100);
+  const double delta = 0.25;
+  const PlaneFit fit =
+      FitPlane(Checkerboard(origin, Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), delta));
+  EXPECT_NEAR((fit.point - origin).norm(), 0, 1e-12);
+  EXPECT_NEAR(std::abs(fit.normal.z()), 1, 1e-12);
+  EXPECT_NEAR(fit.rms_mm, delta, 1e-12);
+  EXPECT_NEAR(fit.max_mm, delta, 1e-12);
 }
 
 }  // namespace

@@ -19,6 +19,7 @@
 #include "facecast/capture/rig.h"
 #include "facecast/capture/stereo.h"
 #include "facecast/codec/sequence.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -28,54 +29,6 @@ struct FitError {
   double rms = 0, max = 0;
   int64_t points = 0;
 };
-
-// Least-squares plane (orthogonal distances) through points.
-FitError FitPlane(const std::vector<Eigen::Vector3f>& pts) {
-  FitError e;
-  if (pts.size() < 10) return e;
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : pts) mean += p.cast<double>();
-  mean /= static_cast<double>(pts.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto& p : pts)
-    cov += (p.cast<double>() - mean) * (p.cast<double>() - mean).transpose();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
-  const Eigen::Vector3d n = solver.eigenvectors().col(0);
-  double s = 0;
-  for (const auto& p : pts) {
-    const double d = std::abs(n.dot(p.cast<double>() - mean));
-    s += d * d;
-    e.max = std::max(e.max, d);
-  }
-  e.points = static_cast<int64_t>(pts.size());
-  e.rms = std::sqrt(s / pts.size());
-  return e;
-}
-
-// Least-squares sphere (eq. 3.17, algebraic fit) with geometric residuals.
-FitError FitSphere(const std::vector<Eigen::Vector3f>& pts) {
-  FitError e;
-  if (pts.size() < 10) return e;
-  Eigen::MatrixXd a(pts.size(), 4);
-  Eigen::VectorXd b(pts.size());
-  for (size_t k = 0; k < pts.size(); ++k) {
-    const Eigen::Vector3d p = pts[k].cast<double>();
-    a.row(k) << 2 * p.x(), 2 * p.y(), 2 * p.z(), 1;
-    b(k) = p.squaredNorm();
-  }
-  const Eigen::Vector4d x = a.colPivHouseholderQr().solve(b);
-  const Eigen::Vector3d c = x.head<3>();
-  const double r = std::sqrt(x(3) + c.squaredNorm());
-  double s = 0;
-  for (const auto& p : pts) {
-    const double d = std::abs((p.cast<double>() - c).norm() - r);
-    s += d * d;
-    e.max = std::max(e.max, d);
-  }
-  e.points = static_cast<int64_t>(pts.size());
-  e.rms = std::sqrt(s / pts.size());
-  return e;
-}
 
 // Where the disparity error of one pair lies (--diagnose of eval capture): against the
 // simulator's ground truth (depth of the rectified left camera at pixel centres), the
@@ -378,7 +331,18 @@ int RunEvalCapture(int argc, char** argv) {
           shape == 0 ? +[](const Eigen::Vector3d& q) { return q.z(); }
                      : +[](const Eigen::Vector3d& q) { return q.norm() - 100.0; });
       if (!pts.ok()) return Fail("eval capture", pts.status());
-      fits[shape] = shape == 0 ? FitPlane(*pts) : FitSphere(*pts);
+      // The plane and sphere fits of facecast/model/metrics.h; under 10 points count as none.
+      if (pts->size() < 10) continue;
+      std::vector<Eigen::Vector3d> points;
+      points.reserve(pts->size());
+      for (const Eigen::Vector3f& q : *pts) points.push_back(q.cast<double>());
+      if (shape == 0) {
+        const PlaneFit f = FitPlane(points);
+        fits[shape] = {f.rms_mm, f.max_mm, f.points};
+      } else {
+        const SphereFit f = FitSphere(points);
+        fits[shape] = {f.rms_mm, f.max_mm, f.points};
+      }
     }
     std::printf("%-18s %7.3f | %-8.4f %7.3f | %-8.4f %7.3f | %-8.4f %7.3f | %-8.4f %4lld/%lld\n",
                 p.name, fits[0].rms, p.plane_rms, fits[1].rms, p.sphere_rms, fits[0].max,

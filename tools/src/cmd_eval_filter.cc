@@ -27,6 +27,7 @@
 #include "facecast/capture/registration.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/options.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -36,37 +37,15 @@ struct FitError {
   double rms_mm = 0, max_mm = 0;
 };
 
-/// Least-squares sphere fit (algebraic, |x|^2 + a.x + b = 0) to the measured points and the
-/// RMS / max of the radial residuals: the thesis's "RMS error of the fit".
-FitError SphereFit(const DisplacementMap& d, const Ellipsoid& e,
-                   const std::vector<Eigen::Vector3d>& rays) {
+/// The sphere fit (facecast/model/metrics.h) of the measured points and the RMS / max of its
+/// radial residuals: the thesis's "RMS error of the fit".
+FitError MeasuredSphereFit(const DisplacementMap& d, const Ellipsoid& e,
+                           const std::vector<Eigen::Vector3d>& rays) {
   std::vector<Eigen::Vector3d> points;
   for (size_t k = 0; k < d.distance_mm.size(); ++k)
     if (d.mask[k]) points.push_back(e.centre + d.distance_mm[k] * rays[k]);
-  FitError out;
-  if (points.size() < 4) return out;
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : points) mean += p;
-  mean /= static_cast<double>(points.size());
-  Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
-  Eigen::Vector4d atb = Eigen::Vector4d::Zero();
-  for (const auto& p0 : points) {
-    const Eigen::Vector3d p = p0 - mean;
-    const Eigen::Vector4d row(p.x(), p.y(), p.z(), 1.0);
-    ata += row * row.transpose();
-    atb += row * (-p.squaredNorm());
-  }
-  const Eigen::Vector4d x = ata.ldlt().solve(atb);
-  const Eigen::Vector3d centre = -0.5 * x.head<3>();
-  const double radius = std::sqrt(std::max(centre.squaredNorm() - x(3), 0.0));
-  double sum = 0;
-  for (const auto& p0 : points) {
-    const double r = std::abs((p0 - mean - centre).norm() - radius);
-    sum += r * r;
-    out.max_mm = std::max(out.max_mm, r);
-  }
-  out.rms_mm = std::sqrt(sum / points.size());
-  return out;
+  const facecast::SphereFit fit = FitSphere(points);
+  return {fit.rms_mm, fit.max_mm};
 }
 
 struct TableRow {
@@ -145,7 +124,7 @@ int EvalFilter(int argc, char** argv) {
     FitError total;
     double sum = 0;
     for (const auto& m : *filtered) {
-      const FitError e = SphereFit(m, ellipsoid, rays);
+      const FitError e = MeasuredSphereFit(m, ellipsoid, rays);
       sum += e.rms_mm * e.rms_mm;
       total.max_mm = std::max(total.max_mm, e.max_mm);
     }

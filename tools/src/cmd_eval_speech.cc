@@ -17,6 +17,7 @@
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/speech_synthesis.h"
 #include "facecast/capture/viseme_library.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 #include "speech_tools.h"
 
@@ -41,11 +42,6 @@ struct FrameError {
   double psnr_db = 0;
   double mouth_psnr_db = 0;
 };
-
-double Psnr(double squared, int64_t count) {
-  const double mse = squared / std::max<int64_t>(count, 1);
-  return mse > 0 ? 10 * std::log10(255.0 * 255.0 / mse) : 99.0;
-}
 
 FrameError CompareFrame(const DisplacementMap& d, const TextureMap& t,
                         const DisplacementMap& truth_d, const TextureMap& truth_t,
@@ -77,7 +73,8 @@ FrameError CompareFrame(const DisplacementMap& d, const TextureMap& t,
     }
   }
   return {std::sqrt(face / std::max<int64_t>(nf, 1)), std::sqrt(mouth / std::max<int64_t>(nm, 1)),
-          Psnr(tex, nt), Psnr(tex_mouth_sum, ntm)};
+          PsnrDb(tex / std::max<int64_t>(nt, 1)),
+          PsnrDb(tex_mouth_sum / std::max<int64_t>(ntm, 1))};
 }
 
 struct MethodResult {

@@ -6,6 +6,8 @@
 #include <memory>
 #include <opencv2/imgproc.hpp>
 
+#include <Eigen/Dense>
+
 namespace facecast {
 namespace {
 
@@ -228,5 +230,58 @@ SurfaceDistance::SurfaceDistance(const TriangleMesh& mesh)
     : impl_(std::make_shared<const SurfaceGridImpl>(mesh)) {}
 
 double SurfaceDistance::Distance(const Eigen::Vector3d& p) const { return impl_->Distance(p); }
+
+SphereFit FitSphere(const std::vector<Eigen::Vector3d>& points) {
+  SphereFit out;
+  if (points.size() < 4) return out;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : points) mean += p;
+  mean /= static_cast<double>(points.size());
+  Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
+  Eigen::Vector4d atb = Eigen::Vector4d::Zero();
+  for (const auto& p0 : points) {
+    const Eigen::Vector3d p = p0 - mean;
+    const Eigen::Vector4d row(p.x(), p.y(), p.z(), 1.0);
+    ata += row * row.transpose();
+    atb += row * (-p.squaredNorm());
+  }
+  const Eigen::Vector4d x = ata.ldlt().solve(atb);
+  const Eigen::Vector3d centre = -0.5 * x.head<3>();  // about the mean
+  const double radius = std::sqrt(std::max(centre.squaredNorm() - x(3), 0.0));
+  double sum = 0;
+  for (const auto& p0 : points) {
+    const double r = std::abs((p0 - mean - centre).norm() - radius);
+    sum += r * r;
+    out.max_mm = std::max(out.max_mm, r);
+  }
+  out.centre = mean + centre;
+  out.radius_mm = radius;
+  out.points = static_cast<int64_t>(points.size());
+  out.rms_mm = std::sqrt(sum / points.size());
+  return out;
+}
+
+PlaneFit FitPlane(const std::vector<Eigen::Vector3d>& points) {
+  PlaneFit out;
+  if (points.size() < 3) return out;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : points) mean += p;
+  mean /= static_cast<double>(points.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : points) cov += (p - mean) * (p - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
+  const Eigen::Vector3d n = solver.eigenvectors().col(0);
+  double s = 0;
+  for (const auto& p : points) {
+    const double d = std::abs(n.dot(p - mean));
+    s += d * d;
+    out.max_mm = std::max(out.max_mm, d);
+  }
+  out.point = mean;
+  out.normal = n;
+  out.points = static_cast<int64_t>(points.size());
+  out.rms_mm = std::sqrt(s / points.size());
+  return out;
+}
 
 }  // namespace facecast

@@ -1,6 +1,7 @@
 // Error metrics written once for every evaluation, benchmark and encoder that reports them:
 // PSNR and SSIM of texture maps, RMS / maximum error of displacement maps, and the distance of
-// points to a triangle mesh. Units: mm for lengths, dB for PSNR.
+// points to a triangle mesh and least-squares sphere / plane fits of points. Units: mm for
+// lengths, dB for PSNR.
 #pragma once
 
 #include <cstdint>
@@ -74,5 +75,27 @@ class SurfaceDistance {
  private:
   std::shared_ptr<const SurfaceGridImpl> impl_;
 };
+
+/// A least-squares sphere through points (mm): the algebraic fit |x|^2 + a.x + b = 0 (thesis
+/// eq. 3.17) about the points' mean, scored by the radial residuals | |p - centre| - radius |.
+struct SphereFit {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double radius_mm = 0;
+  double rms_mm = 0, max_mm = 0;  ///< of the residuals
+  int64_t points = 0;
+};
+/// All zero for fewer than 4 points.
+SphereFit FitSphere(const std::vector<Eigen::Vector3d>& points);
+
+/// A least-squares plane through points (mm, orthogonal distances): through their mean,
+/// normal along the covariance's least eigenvector; scored by the distances to it.
+struct PlaneFit {
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+  double rms_mm = 0, max_mm = 0;  ///< of the distances
+  int64_t points = 0;
+};
+/// All zero (normal +z) for fewer than 3 points.
+PlaneFit FitPlane(const std::vector<Eigen::Vector3d>& points);
 
 }  // namespace facecast
