@@ -3,30 +3,18 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
-#include <filesystem>
 #include <iostream>
-#include <memory>
-#include <optional>
 #include <random>
 #include <string>
 #include <vector>
 
-#include <Eigen/Dense>
-#include <opencv2/core.hpp>
-#include <opencv2/video/tracking.hpp>
-
 #include "analysis_tools.h"
 #include "args.h"
 #include "commands.h"
-#include "encoder_flags.h"
 #include "facecast/capture/alignment.h"
 #include "facecast/capture/filtering.h"
 #include "facecast/capture/flow.h"
 #include "facecast/capture/procedural_head.h"
-#include "facecast/capture/registration.h"
-#include "facecast/codec/archive.h"
-#include "facecast/codec/options.h"
 #include "pipeline.h"
 
 namespace facecast::tools {

@@ -4,13 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <limits>
 #include <memory>
-#include <opencv2/imgproc.hpp>
-#include <unordered_map>
 
 #include "args.h"
 #include "commands.h"

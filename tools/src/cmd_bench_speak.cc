@@ -1,12 +1,8 @@
 // facecast bench speak: throughput of the visual speech synthesis (thesis §6.2).
-#include <unistd.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 
 #include "args.h"
 #include "commands.h"

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <functional>
 #include <iostream>
@@ -14,7 +13,6 @@
 
 #include "args.h"
 #include "commands.h"
-#include "facecast/capture/kdtree_icp.h"
 #include "facecast/capture/mesh_mapping.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/registration.h"

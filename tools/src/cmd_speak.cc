@@ -1,6 +1,5 @@
 // facecast speak: visual speech synthesis (thesis §6.2-6.3) and
 // the viseme mode for endpoints.
-#include <unistd.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
