@@ -16,7 +16,6 @@
 
 #include "../synthesis/synthesis_test_util.h"
 #include "commands.h"
-#include "facecast/capture/speech/espeak.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/speech/espeak.h"
 #include "facecast/client/client.h"

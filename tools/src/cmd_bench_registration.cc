@@ -13,8 +13,8 @@
 #include "commands.h"
 #include "facecast/capture/analysis/kdtree_icp.h"
 #include "facecast/capture/analysis/mesh_mapping.h"
-#include "facecast/capture/procedural_head.h"
 #include "facecast/capture/analysis/registration.h"
+#include "facecast/capture/procedural_head.h"
 #include "registration_tools.h"
 
 namespace facecast::tools {

@@ -14,8 +14,8 @@
 #include "args.h"
 #include "commands.h"
 #include "facecast/capture/analysis/mesh_mapping.h"
-#include "facecast/capture/procedural_head.h"
 #include "facecast/capture/analysis/registration.h"
+#include "facecast/capture/procedural_head.h"
 #include "registration_tools.h"
 
 namespace facecast::tools {

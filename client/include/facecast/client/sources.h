@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "facecast/model/status.h"
 #include "facecast/client/viseme_mode.h"
+#include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
 namespace facecast::client {
