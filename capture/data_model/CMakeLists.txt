@@ -7,6 +7,7 @@ add_library(facecast_model STATIC
   src/geometry.cc
   src/maps.cc
   src/mesh.cc
+  src/file_io.cc
   src/metrics.cc
   src/image_io.cc
   src/proto_geometry.cc)

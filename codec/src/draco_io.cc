@@ -22,6 +22,7 @@
 #include "draco/core/encoder_buffer.h"
 #include "draco/mesh/mesh.h"
 #include "facecast/codec/mesh.h"
+#include "facecast/model/file_io.h"
 
 namespace facecast {
 namespace {
@@ -167,16 +168,7 @@ Result<std::vector<uint8_t>> EncodeDraco(const Mesh& mesh, const DracoOptions& o
 Status WriteDrc(const std::string& path, const Mesh& mesh, const DracoOptions& options) {
   auto encoded = EncodeDraco(mesh, options);
   if (!encoded.ok()) return encoded.status().WithContext("cannot write " + path);
-  std::FILE* file = std::fopen(path.c_str(), "wb");
-  if (file == nullptr) return IoError("cannot open " + path + ": " + std::strerror(errno));
-  const std::vector<uint8_t>& bytes = *encoded;
-  const size_t written = bytes.empty() ? 0 : std::fwrite(bytes.data(), 1, bytes.size(), file);
-  const bool write_failed = written != bytes.size();
-  const int write_errno = errno;
-  const bool close_failed = std::fclose(file) != 0;
-  if (write_failed) return IoError("cannot write " + path + ": " + std::strerror(write_errno));
-  if (close_failed) return IoError("cannot close " + path + ": " + std::strerror(errno));
-  return Status::Ok();
+  return WriteFileBytes(path, encoded->data(), encoded->size());
 }
 
 Result<Mesh> DecodeDraco(const uint8_t* data, size_t size) {

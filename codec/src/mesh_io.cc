@@ -13,21 +13,14 @@
 
 #include "facecast/codec/mesh.h"
 #include "facecast/codec/sequence.h"
+#include "facecast/model/file_io.h"
 
 namespace facecast {
 namespace {
 
 // Writes `bytes` to `path` in one call, replacing any existing file.
 Status WriteWholeFile(const std::string& path, const std::string& bytes) {
-  std::FILE* file = std::fopen(path.c_str(), "wb");
-  if (file == nullptr) return IoError("cannot open " + path + ": " + std::strerror(errno));
-  const size_t written = bytes.empty() ? 0 : std::fwrite(bytes.data(), 1, bytes.size(), file);
-  const bool write_failed = written != bytes.size();
-  const int write_errno = errno;
-  const bool close_failed = std::fclose(file) != 0;
-  if (write_failed) return IoError("cannot write " + path + ": " + std::strerror(write_errno));
-  if (close_failed) return IoError("cannot close " + path + ": " + std::strerror(errno));
-  return Status::Ok();
+  return WriteFileBytes(path, bytes.data(), bytes.size());
 }
 
 void AppendU32Le(std::string* out, uint32_t value) {

@@ -535,9 +535,9 @@ TriangleMesh SyntheticFace() {
     }
   for (int j = 0; j + 1 < ny; ++j)
     for (int i = 0; i + 1 < nx; ++i) {
-      const int a = j * nx + i;
-      mesh.faces.push_back({a, a + 1, a + nx + 1});
-      mesh.faces.push_back({a, a + nx + 1, a + nx});
+      const uint32_t a = static_cast<uint32_t>(j * nx + i), row = static_cast<uint32_t>(nx);
+      mesh.faces.push_back({a, a + 1, a + row + 1});
+      mesh.faces.push_back({a, a + row + 1, a + row});
     }
   return mesh;
 }

@@ -1,5 +1,7 @@
 #include "facecast/model/mesh.h"
 
+#include "facecast/model/file_io.h"
+
 #include <algorithm>
 #include <bit>
 #include <cctype>
@@ -19,15 +21,7 @@ constexpr std::streamoff kMaxFileBytes = 1LL << 30;  // mesh files read whole
 
 // Reads a whole mesh file, refusing files over kMaxFileBytes before allocating.
 Result<std::string> ReadMeshFile(const std::string& path) {
-  std::ifstream file(path, std::ios::binary | std::ios::ate);
-  if (!file) return IoError("cannot open " + path);
-  const std::streamoff size = file.tellg();
-  if (size < 0) return IoError("cannot read " + path);
-  if (size > kMaxFileBytes) return InvalidData(path + ": larger than 1 GiB");
-  std::string data(static_cast<size_t>(size), '\0');
-  file.seekg(0);
-  if (size > 0 && !file.read(data.data(), size)) return IoError("cannot read " + path);
-  return data;
+  return ReadFileBytes(path, static_cast<size_t>(kMaxFileBytes));
 }
 
 enum class PlyType { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64, kBad };

@@ -82,6 +82,19 @@ struct Peak {
   int d;
 };
 
+// Keeps the kPeaks best-scoring peaks of a pixel: appends while there is room, else replaces
+// the weakest when `peak` scores higher.
+inline void KeepPeak(const Peak& peak, Peak* list, uint8_t* count) {
+  if (*count < kPeaks) {
+    list[(*count)++] = peak;
+    return;
+  }
+  int worst = 0;
+  for (int k = 1; k < kPeaks; ++k)
+    if (list[k].s[2] < list[worst].s[2]) worst = k;
+  if (list[worst].s[2] < peak.s[2]) list[worst] = peak;
+}
+
 // One correlation sweep over a set of pixels, each with its own window and range.
 struct Sweep {
   int width = 0, height = 0;
@@ -211,16 +224,7 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
                 peak.s[2] = sc;
                 peak.s[3] = sp;
                 peak.s[4] = s;
-                Peak* list = &sweep->peaks[p * kPeaks];
-                uint8_t& count = sweep->npeaks[p];
-                if (count < kPeaks) {
-                  list[count++] = peak;
-                } else {
-                  int worst = 0;
-                  for (int k = 1; k < kPeaks; ++k)
-                    if (list[k].s[2] < list[worst].s[2]) worst = k;
-                  if (list[worst].s[2] < sc) list[worst] = peak;
-                }
+                KeepPeak(peak, &sweep->peaks[p * kPeaks], &sweep->npeaks[p]);
               }
             }
         }
@@ -463,14 +467,7 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
             Peak peak;
             peak.d = c;
             for (int k = 0; k < 5; ++k) peak.s[k] = around[k];
-            if (count < kPeaks) {
-              list[count++] = peak;
-            } else {
-              int worst = 0;
-              for (int k = 1; k < kPeaks; ++k)
-                if (list[k].s[2] < list[worst].s[2]) worst = k;
-              if (list[worst].s[2] < s0) list[worst] = peak;
-            }
+            KeepPeak(peak, list, &count);
           }
         }
       }
