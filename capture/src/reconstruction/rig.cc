@@ -1,11 +1,9 @@
 #include "facecast/capture/reconstruction/rig.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <random>
 #include <string>
-#include <thread>
 
 #include "parallel.h"
 #include "raycaster.h"
@@ -14,12 +12,6 @@ namespace facecast {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-
-// Runs body(row) for rows [0, rows) on `threads` threads.
-template <typename Body>
-void ParallelRows(int rows, int threads, const Body& body) {
-  parallel::ParallelFor(rows, threads, body);
-}
 
 void GaussianBlur(std::vector<float>* image, int width, int height, double sigma) {
   if (!(sigma > 0.05)) return;
@@ -267,7 +259,7 @@ Result<FloatImage> RigSimulator::RenderDepth(const TriangleMesh& mesh,
   FloatImage depth(camera.width, camera.height);
   const Eigen::Vector3f origin = camera.Centre().cast<float>();
   const Eigen::Vector3d axis = camera.R.row(2).transpose();
-  ParallelRows(camera.height, options_.threads, [&](int y) {
+  parallel::ParallelFor(camera.height, options_.threads, [&](int y) {
     for (int x = 0; x < camera.width; ++x) {
       const Eigen::Vector3d d = camera.RayDirection(x, y);
       RayHit hit;
@@ -339,7 +331,7 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
       const Eigen::Vector3f origin = camera.Centre().cast<float>();
       const Eigen::Vector3d axis = camera.R.row(2).transpose();
       const Eigen::Matrix3d back = camera.R.transpose() * camera.K.inverse();
-      ParallelRows(camera.height, options_.threads, [&](int y) {
+      parallel::ParallelFor(camera.height, options_.threads, [&](int y) {
         for (int x = 0; x < camera.width; ++x) {
           float acc = 0;
           for (int sy = 0; sy < ss; ++sy)
@@ -378,7 +370,7 @@ Result<RigFrame> RigSimulator::Render(const TriangleMesh& mesh, int only_unit) c
     ImageRgb8 colour(camera.width, camera.height);
     const double gain = u < options_.colour_gains.size() ? options_.colour_gains[u] : 1.0;
     const Eigen::Vector3f origin = camera.Centre().cast<float>();
-    ParallelRows(camera.height, options_.threads, [&](int y) {
+    parallel::ParallelFor(camera.height, options_.threads, [&](int y) {
       for (int x = 0; x < camera.width; ++x) {
         const Eigen::Vector3f d = camera.RayDirection(x, y).cast<float>();
         RayHit hit;
@@ -407,7 +399,7 @@ GrayImage RigSimulator::RenderChessboard(const CameraModel& camera, int cols, in
   const Eigen::Vector3d origin = to_board * camera.Centre();
   const Eigen::Matrix3d back = to_board.linear() * camera.R.transpose() * camera.K.inverse();
   const int n = 4;
-  ParallelRows(camera.height, options_.threads, [&](int y) {
+  parallel::ParallelFor(camera.height, options_.threads, [&](int y) {
     for (int x = 0; x < camera.width; ++x) {
       float acc = 0;
       for (int sy = 0; sy < n; ++sy)

@@ -27,13 +27,6 @@ constexpr float kNone = -2.0f;
 using parallel::ThreadCpuMs;
 double Ms(std::chrono::steady_clock::time_point since) { return parallel::ElapsedMs(since); }
 
-// Runs `worker` on the calling thread and threads - 1 helpers; adds the helpers' CPU ms to
-// *helper_cpu_ms (the caller's own CPU is measured by the caller).
-template <typename Worker>
-void RunWorkers(int threads, const Worker& worker, double* helper_cpu_ms) {
-  *helper_cpu_ms += parallel::RunOnThreads(threads, worker);
-}
-
 // Box mean and 1/sqrt(sum of squared deviations) of every (2w+1)^2 window; inv = 0 where the
 // window leaves the image or is flatter than min_texture (grey-level std-dev).
 struct WindowStats {
@@ -231,7 +224,7 @@ void RunSweep(const GrayImage& left, const GrayImage& right, int min_w, int max_
       }
     }
   };
-  RunWorkers(threads, worker, helper_cpu_ms);
+  *helper_cpu_ms += parallel::RunOnThreads(threads, worker);
   (void)max_w;
 }
 
@@ -473,7 +466,7 @@ void RunSweepFast(const GrayImage& left, const GrayImage& right, int min_w, int 
       }
     }
   };
-  RunWorkers(threads, worker, helper_cpu_ms);
+  *helper_cpu_ms += parallel::RunOnThreads(threads, worker);
 }
 
 std::vector<WindowStats> StatsFor(const GrayImage& image, int min_w, int max_w,
@@ -830,7 +823,7 @@ void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image,
       refined += local_refined;
       rejected += local_rejected;
     };
-    RunWorkers(options.threads, worker, helper_cpu_ms);
+    *helper_cpu_ms += parallel::RunOnThreads(options.threads, worker);
   }
   if (options.outlier_max_residual > 0) {
     const std::vector<float> current = disparity->values;
@@ -855,7 +848,7 @@ void RefineAndFilter(const GrayImage& left_image, const GrayImage& right_image,
       }
       outliers += local;
     };
-    RunWorkers(options.threads, worker, helper_cpu_ms);
+    *helper_cpu_ms += parallel::RunOnThreads(options.threads, worker);
   }
   stats->refined = refined;
   stats->refine_rejected = rejected;
