@@ -18,7 +18,7 @@ function(facecast_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
-set(facecast_test_suites model capture codec reconstruction analysis speech synthesis integration conformance fuzz)
+set(facecast_test_suites model capture codec reconstruction analysis speech synthesis eval integration conformance fuzz)
 if(FACECAST_NETWORK)
   list(APPEND facecast_test_suites server client)
 endif()

@@ -2,6 +2,9 @@
 
 #include <cmath>
 #include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
 
 #include "facecast/capture/procedural_head.h"
 #include "facecast/codec/archive.h"
@@ -18,18 +21,28 @@ proto::FramePacket PacketOf(const EncodedFrame& frame) {
   return std::move(*envelope.mutable_frame());
 }
 
-class LiveHeadSource final : public FrameSource {
+class LiveSource final : public FrameSource {
  public:
-  LiveHeadSource(const ProceduralHeadOptions& options, std::unique_ptr<FrameEncoder> encoder)
-      : head_(options), encoder_(std::move(encoder)) {}
+  LiveSource(FrameProducer producer, std::unique_ptr<FrameEncoder> encoder)
+      : producer_(std::move(producer)), encoder_(std::move(encoder)) {}
   const proto::StreamHeader& header() const override { return encoder_->header(); }
 
+  // Codes frame 0 ahead: a lossy encoder completes its header (the displacement window) from
+  // the first frame, and the header goes out before any frame.
+  Status Prime() {
+    primed_ = true;
+    return Produce(&pending_);
+  }
+
   Status Next(bool keyframe_wanted, std::vector<proto::FramePacket>* out) override {
+    if (primed_) {  // frame 0 is coded already (and is a keyframe)
+      primed_ = false;
+      for (proto::FramePacket& packet : pending_) out->push_back(std::move(packet));
+      pending_.clear();
+      return Status::Ok();
+    }
     if (keyframe_wanted) encoder_->RequestKeyframe();
-    EllipsoidFrame frame = head_.Frame(next_++);
-    FACECAST_RETURN_IF_ERROR(encoder_->SendFrame(&frame));
-    Drain(out);
-    return Status::Ok();
+    return Produce(out);
   }
 
   Status Flush(std::vector<proto::FramePacket>* out) override {
@@ -39,14 +52,25 @@ class LiveHeadSource final : public FrameSource {
   }
 
  private:
+  Status Produce(std::vector<proto::FramePacket>* out) {
+    Result<EllipsoidFrame> frame = producer_(next_);
+    if (!frame.ok()) return frame.status().WithContext("frame " + std::to_string(next_));
+    ++next_;
+    FACECAST_RETURN_IF_ERROR(encoder_->SendFrame(&*frame));
+    Drain(out);
+    return Status::Ok();
+  }
+
   void Drain(std::vector<proto::FramePacket>* out) {
     EncodedFrame coded;
     while (encoder_->ReceiveFrame(&coded).ok()) out->push_back(PacketOf(coded));
   }
 
-  ProceduralHead head_;
+  FrameProducer producer_;
   std::unique_ptr<FrameEncoder> encoder_;
   uint32_t next_ = 0;
+  bool primed_ = false;
+  std::vector<proto::FramePacket> pending_;
 };
 
 class ArchiveSource final : public FrameSource {
@@ -93,7 +117,18 @@ double FrameSource::frame_rate() const {
   return 25.0;
 }
 
-Result<std::unique_ptr<FrameSource>> MakeLiveHeadSource() {
+Result<std::unique_ptr<FrameSource>> MakeLiveSource(const StreamParams& params,
+                                                    const EncoderOptions& encoder,
+                                                    FrameProducer producer) {
+  if (!producer) return InvalidArgument("live source without a frame producer");
+  Result<std::unique_ptr<FrameEncoder>> coder = FrameEncoder::Create(params, encoder);
+  if (!coder.ok()) return coder.status();
+  auto source = std::make_unique<LiveSource>(std::move(producer), std::move(*coder));
+  FACECAST_RETURN_IF_ERROR(source->Prime());
+  return std::unique_ptr<FrameSource>(std::move(source));
+}
+
+Result<std::unique_ptr<FrameSource>> MakeLiveHeadSource(const EncoderOptions& encoder) {
   ProceduralHeadOptions head;
   FACECAST_RETURN_IF_ERROR(head.Validate());
   StreamParams params;
@@ -103,9 +138,10 @@ Result<std::unique_ptr<FrameSource>> MakeLiveHeadSource() {
   params.texture_height = head.texture_height;
   params.frame_rate_num = static_cast<int>(std::lround(head.frame_rate));
   params.frame_rate_den = 1;
-  Result<std::unique_ptr<FrameEncoder>> encoder = FrameEncoder::Create(params, EncoderOptions());
-  if (!encoder.ok()) return encoder.status();
-  return std::unique_ptr<FrameSource>(new LiveHeadSource(head, std::move(*encoder)));
+  auto generator = std::make_shared<const ProceduralHead>(head);
+  return MakeLiveSource(params, encoder, [generator](uint32_t index) -> Result<EllipsoidFrame> {
+    return generator->Frame(index);
+  });
 }
 
 Result<std::unique_ptr<FrameSource>> MakeArchiveSource(const std::string& path) {

@@ -125,6 +125,16 @@ Status StreamParams::Validate() const {
   return Status::Ok();
 }
 
+EncoderOptions LowRateProfile(int64_t bitrate_bps) {
+  EncoderOptions options;
+  options.lossless = false;
+  options.displacement_codec = options.texture_codec = VideoCodec::kH264;
+  options.bitrate_bps = bitrate_bps;
+  options.preset = "veryfast";
+  options.gop_size = 25;
+  return options;
+}
+
 Status EncoderOptions::Validate() const {
   if (lossless) {
     if (displacement_codec == VideoCodec::kH264 || texture_codec == VideoCodec::kH264)

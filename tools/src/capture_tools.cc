@@ -9,13 +9,10 @@
 #include <Eigen/Geometry>
 
 #include "facecast/capture/reconstruction/calibration.h"
+#include "facecast/capture/reconstruction/rig_scene.h"
 #include "facecast/codec/sequence.h"
 
 namespace facecast::tools {
-namespace {
-constexpr double kPi = 3.14159265358979323846;
-}  // namespace
-
 Result<GrayImage> ReadGray(const std::string& path) {
   Result<ImageRgb8> rgb = ReadPng(path);
   if (!rgb.ok()) return rgb.status();
@@ -42,25 +39,12 @@ Status MakeDirectories(const std::string& dir) {
   return Status::Ok();
 }
 
-// Scene meshes by name: head (procedural, frame k), plane, sphere, or a PLY path.
+// Scene meshes by name (RigScene; a mesh file is loaded for every call).
 Result<TriangleMesh> SceneMesh(const std::string& source, const ProceduralHead& head,
                                uint32_t frame) {
-  if (source == "head") return MakeHeadMesh(head, frame, 400);
-  if (source == "plane")
-    return MakePlane(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 300, 60);
-  if (source == "sphere") return MakeSphere(Eigen::Vector3d::Zero(), 100, 300);
-  Result<TriangleMesh> mesh = LoadPly(source);
-  if (!mesh.ok()) return mesh.status();
-  CentreMesh(&*mesh, Eigen::Vector3d(0, 0, 0));
-  if (mesh->colours.empty()) PaintSkin(&*mesh);
-  // Rigid motion of a shared face: a slow yaw/pitch sway, at most 5 deg.
-  const double t = frame / 25.0;
-  const Eigen::Matrix3d r =
-      (Eigen::AngleAxisd(0.08 * std::sin(2 * kPi * 0.4 * t), Eigen::Vector3d::UnitY()) *
-       Eigen::AngleAxisd(0.04 * std::sin(2 * kPi * 0.3 * t), Eigen::Vector3d::UnitX()))
-          .toRotationMatrix();
-  mesh->Transform(r, Eigen::Vector3d(0, 0, 0));
-  return mesh;
+  Result<RigScene> scene = RigScene::Create(source, head.options());
+  if (!scene.ok()) return scene.status();
+  return scene->Frame(frame);
 }
 
 // --refine, --refine-window, --outlier and --plane-radius into `o` (the sub-pixel refinement and

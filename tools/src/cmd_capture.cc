@@ -12,6 +12,7 @@
 #include "args.h"
 #include "capture_tools.h"
 #include "commands.h"
+#include "encoder_flags.h"
 #include "facecast/capture/analysis/registration.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/capture/reconstruction/calibration.h"
@@ -48,11 +49,21 @@ int RunCapture(int argc, char** argv) {
        "textures (stereo runs once a frame; mapping, fusion, hole filling and texture twice)",
        ""},
   };
+  {
+    // The encoder flags of `encode` (lossless by default; --bitrate R codes the low-rate
+    // stream directly); --threads stays the reconstruction's.
+    std::vector<FlagSpec> encoder_flags;
+    AppendEncoderFlags(&encoder_flags);
+    for (FlagSpec& flag : encoder_flags)
+      if (flag.name != "threads") flags.push_back(std::move(flag));
+  }
   Args args(
-      "capture", "[--source head|plane|sphere|FILE.ply] --frames N -o ARCHIVE",
+      "capture", "[--source head|plane|sphere|FILE.ply] --frames N -o ARCHIVE [coder options]",
       "Simulates the three-unit IR stereo rig on a scene, reconstructs every frame (rectify,\n"
       "NCC stereo, triangulate, ellipsoidal mapping per view, fusion, hole filling, texture\n"
-      "blending) and encodes the EllipsoidFrames into an archive.",
+      "blending) and encodes the EllipsoidFrames into an archive: lossless by default, or\n"
+      "with the encoder flags of `facecast encode` (e.g. --bitrate 300k for the low-rate\n"
+      "stream).",
       flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
@@ -69,6 +80,9 @@ int RunCapture(int argc, char** argv) {
                            : !map.ok()   ? map.status()
                            : !scale.ok() ? scale.status()
                                          : guided.status());
+  Result<EncoderOptions> encoder = EncoderOptionsFromArgs(args);
+  if (!encoder.ok()) return Fail("capture", encoder.status());
+  encoder->threads = 1;  // --threads is the reconstruction's; one encoder thread per track
   RigOptions rig_options;
   rig_options.scale = *scale;
   CaptureSessionOptions options;
@@ -120,7 +134,7 @@ int RunCapture(int argc, char** argv) {
   EncodeStats stats;
   Progress progress("capture", *frames);
   Status status = EncodeToArchive(
-      params, EncoderOptions(), *frames,
+      params, *encoder, *frames,
       [&](int k) -> Result<EllipsoidFrame> {
         const uint32_t index = static_cast<uint32_t>(k);
         Result<TriangleMesh> mesh = SceneMesh(source, head, index);
@@ -170,6 +184,17 @@ int RunCapture(int argc, char** argv) {
   std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (%d threads)\n",
               stats.frames, source.c_str(), args.Get("output").c_str(),
               stats.frames / std::max(reconstruct_seconds, 1e-9), *threads);
+  if (!encoder->lossless && stats.frames > 0) {
+    const double seconds = stats.frames / options.frame_rate_hz;
+    auto kbps = [seconds](int64_t bytes) {
+      return static_cast<double>(bytes) * 8 / seconds / 1000;
+    };
+    std::printf("kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, total %.1f\n",
+                kbps(stats.displacement_bytes), kbps(stats.mask_bytes), kbps(stats.texture_bytes),
+                kbps(stats.metadata_bytes),
+                kbps(stats.displacement_bytes + stats.mask_bytes + stats.texture_bytes +
+                     stats.metadata_bytes));
+  }
   if (options.register_frames && source == "head" && stats.frames > 1)
     std::printf(
         "registration in the loop: mean head-pose error %.4f deg, %.4f mm (against the procedural "

@@ -21,6 +21,7 @@ int RunEval(int argc, char** argv) {
       {"alignment", RunEvalAlignment, "non-rigid alignment vs Farneback/DIS (5.3)"},
       {"phonemes", RunEvalPhonemes, "phoneme boundaries/viseme accuracy vs espeak-ng (6.1)"},
       {"speech", RunEvalSpeech, "synthesised vs captured speech frames (6.3, Fig. 6.6)"},
+      {"chain", RunEvalChain, "capture -> low-rate coding -> decoder, vs ground truth"},
   };
   if (argc >= 2) {
     for (const Evaluation& e : kEvaluations)

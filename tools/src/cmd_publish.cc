@@ -6,15 +6,21 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "args.h"
 #include "commands.h"
+#include "encoder_flags.h"
+#include "facecast/capture/reconstruction/capture_session.h"
+#include "facecast/capture/reconstruction/rig.h"
+#include "facecast/capture/reconstruction/rig_scene.h"
 #include "facecast/client/client.h"
 #include "facecast/client/sources.h"
 #include "facecast/client/viseme_mode.h"
+#include "facecast/codec/options.h"
 #include "net_flags.h"
 
 namespace facecast::tools {
@@ -23,7 +29,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 constexpr char kPublishHelp[] =
-    "usage: facecast publish --server HOST:PORT --room R --token T --source synth|FILE.mkv\n"
+    "usage: facecast publish --server HOST:PORT --room R --token T --source synth|capture\n"
+    "                        [--seconds N] [encoder options]\n"
+    "       facecast publish --server HOST:PORT --room R --token T --source FILE.mkv\n"
     "                        [--seconds N]\n"
     "       facecast publish --server HOST:PORT --room R --token T --source visemes\n"
     "                        --audio WAV --library LIB [--transcript TEXT] [--audio-kbps K]\n"
@@ -31,6 +39,16 @@ constexpr char kPublishHelp[] =
     "\n"
     "Publishes a live stream at its native frame rate.\n"
     "  --source synth  the procedural head, encoded live (default 10 s)\n"
+    "  --source capture  the simulated three-unit rig filming the procedural head (or --scene\n"
+    "                  plane|sphere|FILE.ply), reconstructed live by a CaptureSession (--map N,\n"
+    "                  default 128; --scale S of the 768x576 rig images, default 0.5;\n"
+    "                  --register: registration in the loop) and encoded live (default 10 s).\n"
+    "                  The simulation runs at what the CPU allows; when slower than the\n"
+    "                  frame rate the stream falls behind real time (a note says so).\n"
+    "  Live sources code with the low-rate profile by default: lossy x264, 300 kbit/s in\n"
+    "  total (--bitrate RATE), preset veryfast, GOP 25; the encoder flags of `facecast\n"
+    "  encode` apply (--lossless, --lossy, --bitrate, --max-error, --gop, --preset,\n"
+    "  --displacement-codec, --texture-codec, --texture-psnr, --displacement-share, ...).\n"
     "  --source FILE   a facecast archive (whole file unless --seconds)\n"
     "  --source visemes  viseme mode: the library LIB (from facecast eval speech\n"
     "                  --save-library) once in the stream header, then per 40 ms frame the\n"
@@ -72,17 +90,76 @@ int OpenVisemeSource(const Args& args, std::unique_ptr<client::FrameSource>* sou
   return 0;
 }
 
+/// --source capture: the simulated rig, reconstructed live. Returns -1 with `source` set
+/// (or holding the error), or a usage error's exit code.
+int OpenCaptureSource(const Args& args, const EncoderOptions& encoder,
+                      Result<std::unique_ptr<client::FrameSource>>* source) {
+  Result<int> map = args.Has("map") ? args.GetInt("map", 16, 1024) : Result<int>(128);
+  if (!map.ok()) return UsageError(args, map.status().message());
+  Result<double> scale = args.Has("scale") ? args.GetDouble("scale", 0.1, 2) : Result<double>(0.5);
+  if (!scale.ok()) return UsageError(args, scale.status().message());
+  struct LiveRig {
+    std::unique_ptr<RigSimulator> rig;
+    std::optional<CaptureSession> session;
+    std::optional<RigScene> scene;
+    bool register_frames = false;
+  };
+  auto live = std::make_shared<LiveRig>();
+  CaptureSessionOptions options;
+  options.reconstruction.map.width = options.reconstruction.map.height = *map;
+  options.reconstruction.texture.width = options.reconstruction.texture.height = 2 * *map;
+  options.reconstruction.stereo.guided_radius = 6;  // `capture`'s default
+  options.register_frames = live->register_frames = args.Has("register");
+  RigOptions rig_options;
+  rig_options.scale = *scale;
+  Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(rig_options);
+  if (!rig.ok()) return *source = rig.status(), -1;
+  live->rig = std::move(*rig);
+  Result<CaptureSession> session = CaptureSession::CreateForRig(live->rig->units(), options);
+  if (!session.ok()) return *source = session.status(), -1;
+  live->session.emplace(std::move(*session));
+  ProceduralHeadOptions head;
+  head.map = options.reconstruction.map;
+  Result<RigScene> scene = RigScene::Create(args.Has("scene") ? args.Get("scene") : "head", head);
+  if (!scene.ok()) return *source = scene.status(), -1;
+  live->scene.emplace(std::move(*scene));
+  StreamParams params;
+  params.map = options.reconstruction.map;
+  params.range_mm = options.reconstruction.range_mm;
+  params.texture_width = params.texture_height = 2 * *map;
+  NetNote(args, "live capture: rig " + std::to_string(rig_options.ScaledWidth()) + "x" +
+                    std::to_string(rig_options.ScaledHeight()) + ", map " + std::to_string(*map) +
+                    "^2" + (live->register_frames ? ", registration in the loop" : ""));
+  *source =
+      client::MakeLiveSource(params, encoder, [live](uint32_t index) -> Result<EllipsoidFrame> {
+        Result<TriangleMesh> mesh = live->scene->Frame(index);
+        if (!mesh.ok()) return mesh.status();
+        Result<RigFrame> images = live->rig->Render(*mesh);
+        if (!images.ok()) return images.status();
+        // As `capture`: the procedural head's known pose stands in for registration unless
+        // --register (then only frame 0 starts from it).
+        const bool head = live->scene->is_procedural_head();
+        const Ellipsoid known = live->scene->head().FrameEllipsoid(index);
+        const bool use_known = head && (!live->register_frames || index == 0);
+        Result<EllipsoidFrame> frame =
+            live->session->Process(*images, use_known ? &known : nullptr);
+        if (!frame.ok()) return frame.status();
+        if (head && !live->register_frames) frame->pose = live->scene->head().HeadPose(index);
+        return frame;
+      });
+  return -1;
+}
+
 }  // namespace
 
 int RunPublish(int argc, char** argv) {
-  Args args = ClientArgs("publish", kPublishHelp,
-                         {{"source", "SOURCE", "", ""},
-                          {"seconds", "N", "", ""},
-                          {"audio", "WAV", "", ""},
-                          {"library", "LIB", "", ""},
-                          {"transcript", "TEXT", "", ""},
-                          {"audio-kbps", "K", "", ""},
-                          {"still-head", "", "", ""}});
+  std::vector<FlagSpec> flags = {
+      {"source", "SOURCE", "", ""}, {"seconds", "N", "", ""},       {"audio", "WAV", "", ""},
+      {"library", "LIB", "", ""},   {"transcript", "TEXT", "", ""}, {"audio-kbps", "K", "", ""},
+      {"still-head", "", "", ""},   {"scene", "SCENE", "", ""},     {"map", "N", "", ""},
+      {"scale", "S", "", ""},       {"register", "", "", ""}};
+  AppendEncoderFlags(&flags, LowRateProfile());
+  Args args = ClientArgs("publish", kPublishHelp, std::move(flags));
   client::ClientOptions options;
   if (int rc = ParseClientArgs(&args, argc, argv, &options); rc >= 0) return rc;
   if (!args.Has("source")) return UsageError(args, "--source is required");
@@ -93,17 +170,42 @@ int RunPublish(int argc, char** argv) {
   for (const char* flag : {"audio", "library", "transcript", "audio-kbps", "still-head"})
     if (!viseme_mode && args.Has(flag))
       return UsageError(args, std::string("--") + flag + " is for --source visemes");
+  const bool live_capture = source_name == "capture";
+  for (const char* flag : {"scene", "map", "scale", "register"})
+    if (!live_capture && args.Has(flag))
+      return UsageError(args, std::string("--") + flag + " is for --source capture");
+  const bool encodes = source_name == "synth" || live_capture;
+  if (!encodes)
+    for (const char* flag :
+         {"lossless", "lossy", "bitrate", "max-error", "gop", "preset", "displacement-codec",
+          "texture-codec", "texture-psnr", "displacement-share", "displacement-bits",
+          "displacement-crf", "texture-crf", "threads", "max-edge"})
+      if (args.Has(flag))
+        return UsageError(args, std::string("--") + flag +
+                                    " is for the live sources (synth, capture); an archive "
+                                    "and viseme mode are sent as they are");
+  EncoderOptions encoder = LowRateProfile();
+  if (encodes) {
+    Result<EncoderOptions> parsed = EncoderOptionsFromArgs(args, LowRateProfile());
+    if (!parsed.ok()) return UsageError(args, parsed.status().message());
+    encoder = *parsed;
+  }
 
   std::unique_ptr<client::FrameSource> source;
   if (viseme_mode) {
     if (int rc = OpenVisemeSource(args, &source); rc != 0) return rc;
   } else {
-    Result<std::unique_ptr<client::FrameSource>> opened =
-        source_name == "synth" ? client::MakeLiveHeadSource()
-                               : client::MakeArchiveSource(source_name);
+    Result<std::unique_ptr<client::FrameSource>> opened = InvalidArgument("no source");
+    if (source_name == "synth") {
+      opened = client::MakeLiveHeadSource(encoder);
+    } else if (live_capture) {
+      if (int rc = OpenCaptureSource(args, encoder, &opened); rc >= 0) return rc;
+    } else {
+      opened = client::MakeArchiveSource(source_name);
+    }
     if (!opened.ok()) return NetFail(args, opened.status().message());
     source = std::move(*opened);
-    if (source_name == "synth" && seconds < 0) seconds = 10;
+    if (encodes && seconds < 0) seconds = 10;
   }
   const double fps = source->frame_rate();
 

@@ -29,6 +29,7 @@ int RunEvalFilter(int argc, char** argv);        ///< cmd_eval_filter.cc
 int RunEvalAlignment(int argc, char** argv);     ///< cmd_eval_alignment.cc
 int RunEvalPhonemes(int argc, char** argv);      ///< cmd_phonemes.cc
 int RunEvalSpeech(int argc, char** argv);        ///< cmd_eval_speech.cc
+int RunEvalChain(int argc, char** argv);         ///< cmd_eval_chain.cc
 int RunBenchFilterAlign(int argc,
                         char** argv);      ///< `bench filter|alignment`, cmd_bench_filter_align.cc
 int RunBenchSpeak(int argc, char** argv);  ///< `bench speak`, cmd_bench_speak.cc

@@ -1,46 +1,54 @@
 #include "encoder_flags.h"
 
+#include <cstdio>
 #include <cstdlib>
 
 namespace facecast::tools {
 
-void AppendEncoderFlags(std::vector<FlagSpec>* flags) {
-  const EncoderOptions defaults;
-  flags->push_back({"lossless", "", "lossless coding; decoded maps are bit-exact (default)", ""});
+void AppendEncoderFlags(std::vector<FlagSpec>* flags, const EncoderOptions& profile) {
+  auto number = [](double value) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g", value);
+    return std::string(text);
+  };
+  flags->push_back({"lossless", "", "lossless coding; decoded maps are bit-exact", ""});
   flags->push_back({"displacement-codec", "NAME",
                     "lossless: ffv1, x264rgb or x265; lossy: x264 "
                     "(default) or x265",
-                    VideoCodecName(defaults.displacement_codec)});
+                    VideoCodecName(profile.displacement_codec)});
   flags->push_back({"texture-codec", "NAME",
                     "lossless: ffv1, x264rgb or x265; lossy: x264 "
                     "(default) or x265",
-                    VideoCodecName(defaults.texture_codec)});
+                    VideoCodecName(profile.texture_codec)});
   flags->push_back(
-      {"gop", "N", "frames from one keyframe to the next", std::to_string(defaults.gop_size)});
-  flags->push_back({"preset", "NAME", "x264/x265 speed preset", defaults.preset});
-  flags->push_back({"threads", "N", "encoder threads per track", std::to_string(defaults.threads)});
-  flags->push_back({"max-edge", "MM", "step-discontinuity threshold for meshing (mm)", "10"});
+      {"gop", "N", "frames from one keyframe to the next", std::to_string(profile.gop_size)});
+  flags->push_back({"preset", "NAME", "x264/x265 speed preset", profile.preset});
+  flags->push_back({"threads", "N", "encoder threads per track", std::to_string(profile.threads)});
+  flags->push_back({"max-edge", "MM", "step-discontinuity threshold for meshing (mm)",
+                    number(profile.mesh_max_edge_mm)});
   flags->push_back({"lossy", "",
                     "lossy coding: windowed displacement (x264/x265), exact mask, "
                     "lossy texture; implied by --bitrate and --max-error",
                     ""});
-  flags->push_back({"bitrate", "RATE", "lossy: total target bit rate, e.g. 300k or 1.5M", ""});
+  flags->push_back({"bitrate", "RATE", "lossy: total target bit rate, e.g. 300k or 1.5M",
+                    profile.bitrate_bps > 0 ? number(profile.bitrate_bps / 1000.0) + "k" : ""});
   flags->push_back({"max-error", "MM",
                     "lossy: hold the RMS displacement error per frame at or "
                     "below this bound (mm)",
                     ""});
   flags->push_back({"displacement-bits", "N", "lossy: bits per displacement sample (8..12)",
-                    std::to_string(defaults.displacement_bits)});
+                    std::to_string(profile.displacement_bits)});
   flags->push_back({"displacement-share", "F",
                     "lossy --bitrate: share of the video bit rate for "
                     "displacement, 0.01..0.99, or auto: the texture gets what holds "
                     "--texture-psnr, the displacement the rest",
-                    "auto"});
-  flags->push_back(
-      {"texture-psnr", "DB", "lossy --bitrate, automatic split: texture PSNR to hold", "38.5"});
-  flags->push_back(
-      {"displacement-crf", "Q", "lossy without --bitrate: displacement quality", "18"});
-  flags->push_back({"texture-crf", "Q", "lossy without --bitrate: texture quality", "24"});
+                    profile.displacement_share > 0 ? number(profile.displacement_share) : "auto"});
+  flags->push_back({"texture-psnr", "DB", "lossy --bitrate, automatic split: texture PSNR to hold",
+                    number(profile.texture_psnr_db)});
+  flags->push_back({"displacement-crf", "Q", "lossy without --bitrate: displacement quality",
+                    number(profile.displacement_crf)});
+  flags->push_back({"texture-crf", "Q", "lossy without --bitrate: texture quality",
+                    number(profile.texture_crf)});
 }
 
 Result<int64_t> ParseBitRate(const std::string& text) {
@@ -59,32 +67,56 @@ Result<int64_t> ParseBitRate(const std::string& text) {
   return static_cast<int64_t>(value * scale);
 }
 
-Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args) {
-  EncoderOptions options;
-  Result<VideoCodec> displacement = ParseVideoCodec(args.Get("displacement-codec"));
-  if (!displacement.ok()) return displacement.status().WithContext("--displacement-codec");
-  Result<VideoCodec> texture = ParseVideoCodec(args.Get("texture-codec"));
-  if (!texture.ok()) return texture.status().WithContext("--texture-codec");
-  Result<int> gop = args.GetInt("gop", 1, 10000);
-  if (!gop.ok()) return gop.status();
-  Result<int> threads = args.GetInt("threads", 1, 64);
-  if (!threads.ok()) return threads.status();
-  Result<double> max_edge = args.GetDouble("max-edge", 0.001, 999);
-  if (!max_edge.ok()) return max_edge.status();
-  options.displacement_codec = *displacement;
-  options.texture_codec = *texture;
-  options.gop_size = *gop;
-  options.threads = *threads;
-  options.preset = args.Get("preset");
-  options.mesh_max_edge_mm = *max_edge;
-  const bool lossy = args.Has("lossy") || args.Has("bitrate") || args.Has("max-error");
-  if (lossy && args.Has("lossless"))
+Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args, const EncoderOptions& profile) {
+  EncoderOptions options = profile;
+  if (args.Has("displacement-codec")) {
+    Result<VideoCodec> codec = ParseVideoCodec(args.Get("displacement-codec"));
+    if (!codec.ok()) return codec.status().WithContext("--displacement-codec");
+    options.displacement_codec = *codec;
+  }
+  if (args.Has("texture-codec")) {
+    Result<VideoCodec> codec = ParseVideoCodec(args.Get("texture-codec"));
+    if (!codec.ok()) return codec.status().WithContext("--texture-codec");
+    options.texture_codec = *codec;
+  }
+  // Each numeric flag, when given, replaces the profile's value.
+  auto set_int = [&](const char* flag, int lo, int hi, int* field) -> Status {
+    if (!args.Has(flag)) return Status::Ok();
+    Result<int> v = args.GetInt(flag, lo, hi);
+    if (!v.ok()) return v.status();
+    *field = *v;
+    return Status::Ok();
+  };
+  auto set_double = [&](const char* flag, double lo, double hi, double* field) -> Status {
+    if (!args.Has(flag)) return Status::Ok();
+    Result<double> v = args.GetDouble(flag, lo, hi);
+    if (!v.ok()) return v.status();
+    *field = *v;
+    return Status::Ok();
+  };
+  FACECAST_RETURN_IF_ERROR(set_int("gop", 1, 10000, &options.gop_size));
+  FACECAST_RETURN_IF_ERROR(set_int("threads", 1, 64, &options.threads));
+  FACECAST_RETURN_IF_ERROR(set_double("max-edge", 0.001, 999, &options.mesh_max_edge_mm));
+  if (args.Has("preset")) options.preset = args.Get("preset");
+  const bool lossy_flag = args.Has("lossy") || args.Has("bitrate") || args.Has("max-error");
+  if (lossy_flag && args.Has("lossless"))
     return InvalidArgument("--lossless contradicts --lossy, --bitrate and --max-error");
-  options.lossless = !lossy;
-  if (lossy) {
+  if (args.Has("lossless") && !profile.lossless) {
+    // A lossy profile switched to lossless: the lossless default codecs unless named.
+    const EncoderOptions lossless;
+    options.lossless = true;
+    options.bitrate_bps = 0;
+    if (!args.Has("displacement-codec")) options.displacement_codec = lossless.displacement_codec;
+    if (!args.Has("texture-codec")) options.texture_codec = lossless.texture_codec;
+  }
+  if (lossy_flag && profile.lossless) {
+    options.lossless = false;
     // Lossy tracks code with x264 unless a lossy-capable codec was named.
     if (!args.Has("displacement-codec")) options.displacement_codec = VideoCodec::kH264;
     if (!args.Has("texture-codec")) options.texture_codec = VideoCodec::kH264;
+    options.bitrate_bps = 0;  // constant quality unless --bitrate
+  }
+  if (!options.lossless) {
     if (args.Has("bitrate")) {
       Result<int64_t> rate = ParseBitRate(args.Get("bitrate"));
       if (!rate.ok()) return rate.status();
@@ -95,24 +127,23 @@ Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args) {
       if (!bound.ok()) return bound.status();
       if (*bound <= 0) return InvalidArgument("--max-error must be a positive number of mm");
       options.max_error_mm = *bound;
+      if (!args.Has("bitrate")) options.bitrate_bps = 0;
     }
-    Result<int> bits = args.GetInt("displacement-bits", 8, 12);
-    if (!bits.ok()) return bits.status();
-    options.displacement_bits = *bits;
-    if (args.Get("displacement-share") != "auto") {
-      Result<double> share = args.GetDouble("displacement-share", 0.01, 0.99);
-      if (!share.ok()) return share.status();
-      options.displacement_share = *share;
+    FACECAST_RETURN_IF_ERROR(set_int("displacement-bits", 8, 12, &options.displacement_bits));
+    if (args.Has("displacement-share")) {
+      if (args.Get("displacement-share") == "auto") {
+        options.displacement_share = 0;
+      } else {
+        FACECAST_RETURN_IF_ERROR(
+            set_double("displacement-share", 0.01, 0.99, &options.displacement_share));
+      }
     }
-    Result<double> psnr = args.GetDouble("texture-psnr", 20, 60);
-    if (!psnr.ok()) return psnr.status();
-    options.texture_psnr_db = *psnr;
-    Result<double> dcrf = args.GetDouble("displacement-crf", 0, 51);
-    if (!dcrf.ok()) return dcrf.status();
-    Result<double> tcrf = args.GetDouble("texture-crf", 0, 51);
-    if (!tcrf.ok()) return tcrf.status();
-    options.displacement_crf = *dcrf;
-    options.texture_crf = *tcrf;
+    FACECAST_RETURN_IF_ERROR(set_double("texture-psnr", 20, 60, &options.texture_psnr_db));
+    FACECAST_RETURN_IF_ERROR(set_double("displacement-crf", 0, 51, &options.displacement_crf));
+    FACECAST_RETURN_IF_ERROR(set_double("texture-crf", 0, 51, &options.texture_crf));
+  } else if (lossy_flag || args.Has("displacement-bits") || args.Has("displacement-share") ||
+             args.Has("texture-psnr") || args.Has("displacement-crf") || args.Has("texture-crf")) {
+    return InvalidArgument("the lossy settings need --lossy (or --bitrate / --max-error)");
   }
   FACECAST_RETURN_IF_ERROR(options.Validate());
   return options;

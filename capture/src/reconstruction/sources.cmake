@@ -5,7 +5,8 @@ target_sources(facecast_capture PRIVATE
   ${_facecast_rec}/capture_session.cc
   ${_facecast_rec}/mesh_types.cc
   ${_facecast_rec}/raycaster.cc
-  ${_facecast_rec}/rig.cc)
+  ${_facecast_rec}/rig.cc
+  ${_facecast_rec}/rig_scene.cc)
 foreach(_facecast_rec_file stereo.cc calibration.cc reconstruction.cc evaluation.cc)
   if(EXISTS ${_facecast_rec}/${_facecast_rec_file})
     target_sources(facecast_capture PRIVATE ${_facecast_rec}/${_facecast_rec_file})

@@ -3,11 +3,14 @@
 // facecast archive, and viseme mode (VisemeStreamSource). `facecast publish` paces them.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "facecast/client/viseme_mode.h"
+#include "facecast/codec/options.h"
+#include "facecast/model/maps.h"
 #include "facecast/model/status.h"
 #include "facecast/proto/stream.pb.h"
 
@@ -32,9 +35,19 @@ class FrameSource {
   double frame_rate() const;
 };
 
-/// The procedural head (default ProceduralHeadOptions), encoded live with default
-/// EncoderOptions at the head's frame rate. Endless: the caller decides when to stop.
-Result<std::unique_ptr<FrameSource>> MakeLiveHeadSource();
+/// Produces frame `index` of a live performance (0, 1, 2, ... in order).
+using FrameProducer = std::function<Result<EllipsoidFrame>(uint32_t index)>;
+
+/// Frames from `producer`, encoded live with `encoder` (the stream's sizes and frame rate in
+/// `params`); keyframe requests make the encoder emit a keyframe. Endless: the caller decides
+/// when to stop; an error of the producer ends the stream.
+Result<std::unique_ptr<FrameSource>> MakeLiveSource(const StreamParams& params,
+                                                    const EncoderOptions& encoder,
+                                                    FrameProducer producer);
+
+/// The procedural head (default ProceduralHeadOptions) through MakeLiveSource at the head's
+/// frame rate.
+Result<std::unique_ptr<FrameSource>> MakeLiveHeadSource(const EncoderOptions& encoder);
 
 /// The coded frames of a facecast archive, in order; end reason "end of archive".
 Result<std::unique_ptr<FrameSource>> MakeArchiveSource(const std::string& path);

@@ -101,6 +101,13 @@ struct EncoderOptions {
   Status Validate() const;
 };
 
+/// The low-rate profile for teleconference endpoints and distribution: lossy, x264 on both
+/// tracks (H.264 4:2:0 texture, which browsers' WebCodecs decode), the closed-loop rate
+/// control at `bitrate_bps` in total (default 300 kbit/s) with the automatic split, preset
+/// "veryfast" (real time for a 256x256 map and a 512x512 texture on one core), GOP 25.
+/// What `publish` sends by default and `eval chain` measures.
+EncoderOptions LowRateProfile(int64_t bitrate_bps = 300000);
+
 /// Builds the stream header for `params` coded with `options` (extradata not yet filled).
 /// `window_min_mm`/`window_max_mm` are the resolved lossy window (ignored when lossless).
 proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOptions& options,
