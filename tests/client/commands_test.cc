@@ -144,6 +144,56 @@ TEST_F(CommandsTest, SynthPublishDecodesIntoMeshesAndArchive) {
   EXPECT_EQ(read, 25);
 }
 
+// The simulated rig live (--source capture) at the low-rate profile: the subscriber's archive
+// holds a lossy stream (windowed displacement with its mask track) of every frame sent.
+TEST_F(CommandsTest, LiveCapturePublishesTheLowRateProfile) {
+  const std::string archive =
+      (std::filesystem::path(::testing::TempDir()) / "facecast_live_capture.mkv").string();
+  std::filesystem::remove(archive);
+  int subscribe_rc = -1;
+  std::thread subscriber([&] {
+    subscribe_rc =
+        Invoke(tools::RunSubscribe, {"subscribe", "--server", address_, "--room", "rig", "--token",
+                                     Token("rig", proto::ROLE_SUBSCRIBE), "--archive", archive});
+  });
+  ASSERT_TRUE(
+      WaitUntil([&] { return MetricValue(server_->MetricsText(), "facecast_subscribers") == 1; }));
+  EXPECT_EQ(
+      Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "rig", "--token",
+                                 Token("rig", proto::ROLE_PUBLISH), "--source", "capture", "--map",
+                                 "32", "--scale", "0.25", "--seconds", "0.4", "--bitrate", "120k"}),
+      0);
+  subscriber.join();
+  EXPECT_EQ(subscribe_rc, 0);
+  auto reader = ArchiveReader::Open(archive);
+  ASSERT_TRUE(reader.ok()) << reader.status().message();
+  const proto::StreamHeader& header = (*reader)->header();
+  EXPECT_FALSE(header.displacement().lossless());
+  EXPECT_TRUE(header.has_mask());
+  EXPECT_EQ(header.map().width(), 32u);
+  EXPECT_EQ(header.texture().width(), 64u);
+  EncodedFrame frame;
+  int read = 0;
+  while ((*reader)->Read(&frame).ok()) ++read;
+  EXPECT_EQ(read, 10);  // 0.4 s at 25 frames/s
+}
+
+TEST_F(CommandsTest, EncoderFlagsAreForLiveSourcesOnly) {
+  const std::string token = Token("flags", proto::ROLE_PUBLISH);
+  // Coder settings cannot apply to an archive (sent as it is) ...
+  EXPECT_EQ(Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "flags",
+                                       "--token", token, "--source", "x.mkv", "--bitrate", "300k"}),
+            2);
+  // ... the rig flags only to --source capture, and contradictions are refused.
+  EXPECT_EQ(Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "flags",
+                                       "--token", token, "--source", "synth", "--map", "64"}),
+            2);
+  EXPECT_EQ(
+      Invoke(tools::RunPublish, {"publish", "--server", address_, "--room", "flags", "--token",
+                                 token, "--source", "synth", "--lossless", "--bitrate", "300k"}),
+      2);
+}
+
 // An archive with an Opus track, published as a file: the audio reaches the subscriber's
 // re-muxed archive packet for packet, and the subscriber exits at the end of the stream.
 TEST_F(CommandsTest, ArchiveAudioTravelsWithTheFramesAndTheStreamEnds) {

@@ -51,7 +51,8 @@ TEST(EvalReport, TextAlignsLabelsAndMarksVerdicts) {
   const std::string text = report.Text();
   EXPECT_NE(text.find("chain:\n"), std::string::npos);
   EXPECT_NE(text.find("  short           0.00123 mm\n"), std::string::npos) << text;
-  EXPECT_NE(text.find("  a longer label  320.0 kbit/s   (<= 315 kbit/s)  FAIL\n"), std::string::npos)
+  EXPECT_NE(text.find("  a longer label  320.0 kbit/s   (<= 315 kbit/s)  FAIL\n"),
+            std::string::npos)
       << text;
 }
 

@@ -26,6 +26,8 @@ check "demo runs" "$facecast" demo --out "$work/demo" --seconds 1 --map-size 64 
 check "demo wrote meshes" test -f "$work/demo/meshes/frame_00024.obj" -a -f "$work/demo/meshes/frame_00024.mtl" -a -f "$work/demo/meshes/frame_00024.png"
 check "demo wrote sheet and report" test -s "$work/demo/sheet.png" -a -s "$work/demo/report.json"
 check "demo report says bit-exact" grep -q '"bit_exact": true' "$work/demo/report.json"
+check "demo also codes the low-rate profile" test -s "$work/demo/demo-low-rate.mkv"
+check "demo reports the low-rate row" grep -q '"low_rate_kbit_per_s"' "$work/demo/report.json"
 
 # synth -> encode -> inspect -> decode.
 check "synth" "$facecast" synth --frames 12 -o "$work/seq" --map-size 64 --texture-size 128
@@ -56,6 +58,9 @@ expect_error "unreachable error bound" "not reachable" "$facecast" encode "$work
 expect_error "lossless contradicts bitrate" "contradicts" "$facecast" encode "$work/seq" -o "$work/b.mkv" --lossless --bitrate 300k
 expect_error "lossy needs x264/x265" "lossy mode codes with" "$facecast" encode "$work/seq" -o "$work/b.mkv" --lossy --displacement-codec ffv1
 expect_error "x264 has at most 10 bits" "at most 10 bits" "$facecast" encode "$work/seq" -o "$work/b.mkv" --lossy --displacement-bits 12
+expect_error "lossy settings need lossy mode" "need --lossy" "$facecast" encode "$work/seq" -o "$work/b.mkv" --texture-crf 30
+check "capture codes the low-rate stream directly" bash -c "'$facecast' capture --frames 2 --map 32 --scale 0.25 --bitrate 100k -o '$work/cap.mkv' | grep -q 'kbit/s: displacement'"
+check "the lossy capture decodes" "$facecast" decode "$work/cap.mkv" --out "$work/dec_cap"
 expect_error "malformed bit rate" "not a number" "$facecast" encode "$work/seq" -o "$work/b.mkv" --bitrate 3x
 
 # Interrupted write: kill -9 an encode halfway; the file must read up to its last frame.

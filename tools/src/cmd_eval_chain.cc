@@ -67,7 +67,8 @@ int RunEvalChain(int argc, char** argv) {
   options.encoder.gop_size = *gop;
   options.dump_dir = args.Get("dump");
   if (!options.dump_dir.empty()) {
-    if (Status made = MakeDirectories(options.dump_dir); !made.ok()) return Fail("eval chain", made);
+    if (Status made = MakeDirectories(options.dump_dir); !made.ok())
+      return Fail("eval chain", made);
   }
   if (Status valid = options.Validate(); !valid.ok()) return Fail("eval chain", valid);
   Progress progress("eval chain: capture", options.frames);

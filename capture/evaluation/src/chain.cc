@@ -126,8 +126,9 @@ Status ChainOptions::Validate() const {
   if (frames < 1 || frames > 250) return InvalidArgument("frames: must be 1..250");
   if (map_size < 16 || map_size > 1024) return InvalidArgument("map_size: must be 16..1024");
   if (static_cast<int64_t>(frames) * map_size * map_size > kMaxFramePixels)
-    return InvalidArgument("frames x map_size^2: at most 250 frames at 256 x 256 (fewer frames "
-                           "for larger maps)");
+    return InvalidArgument(
+        "frames x map_size^2: at most 250 frames at 256 x 256 (fewer frames "
+        "for larger maps)");
   if (!(rig_scale >= 0.1 && rig_scale <= 2)) return InvalidArgument("rig_scale: must be 0.1..2");
   if (threads < 1 || threads > 64) return InvalidArgument("threads: must be 1..64");
   if (encoder.lossless) return InvalidArgument("encoder: the chain measures a lossy stream");
@@ -235,12 +236,13 @@ Result<Report> EvaluateChain(const ChainOptions& options,
       const EllipsoidFrame& source = captured[next++];
       Result<TriangleMesh> mesh = scene->Frame(source.index);
       if (!mesh.ok()) return mesh.status();
-      Result<FrameTruth> truth = Truth(*mesh, source.ellipsoid, params.map, params.texture_width,
-                                       params.texture_height);
+      Result<FrameTruth> truth =
+          Truth(*mesh, source.ellipsoid, params.map, params.texture_width, params.texture_height);
       if (!truth.ok()) return truth.status();
       if (!options.dump_dir.empty() && next == 1) {
         FACECAST_RETURN_IF_ERROR(WritePng(options.dump_dir + "/truth_texture.png", truth->texture));
-        FACECAST_RETURN_IF_ERROR(WritePng(options.dump_dir + "/capture_texture.png", source.texture));
+        FACECAST_RETURN_IF_ERROR(
+            WritePng(options.dump_dir + "/capture_texture.png", source.texture));
         FACECAST_RETURN_IF_ERROR(
             WritePng(options.dump_dir + "/decoded_texture.png", decoded.texture));
       }
@@ -269,8 +271,8 @@ Result<Report> EvaluateChain(const ChainOptions& options,
                 " -> decoder");
   report.Add("frames", static_cast<double>(captured.size()), "", "frames");
   if (options.encoder.bitrate_bps > 0) {
-    report.AddAtMost("total_kbit_per_s", (displacement_bits + texture_bits + mask_bits + header_bits) /
-                                             seconds / 1000,
+    report.AddAtMost("total_kbit_per_s",
+                     (displacement_bits + texture_bits + mask_bits + header_bits) / seconds / 1000,
                      rate_kbps * (1 + options.rate_tolerance), "kbit/s", "total rate");
     report.AddAtMost("max_2s_kbit_per_s", worst_window_bits / window_seconds / 1000,
                      rate_kbps * (1 + options.rate_tolerance), "kbit/s",
@@ -300,8 +302,9 @@ Result<Report> EvaluateChain(const ChainOptions& options,
              "capture: dark texture pixels inside the valid region, worst frame");
   report.AddAtMost("texture_hole_fraction", decoded_row.worst_hole_fraction, 0.005, "",
                    "decoded: dark texture pixels inside the valid region, worst frame");
-  report.Note("truth = the scene mesh the simulated rig rendered (vertex colours under white "
-              "light); targets from issue 15 at 300 kbit/s on 25 frames");
+  report.Note(
+      "truth = the scene mesh the simulated rig rendered (vertex colours under white "
+      "light); targets from issue 15 at 300 kbit/s on 25 frames");
   return report;
 }
 

@@ -56,7 +56,8 @@ bool Report::AllPassed() const {
 
 std::string Report::Text() const {
   size_t width = 0;
-  for (const Figure& f : figures_) width = std::max(width, (f.label.empty() ? f.key : f.label).size());
+  for (const Figure& f : figures_)
+    width = std::max(width, (f.label.empty() ? f.key : f.label).size());
   std::string out = name_ + ":\n";
   char buffer[64];
   for (const Figure& f : figures_) {
@@ -65,7 +66,9 @@ std::string Report::Text() const {
     if (std::isfinite(f.value)) {
       const double magnitude = std::abs(f.value);
       std::snprintf(buffer, sizeof buffer,
-                    magnitude != 0 && magnitude < 0.01 ? "%.5f" : magnitude < 100 ? "%.3f" : "%.1f",
+                    magnitude != 0 && magnitude < 0.01 ? "%.5f"
+                    : magnitude < 100                  ? "%.3f"
+                                                       : "%.1f",
                     f.value);
       out += buffer;
     } else {
