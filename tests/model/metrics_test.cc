@@ -190,3 +190,21 @@ TEST(ModelMetrics, PlaneFitOfNoisyPoints) {
 
 }  // namespace
 }  // namespace facecast
+
+namespace facecast {
+namespace {
+
+TEST(MaxWindowBitRate, SlidesOverTheFramesOfTheWindow) {
+  // 25 fps, 2 s = 50 frames: 49 frames of 1000 bits and one of 26000 -> the worst window
+  // holds the big one: (49 * 1000 + 26000) bits over 2 s.
+  std::vector<double> bits(100, 1000.0);
+  bits[60] = 26000;
+  EXPECT_DOUBLE_EQ(MaxWindowBitRate(bits, 25, 2), (49 * 1000.0 + 26000) / 2);
+  // Shorter than the window: the whole sequence's rate.
+  EXPECT_DOUBLE_EQ(MaxWindowBitRate(std::vector<double>(10, 800.0), 25, 2), 800.0 * 25);
+  EXPECT_EQ(MaxWindowBitRate({}, 25, 2), 0);
+  EXPECT_EQ(MaxWindowBitRate(bits, 0, 2), 0);
+}
+
+}  // namespace
+}  // namespace facecast

@@ -20,6 +20,7 @@
 #include "facecast/capture/reconstruction/rig.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/sequence.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -189,11 +190,14 @@ int RunCapture(int argc, char** argv) {
     auto kbps = [seconds](int64_t bytes) {
       return static_cast<double>(bytes) * 8 / seconds / 1000;
     };
-    std::printf("kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, total %.1f\n",
-                kbps(stats.displacement_bytes), kbps(stats.mask_bytes), kbps(stats.texture_bytes),
-                kbps(stats.metadata_bytes),
-                kbps(stats.displacement_bytes + stats.mask_bytes + stats.texture_bytes +
-                     stats.metadata_bytes));
+    std::printf(
+        "kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, total %.1f (worst 2 s "
+        "window %.1f)\n",
+        kbps(stats.displacement_bytes), kbps(stats.mask_bytes), kbps(stats.texture_bytes),
+        kbps(stats.metadata_bytes),
+        kbps(stats.displacement_bytes + stats.mask_bytes + stats.texture_bytes +
+             stats.metadata_bytes),
+        MaxWindowBitRate(stats.frame_bits, options.frame_rate_hz, 2) / 1000);
   }
   if (options.register_frames && source == "head" && stats.frames > 1)
     std::printf(

@@ -8,6 +8,7 @@
 #include "commands.h"
 #include "encoder_flags.h"
 #include "facecast/codec/sequence.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -80,6 +81,8 @@ int RunEncode(int argc, char** argv) {
                      .Add("metadata_bytes", stats.metadata_bytes)
                      .Add("audio_bytes", stats.audio_bytes)
                      .Add("kbit_per_s", kbps)
+                     .Add("max_2s_kbit_per_s",
+                          MaxWindowBitRate(stats.frame_bits, stats.frames / seconds, 2) / 1000)
                      .Add("encode_fps", stats.frames / std::max(stats.encode_seconds, 1e-9))
                      .Add("wall_seconds", NowSeconds() - start)
                      .str()
@@ -90,9 +93,10 @@ int RunEncode(int argc, char** argv) {
       std::snprintf(audio_note, sizeof(audio_note), ", audio %.1f kbit/s",
                     stats.audio_bytes * 8 / seconds / 1000);
     std::printf(
-        "wrote %s: %d frames, %.0f kbit/s (displacement %.1f KiB/frame, texture %.1f "
-        "KiB/frame%s), encoder %.1f fps\n",
+        "wrote %s: %d frames, %.0f kbit/s (worst 2 s %.0f; displacement %.1f KiB/frame, "
+        "texture %.1f KiB/frame%s), encoder %.1f fps\n",
         args.Get("output").c_str(), stats.frames, kbps,
+        MaxWindowBitRate(stats.frame_bits, stats.frames / seconds, 2) / 1000,
         stats.displacement_bytes / 1024.0 / stats.frames,
         stats.texture_bytes / 1024.0 / stats.frames, audio_note,
         stats.frames / std::max(stats.encode_seconds, 1e-9));

@@ -131,6 +131,7 @@ int RunTranscode(int argc, char** argv) {
                      .Add("metadata_kbps", kbps(stats.metadata_bytes))
                      .Add("audio_kbps", kbps(stats.audio_bytes))
                      .Add("total_kbps", kbps(total))
+                     .Add("max_2s_kbps", MaxWindowBitRate(stats.frame_bits, fps, 2) / 1000)
                      .Add("displacement_rms_mm", error.rms_mm)
                      .Add("displacement_max_mm", error.max_mm)
                      .Add("mask_mismatches", error.mask_mismatches)
@@ -144,9 +145,11 @@ int RunTranscode(int argc, char** argv) {
               input->frames.size(), in.c_str(), out.c_str(),
               input->frames.size() / std::max(encode_cpu, 1e-9));
   std::printf(
-      "kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, audio %.1f, total %.1f\n",
+      "kbit/s: displacement %.1f, mask %.1f, texture %.1f, headers %.1f, audio %.1f, total %.1f "
+      "(worst 2 s window, video and headers: %.1f)\n",
       kbps(stats.displacement_bytes), kbps(stats.mask_bytes), kbps(stats.texture_bytes),
-      kbps(stats.metadata_bytes), kbps(stats.audio_bytes), kbps(total));
+      kbps(stats.metadata_bytes), kbps(stats.audio_bytes), kbps(total),
+      MaxWindowBitRate(stats.frame_bits, fps, 2) / 1000);
   std::printf(
       "displacement error vs input: RMS %.4f mm, max %.3f mm, %lld pixels changed validity\n",
       error.rms_mm, error.max_mm, static_cast<long long>(error.mask_mismatches));

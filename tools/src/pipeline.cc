@@ -65,6 +65,9 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
       stats->texture_bytes += static_cast<int64_t>(coded.texture.size());
       stats->mask_bytes += static_cast<int64_t>(coded.mask.size());
       stats->metadata_bytes += static_cast<int64_t>(coded.header.ByteSizeLong());
+      stats->frame_bits.push_back(
+          8.0 * static_cast<double>(coded.displacement.size() + coded.texture.size() +
+                                    coded.mask.size() + coded.header.ByteSizeLong()));
       if (!writer) {
         proto::StreamHeader header = (*encoder)->header();
         if (audio) *header.mutable_audio() = audio->track;

@@ -4,6 +4,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "facecast/codec/archive.h"
 #include "facecast/codec/audio.h"
@@ -21,11 +22,12 @@ struct EncodeStats {
   int keyframes = 0;
   int64_t displacement_bytes = 0;
   int64_t texture_bytes = 0;
-  int64_t mask_bytes = 0;      ///< lossy mode: the lossless mask track
-  int64_t metadata_bytes = 0;  ///< serialised frame headers
-  int64_t audio_bytes = 0;     ///< Opus packets (streams with audio)
-  EncoderStats final;          ///< the encoder's own figures at the end
-  double encode_seconds = 0;   ///< time spent inside the encoder (excludes frame production)
+  int64_t mask_bytes = 0;          ///< lossy mode: the lossless mask track
+  int64_t metadata_bytes = 0;      ///< serialised frame headers
+  int64_t audio_bytes = 0;         ///< Opus packets (streams with audio)
+  std::vector<double> frame_bits;  ///< per coded frame: video tracks + frame header, bits
+  EncoderStats final;              ///< the encoder's own figures at the end
+  double encode_seconds = 0;       ///< time spent inside the encoder (excludes frame production)
 };
 
 /// Coded audio to mux with the frames (see codec/audio.h).

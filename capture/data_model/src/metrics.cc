@@ -97,6 +97,19 @@ void DistanceError::Add(double d) {
   ++count;
 }
 
+double MaxWindowBitRate(const std::vector<double>& frame_bits, double fps, double window_s) {
+  if (frame_bits.empty() || !(fps > 0) || !(window_s > 0)) return 0;
+  const auto wanted = static_cast<size_t>(std::max(1.0, std::round(window_s * fps)));
+  const size_t window = std::min(frame_bits.size(), wanted);
+  double sum = 0, worst = 0;
+  for (size_t k = 0; k < frame_bits.size(); ++k) {
+    sum += frame_bits[k];
+    if (k >= window) sum -= frame_bits[k - window];
+    if (k + 1 >= window) worst = std::max(worst, sum);
+  }
+  return worst * fps / static_cast<double>(window);
+}
+
 double DistanceError::rms() const { return count ? std::sqrt(sum_squares / count) : kNan; }
 
 // Closest distance from a point to a triangle mesh through a uniform grid of triangle

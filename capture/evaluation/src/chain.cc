@@ -208,14 +208,7 @@ Result<Report> EvaluateChain(const ChainOptions& options,
     frame_bits.push_back(d + t + m + h);
   }
   const double seconds = static_cast<double>(coded.size()) / fps;
-  const auto window = std::min(frame_bits.size(), static_cast<size_t>(std::lround(2 * fps)));
-  double window_bits = 0, worst_window_bits = 0;
-  for (size_t k = 0; k < frame_bits.size(); ++k) {
-    window_bits += frame_bits[k];
-    if (k >= window) window_bits -= frame_bits[k - window];
-    if (k + 1 >= window) worst_window_bits = std::max(worst_window_bits, window_bits);
-  }
-  const double window_seconds = static_cast<double>(window) / fps;
+  const double worst_window_bps = MaxWindowBitRate(frame_bits, fps, 2.0);
 
   // Decode and measure both rows against the truth of each frame.
   Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create(header);
@@ -274,14 +267,14 @@ Result<Report> EvaluateChain(const ChainOptions& options,
     report.AddAtMost("total_kbit_per_s",
                      (displacement_bits + texture_bits + mask_bits + header_bits) / seconds / 1000,
                      rate_kbps * (1 + options.rate_tolerance), "kbit/s", "total rate");
-    report.AddAtMost("max_2s_kbit_per_s", worst_window_bits / window_seconds / 1000,
+    report.AddAtMost("max_2s_kbit_per_s", worst_window_bps / 1000,
                      rate_kbps * (1 + options.rate_tolerance), "kbit/s",
                      "worst 2 s window (whole run when shorter)");
   } else {
     report.Add("total_kbit_per_s",
                (displacement_bits + texture_bits + mask_bits + header_bits) / seconds / 1000,
                "kbit/s", "total rate");
-    report.Add("max_2s_kbit_per_s", worst_window_bits / window_seconds / 1000, "kbit/s",
+    report.Add("max_2s_kbit_per_s", worst_window_bps / 1000, "kbit/s",
                "worst 2 s window (whole run when shorter)");
   }
   report.Add("displacement_kbit_per_s", displacement_bits / seconds / 1000, "kbit/s",

@@ -63,6 +63,12 @@ struct DistanceError {
   double rms() const;
 };
 
+/// The highest bit rate over any window of `window_s` seconds of a sequence of frames coded at
+/// `fps` frames per second, `frame_bits[k]` bits each, in bit/s: the sliding sum over
+/// round(window_s * fps) consecutive frames (the whole sequence when it is shorter), divided by
+/// that many frames' duration. 0 for an empty sequence or a non-positive fps or window.
+double MaxWindowBitRate(const std::vector<double>& frame_bits, double fps, double window_s);
+
 class SurfaceGridImpl;
 
 /// Distance from points to a triangle mesh (mm), through a uniform 3 mm grid of triangle
