@@ -23,9 +23,13 @@ proto::FramePacket PacketOf(const EncodedFrame& frame) {
 
 class LiveSource final : public FrameSource {
  public:
-  LiveSource(FrameProducer producer, std::unique_ptr<FrameEncoder> encoder)
-      : producer_(std::move(producer)), encoder_(std::move(encoder)) {}
+  LiveSource(FrameProducer producer, std::unique_ptr<FrameEncoder> encoder,
+             const EncoderOptions& options)
+      : producer_(std::move(producer)), encoder_(std::move(encoder)), options_(options) {}
   const proto::StreamHeader& header() const override { return encoder_->header(); }
+  std::string QualityNote() const override {
+    return QualityShortfallNote(options_, encoder_->stats());
+  }
 
   // Codes frame 0 ahead: a lossy encoder completes its header (the displacement window) from
   // the first frame, and the header goes out before any frame.
@@ -68,6 +72,7 @@ class LiveSource final : public FrameSource {
 
   FrameProducer producer_;
   std::unique_ptr<FrameEncoder> encoder_;
+  EncoderOptions options_;
   uint32_t next_ = 0;
   bool primed_ = false;
   std::vector<proto::FramePacket> pending_;
@@ -123,7 +128,7 @@ Result<std::unique_ptr<FrameSource>> MakeLiveSource(const StreamParams& params,
   if (!producer) return InvalidArgument("live source without a frame producer");
   Result<std::unique_ptr<FrameEncoder>> coder = FrameEncoder::Create(params, encoder);
   if (!coder.ok()) return coder.status();
-  auto source = std::make_unique<LiveSource>(std::move(producer), std::move(*coder));
+  auto source = std::make_unique<LiveSource>(std::move(producer), std::move(*coder), encoder);
   FACECAST_RETURN_IF_ERROR(source->Prime());
   return std::unique_ptr<FrameSource>(std::move(source));
 }

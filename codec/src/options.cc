@@ -1,9 +1,11 @@
 #include "facecast/codec/options.h"
 
-#include "facecast/codec/audio.h"
-
 #include <cmath>
+#include <cstdio>
 #include <string>
+
+#include "facecast/codec/audio.h"
+#include "facecast/codec/encoder.h"
 
 #include "facecast/model/proto_geometry.h"
 
@@ -300,6 +302,27 @@ StreamParams StreamParamsFromHeader(const proto::StreamHeader& header) {
   params.frame_rate_num = header.frame_rate().num();
   params.frame_rate_den = header.frame_rate().den();
   return params;
+}
+
+std::string QualityShortfallNote(const EncoderOptions& options, const EncoderStats& stats) {
+  if (options.lossless || options.bitrate_bps <= 0 || stats.frames_coded == 0) return "";
+  std::string note;
+  char text[256];
+  const double kbps = static_cast<double>(options.bitrate_bps) / 1000;
+  if (options.displacement_share == 0 && std::isfinite(stats.last_texture_psnr_db) &&
+      stats.last_texture_psnr_db > 0 && stats.last_texture_psnr_db < options.texture_psnr_db - 1) {
+    std::snprintf(text, sizeof text, "the texture holds %.1f dB, not the %.1f dB target",
+                  stats.last_texture_psnr_db, options.texture_psnr_db);
+    note += text;
+  }
+  if (options.max_error_mm <= 0 && stats.displacement_crf >= 50) {
+    if (!note.empty()) note += ", and ";
+    note += "the displacement is at its coarsest setting";
+  }
+  if (note.empty()) return "";
+  std::snprintf(text, sizeof text,
+                "note: at %.0f kbit/s this content cannot hold its quality: ", kbps);
+  return text + note + "; the rate is held (a higher --bitrate restores it)";
 }
 
 }  // namespace facecast

@@ -7,6 +7,7 @@
 #include "args.h"
 #include "commands.h"
 #include "encoder_flags.h"
+#include "facecast/codec/encoder.h"
 #include "facecast/codec/sequence.h"
 #include "facecast/model/metrics.h"
 #include "pipeline.h"
@@ -65,6 +66,8 @@ int RunEncode(int argc, char** argv) {
       params, *options, sequence->frame_count(), [&](int k) { return sequence->ReadFrame(k); },
       args.Get("output"), &stats, audio ? &*audio : nullptr);
   if (!status.ok()) return Fail("encode", status);
+  if (const std::string note = QualityShortfallNote(*options, stats.final); !note.empty())
+    std::fprintf(stderr, "facecast encode: %s\n", note.c_str());
   const double seconds =
       stats.frames * static_cast<double>(params.frame_rate_den) / params.frame_rate_num;
   const double kbps = (stats.displacement_bytes + stats.texture_bytes + stats.mask_bytes +

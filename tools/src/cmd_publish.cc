@@ -261,6 +261,7 @@ int RunPublish(int argc, char** argv) {
     if (Status s = publisher.SendEndOfStream(source->end_reason(), last_pts); !s.ok())
       NetNote(args, "end of stream not sent: " + s.message());
   }
+  if (const std::string note = source->QualityNote(); !note.empty()) NetNote(args, note);
   const client::PublisherStats& st = publisher.stats();
   std::fprintf(stderr,
                "facecast publish: frames_sent=%llu bytes_sent=%llu dropped=%llu "

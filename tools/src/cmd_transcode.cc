@@ -11,6 +11,7 @@
 #include "commands.h"
 #include "encoder_flags.h"
 #include "facecast/codec/archive.h"
+#include "facecast/codec/encoder.h"
 #include "facecast/codec/options.h"
 #include "facecast/model/metrics.h"
 #include "pipeline.h"
@@ -103,6 +104,8 @@ int RunTranscode(int argc, char** argv) {
       input->has_audio ? &input->audio : nullptr);
   const double encode_cpu = ThreadCpuSeconds() - start;
   if (!written.ok()) return Fail("transcode", written);
+  if (const std::string note = QualityShortfallNote(*options, stats.final); !note.empty())
+    std::fprintf(stderr, "facecast transcode: %s\n", note.c_str());
   Result<ArchiveContents> output = ReadArchive(out);
   if (!output.ok()) return Fail("transcode", output.status().WithContext("reading back"));
   if (output->frames.size() != input->frames.size())

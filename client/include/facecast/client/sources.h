@@ -31,6 +31,9 @@ class FrameSource {
   virtual bool makes_keyframes() const { return true; }
   /// The EndOfStream reason once the source is exhausted.
   virtual const char* end_reason() const { return "source finished"; }
+  /// Live encoding at a target rate: QualityShortfallNote of the encoder so far (empty when
+  /// the quality held, or for sources that do not encode).
+  virtual std::string QualityNote() const { return {}; }
   /// Frames per second from the header (25 when the header has none).
   double frame_rate() const;
 };

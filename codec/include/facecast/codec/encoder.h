@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "facecast/codec/audio.h"
@@ -38,6 +39,13 @@ struct EncoderStats {
                              ///< frame headers)
   int64_t frames_coded = 0;  ///< frames whose bits are in bits_spent
 };
+
+/// One line saying where a rate-controlled lossy coding (options.bitrate_bps > 0) could not
+/// hold its quality at the target, from the encoder's final `stats`: the automatic split's
+/// texture PSNR more than 1 dB under options.texture_psnr_db, or the displacement track at its
+/// coarsest setting (CRF >= 50). The rate itself is held either way. Empty when neither
+/// happened, or for lossless and constant-quality coding.
+std::string QualityShortfallNote(const EncoderOptions& options, const EncoderStats& stats);
 
 class FrameEncoder {
  public:
