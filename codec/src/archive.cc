@@ -7,7 +7,12 @@ extern "C" {
 #include <libavutil/pixdesc.h>
 }
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <deque>
+#include <fstream>
 
 #include "av_util.h"
 #include "facecast/codec/options.h"
@@ -21,6 +26,22 @@ constexpr size_t kMaxHeaderBytes = 1u << 20;
 constexpr uint64_t kFrameHeaderAdditionId = 1;  // BlockAddID of the FrameHeader
 // 60 ms Opus packets at 1 fps would be 17 per frame; more is corruption or abuse.
 constexpr size_t kMaxAudioPacketsPerFrame = 64;
+// Seeking: the SeekHead of a closed file lists the Cues (the muxer adds them at Close); it
+// sits in the first bytes of the segment. A SeekID element (53 AB, size 84) naming the Cues
+// element (1C 53 BB 6B).
+constexpr size_t kSeekHeadProbeBytes = 4096;
+constexpr uint8_t kCuesSeekEntry[] = {0x53, 0xAB, 0x84, 0x1C, 0x53, 0xBB, 0x6B};
+
+std::string SecondsText(double seconds) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%.3f s", seconds);
+  return text;
+}
+
+bool SeekHeadListsCues(const uint8_t* data, size_t size) {
+  const uint8_t* end = data + std::min(size, kSeekHeadProbeBytes);
+  return std::search(data, end, std::begin(kCuesSeekEntry), std::end(kCuesSeekEntry)) != end;
+}
 
 AVCodecID CodecIdOf(proto::Codec codec) {
   switch (codec) {
@@ -243,6 +264,7 @@ class ArchiveReaderImpl final : public ArchiveReader {
               const ArchiveReaderOptions& options) {
     av::QuietLogs();
     options_ = options;
+    ProbeCues(path, data, size);
     AVFormatContext* raw = avformat_alloc_context();
     if (!raw) return ResourceExhausted("cannot allocate demuxer");
     if (!path) {
@@ -327,6 +349,12 @@ class ArchiveReaderImpl final : public ArchiveReader {
   const proto::StreamHeader& header() const override { return header_; }
 
   Status Read(EncodedFrame* out) override {
+    if (!replay_.empty()) {  // frames a Seek read ahead
+      *out = std::move(replay_.front());
+      replay_.pop_front();
+      return Status::Ok();
+    }
+    if (!context_) return IoError("the archive could not be reopened; Seek again");
     for (;;) {
       AVPacket* p = packet_.get();
       const int error = av_read_frame(context_.get(), p);
@@ -398,14 +426,31 @@ class ArchiveReaderImpl final : public ArchiveReader {
     }
   }
 
-  Status SeekToKeyframe(int64_t pts) override {
-    const AVStream* stream = context_->streams[displacement_stream_];
-    const int64_t ts = av_rescale_q(pts, frame_time_, stream->time_base);
-    const int error = av_seek_frame(context_.get(), displacement_stream_, ts, AVSEEK_FLAG_BACKWARD);
-    if (error < 0) return av::ToStatus(error, "seeking");
-    has_pending_ = false;
-    pending_audio_.clear();
-    return Status::Ok();
+  Result<ArchiveSeek> Seek(int64_t pts) override {
+    if (pts < 0)
+      return InvalidArgument("cannot seek to frame " + std::to_string(pts) +
+                             ": before the first frame");
+    ArchiveSeek seek;
+    seek.target_pts = pts;
+    if (has_cues_ && context_) {
+      DropPending();
+      const AVStream* stream = context_->streams[displacement_stream_];
+      const int64_t ts = av_rescale_q(pts, frame_time_, stream->time_base);
+      if (av_seek_frame(context_.get(), displacement_stream_, ts, AVSEEK_FLAG_BACKWARD) >= 0) {
+        seek.used_cues = true;
+        Status scanned = ScanTo(&seek);
+        // Landed on a keyframe at or before the target: done (a target past the end is
+        // refused here too, once the tail was read).
+        if (scanned.ok() || scanned.code() == StatusCode::kInvalidArgument) {
+          if (!scanned.ok()) return scanned;
+          return seek;
+        }
+      }
+      seek.used_cues = false;  // index unusable: scan instead
+    }
+    FACECAST_RETURN_IF_ERROR(Rewind());
+    FACECAST_RETURN_IF_ERROR(ScanTo(&seek));
+    return seek;
   }
 
   ArchiveTrackStats displacement_stats() const override { return displacement_stats_; }
@@ -413,11 +458,101 @@ class ArchiveReaderImpl final : public ArchiveReader {
   ArchiveTrackStats mask_stats() const override { return mask_stats_; }
   ArchiveTrackStats audio_stats() const override { return audio_stats_; }
   double duration_seconds() const override {
-    if (context_->duration > 0) return context_->duration / static_cast<double>(AV_TIME_BASE);
+    if (context_ && context_->duration > 0)
+      return context_->duration / static_cast<double>(AV_TIME_BASE);
     return last_pts_ < 0 ? 0 : (last_pts_ + 1) * av_q2d(frame_time_);
   }
 
  private:
+  // Whether the file's SeekHead lists Cues (see SeekHeadListsCues).
+  void ProbeCues(const std::string* path, const uint8_t* data, size_t size) {
+    if (path) {
+      path_ = *path;
+      std::ifstream file(*path, std::ios::binary);
+      std::vector<char> head(kSeekHeadProbeBytes);
+      file.read(head.data(), static_cast<std::streamsize>(head.size()));
+      const auto got = static_cast<size_t>(std::max<std::streamsize>(file.gcount(), 0));
+      has_cues_ = SeekHeadListsCues(reinterpret_cast<const uint8_t*>(head.data()), got);
+    } else {
+      has_cues_ = SeekHeadListsCues(data, size);
+    }
+  }
+
+  void DropPending() {
+    replay_.clear();
+    has_pending_ = false;
+    pending_audio_.clear();
+  }
+
+  // Reopens the demuxer on the first cluster (the linear scan's start).
+  Status Rewind() {
+    DropPending();
+    context_.reset();
+    AVFormatContext* raw = avformat_alloc_context();
+    if (!raw) return ResourceExhausted("cannot allocate demuxer");
+    if (memory_) {
+      memory_->position = 0;
+      io_.reset();
+      Result<av::IoContextPtr> io = av::OpenMemoryIo(memory_.get());
+      if (!io.ok()) {
+        avformat_free_context(raw);
+        return io.status();
+      }
+      io_ = std::move(*io);
+      raw->pb = io_.get();
+      raw->flags |= AVFMT_FLAG_CUSTOM_IO;
+    }
+    const int error = avformat_open_input(&raw, memory_ ? nullptr : path_.c_str(),
+                                          av_find_input_format("matroska"), nullptr);
+    if (error < 0) return av::ToStatus(error, "reopening the archive to scan it");
+    context_.reset(raw);
+    if (static_cast<int>(raw->nb_streams) <=
+        std::max({displacement_stream_, texture_stream_, mask_stream_, audio_stream_}))
+      return InvalidData("archive changed while reading");
+    return Status::Ok();
+  }
+
+  // Reads from the current position to the first frame with pts >= seek->target_pts and
+  // holds the frames from the last keyframe at or before the target in replay_. Fails with
+  // kInvalidData when the first frame read is not such a keyframe (a bad index) and with
+  // kInvalidArgument when the file ends first.
+  Status ScanTo(ArchiveSeek* seek) {
+    const int64_t target = seek->target_pts;
+    // A GOP longer than announced is tolerated up to this many frames.
+    const size_t cap = 4 * static_cast<size_t>(std::max<uint32_t>(header_.gop_size(), 1)) + 16;
+    std::deque<EncodedFrame> held;
+    int64_t last = -1;
+    for (;;) {
+      EncodedFrame frame;
+      Status s = Read(&frame);
+      if (s.code() == StatusCode::kEndOfStream) {
+        if (last < 0 && seek->used_cues) return InvalidData("the index points past the frames");
+        const double fps = av_q2d(AVRational{frame_time_.den, frame_time_.num});
+        return InvalidArgument("frame " + std::to_string(target) + " (at " +
+                               SecondsText(target / fps) + ") is past the end of the archive" +
+                               (last < 0 ? std::string(", which holds no complete frame")
+                                         : " (last complete frame " + std::to_string(last) +
+                                               ", which ends at " + SecondsText((last + 1) / fps) +
+                                               ")"));
+      }
+      FACECAST_RETURN_IF_ERROR(s);
+      const int64_t pts = frame.header.pts();
+      if (last < 0 && seek->used_cues && (!frame.header.keyframe() || pts > target))
+        return InvalidData("the index did not lead to a keyframe at or before the target");
+      last = pts;
+      if (frame.header.keyframe() && pts <= target) held.clear();
+      if (held.empty() && !frame.header.keyframe()) continue;  // not decodable from here
+      held.push_back(std::move(frame));
+      if (pts >= target) break;
+      if (held.size() > cap)
+        return InvalidData("no keyframe for " + std::to_string(held.size()) + " frames");
+    }
+    seek->keyframe_pts = held.front().header.pts();
+    seek->first_pts = held.back().header.pts();
+    replay_ = std::move(held);
+    return Status::Ok();
+  }
+
   static void Count(ArchiveTrackStats* stats, const AVPacket* p) {
     ++stats->packets;
     stats->bytes += p->size;
@@ -425,6 +560,9 @@ class ArchiveReaderImpl final : public ArchiveReader {
   }
 
   ArchiveReaderOptions options_;
+  std::string path_;  // empty for OpenMemory
+  bool has_cues_ = false;
+  std::deque<EncodedFrame> replay_;  // frames Seek read ahead, returned first by Read
   std::unique_ptr<av::MemoryReader> memory_;
   av::IoContextPtr io_;
   av::InputContextPtr context_;
@@ -441,6 +579,15 @@ class ArchiveReaderImpl final : public ArchiveReader {
 };
 
 }  // namespace
+
+Result<ArchiveSeek> ArchiveReader::SeekSeconds(double seconds) {
+  if (!std::isfinite(seconds) || seconds < 0)
+    return InvalidArgument("cannot seek to " + std::to_string(seconds) + " s");
+  const proto::Rational& rate = header().frame_rate();
+  const double frame = seconds * rate.num() / rate.den();
+  if (frame > 1e15) return InvalidArgument("seek time out of range");
+  return Seek(static_cast<int64_t>(std::floor(frame + 1e-6)));
+}
 
 Result<std::unique_ptr<ArchiveWriter>> ArchiveWriter::Open(const std::string& path,
                                                            const proto::StreamHeader& header,

@@ -1,6 +1,7 @@
 facecast_add_test(mesh_io_test SOURCES mesh_io_test.cc LIBS facecast::codec facecast::capture)
 facecast_add_test(codec_roundtrip_test SOURCES codec_roundtrip_test.cc LIBS facecast::codec facecast::capture)
 facecast_add_test(codec_archive_test SOURCES archive_test.cc LIBS facecast::codec facecast::capture)
+facecast_add_test(codec_archive_seek_test SOURCES archive_seek_test.cc LIBS facecast::codec facecast::capture)
 facecast_add_test(codec_bad_input_test SOURCES bad_input_test.cc LIBS facecast::codec facecast::capture)
 facecast_add_test(codec_framing_test SOURCES framing_test.cc LIBS facecast::codec facecast::capture)
 facecast_add_test(codec_triangulate_test SOURCES triangulate_test.cc LIBS facecast::codec facecast::capture)

@@ -133,7 +133,7 @@ TEST_F(CodecArchive, OpenMemoryReadsTheSameFrames) {
   }
 }
 
-TEST_F(CodecArchive, SeekToKeyframeThenDecode) {
+TEST_F(CodecArchive, SeekThenDecode) {
   const std::string path = dir_.File("s.mkv");
   ASSERT_TRUE(WriteArchive(path, header_, coded_).ok());
   Result<std::unique_ptr<ArchiveReader>> reader = ArchiveReader::Open(path);
@@ -145,13 +145,13 @@ TEST_F(CodecArchive, SeekToKeyframeThenDecode) {
   ASSERT_TRUE(r.Read(&frame).ok());
   for (const auto& [target, keyframe] :
        std::initializer_list<std::pair<int64_t, int64_t>>{{4, 3}, {6, 6}, {0, 0}, {5, 3}, {2, 0}}) {
-    ASSERT_TRUE(r.SeekToKeyframe(target).ok()) << target;
+    ASSERT_TRUE(r.Seek(target).ok()) << target;
     ASSERT_TRUE(r.Read(&frame).ok()) << target;
     EXPECT_EQ(frame.header.pts(), keyframe) << "seek to " << target;
     EXPECT_TRUE(frame.header.keyframe());
   }
   // From keyframe 3, a fresh decoder reproduces frames 3..6 exactly.
-  ASSERT_TRUE(r.SeekToKeyframe(3).ok());
+  ASSERT_TRUE(r.Seek(3).ok());
   const std::vector<EncodedFrame> tail = ReadAll(&r);
   ASSERT_EQ(tail.size(), 4u);
   const std::vector<EllipsoidFrame> decoded = Decode(r.header(), tail);

@@ -58,7 +58,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   (void)reader.texture_stats();
   (void)reader.duration_seconds();
   // Seeking back and reading again must also be safe.
-  if (frames > 0 && reader.SeekToKeyframe(frames / 2).ok()) {
+  if (frames > 0 && reader.Seek(frames / 2).ok()) {
     EncodedFrame frame;
     if (reader.Read(&frame).ok()) consume(frame);
   }

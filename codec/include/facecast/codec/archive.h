@@ -44,6 +44,14 @@ struct ArchiveTrackStats {
   int64_t keyframes = 0;
 };
 
+/// Where ArchiveReader::Seek put the reader.
+struct ArchiveSeek {
+  int64_t target_pts = 0;    ///< the frame asked for (frame index)
+  int64_t keyframe_pts = 0;  ///< the keyframe the next Read returns (<= target_pts)
+  int64_t first_pts = 0;     ///< the first frame with pts >= target_pts (the first to show)
+  bool used_cues = false;    ///< true: positioned through the Cues; false: linear scan
+};
+
 struct ArchiveReaderOptions {
   /// Largest packet accepted (bytes); larger ones are treated as corruption. Default 64 MiB.
   int64_t max_packet_bytes = 64 << 20;
@@ -63,8 +71,27 @@ class ArchiveReader {
   virtual const proto::StreamHeader& header() const = 0;
   /// Next complete frame in file order; kEndOfStream at the end or where the file is cut.
   virtual Status Read(EncodedFrame* out) = 0;
-  /// Positions the reader on the last keyframe at or before frame `pts`.
-  virtual Status SeekToKeyframe(int64_t pts) = 0;
+  /// Positions the reader for decoding from frame `pts` (a frame index: the FrameHeader pts,
+  /// in frame periods of 1/fps s from the first frame). The next Read returns the keyframe at
+  /// or before `pts`, then the frames after it in file order, so a fresh FrameDecoder decodes
+  /// from there; frames with pts < `pts` are the decoder's run-up, the caller drops their
+  /// output. Pending partial frames and audio are discarded; every returned frame carries
+  /// the audio packets it was written with (audio resumes at the keyframe's audio_pts).
+  ///
+  /// With Cues (written by ArchiveWriter::Close) the demuxer jumps to the cue point at or
+  /// before `pts` (av_seek_frame, AVSEEK_FLAG_BACKWARD): the cost does not grow with the
+  /// position. Without usable Cues (a file whose writer was interrupted) the reader falls
+  /// back to a linear scan from the first frame: correct, but proportional to `pts`.
+  /// In both cases the frames from the keyframe to `pts` are read ahead (demuxed only, at most
+  /// one GOP is held) to check that `pts` exists.
+  ///
+  /// Errors: kInvalidArgument for `pts` < 0, or for `pts` past the last complete frame (the
+  /// message names the last frame); the reader's position is then unspecified and another
+  /// Seek is needed before reading.
+  virtual Result<ArchiveSeek> Seek(int64_t pts) = 0;
+  /// Seek to the frame shown at `seconds` (s from the first frame, fractions allowed): frame
+  /// floor(seconds * fps), with a 1e-6 frame tolerance so that k / fps lands on frame k.
+  Result<ArchiveSeek> SeekSeconds(double seconds);
   virtual ArchiveTrackStats displacement_stats() const = 0;
   virtual ArchiveTrackStats texture_stats() const = 0;
   virtual ArchiveTrackStats mask_stats() const = 0;
