@@ -222,9 +222,10 @@ TEST_P(ArchiveSeeking, FileWithoutCuesFallsBackToALinearScan) {
   const std::vector<uint8_t> full = snapshot_;
   Write("open15.mkv", 15, false);
   ASSERT_GT(snapshot_.size(), full.size());
-  std::vector<uint8_t> cut(snapshot_.begin(),
-                           snapshot_.begin() + static_cast<std::ptrdiff_t>(
-                                                   full.size() + (snapshot_.size() - full.size()) / 2));
+  std::vector<uint8_t> cut(
+      snapshot_.begin(),
+      snapshot_.begin() +
+          static_cast<std::ptrdiff_t>(full.size() + (snapshot_.size() - full.size()) / 2));
   const std::string path = dir_.File("cut.mkv");
   WriteBytes(path, cut);
   // The reference: a full decode of the closed file.

@@ -35,6 +35,15 @@ for format in ply obj drc; do
   check "decode --format $format" "$facecast" decode "$work/a.mkv" --out "$work/dec_$format" --format $format
 done
 check "decode is deterministic" bash -c "'$facecast' decode '$work/a.mkv' --out '$work/dec_again' >/dev/null && cmp '$work/dec_ply/frame_00005.ply' '$work/dec_again/frame_00005.ply'"
+# Seeking: --start S [--duration D] writes the frames shown in [S, S + D), numbered as in a
+# full decode and identical to it (12 frames, GOP 4: frame 5 is decoded from keyframe 4).
+check "decode --start 0.2 --duration 0.16 gives frames 5..8" bash -c "'$facecast' decode '$work/a.mkv' --start 0.2 --duration 0.16 --out '$work/dec_seek' >/dev/null && [ \$(find '$work/dec_seek' -name 'frame_*.ply' | wc -l) -eq 4 ] && test -f '$work/dec_seek/frame_00005.ply' -a -f '$work/dec_seek/frame_00008.ply'"
+check "seeked frames equal the full decode's" bash -c "cmp '$work/dec_ply/frame_00005.ply' '$work/dec_seek/frame_00005.ply' && cmp '$work/dec_ply/frame_00008.ply' '$work/dec_seek/frame_00008.ply'"
+check "decode --start HH:MM:SS.s" bash -c "'$facecast' decode '$work/a.mkv' --start 00:00:00.4 --out '$work/dec_hms' >/dev/null && [ \$(find '$work/dec_hms' -name 'frame_*.ply' | wc -l) -eq 2 ]"
+expect_error "decode --start past the end" "past the end.*last complete frame 11" "$facecast" decode "$work/a.mkv" --start 1 --out "$work/x"
+expect_error "decode --start negative" "not a time" "$facecast" decode "$work/a.mkv" --start -1 --out "$work/x"
+expect_error "decode --duration 0" "duration" "$facecast" decode "$work/a.mkv" --start 0.2 --duration 0 --out "$work/x"
+check "decode --help explains --start" bash -c "'$facecast' decode --help | grep -q 'Cues'"
 if command -v draco_decoder >/dev/null; then
   check "draco_decoder reads .drc" draco_decoder -i "$work/dec_drc/frame_00003.drc" -o "$work/check.ply"
 fi
@@ -50,6 +59,7 @@ check "lossy archive decodes" "$facecast" decode "$work/bound.mkv" --out "$work/
 if command -v ffprobe >/dev/null; then
   check "lossy archive has three video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/bound.mkv' | wc -l) -eq 3 ]"
 fi
+check "lossy archive decodes from --start" bash -c "'$facecast' decode '$work/bound.mkv' --start 0.3 --out '$work/dec_bound_seek' >/dev/null && [ \$(find '$work/dec_bound_seek' -name 'frame_*.ply' | wc -l) -eq 5 ] && cmp '$work/dec_bound/frame_00009.ply' '$work/dec_bound_seek/frame_00009.ply'"
 expect_error "bit rate below the floor" "below" "$facecast" encode "$work/seq" -o "$work/b.mkv" --bitrate 5k
 expect_error "negative error bound" "positive" "$facecast" encode "$work/seq" -o "$work/b.mkv" --max-error -1
 expect_error "unreachable error bound" "not reachable" "$facecast" encode "$work/seq" -o "$work/b.mkv" --max-error 0.001
@@ -71,6 +81,10 @@ kill -9 $pid 2>/dev/null; wait $pid 2>/dev/null
 frames=$("$facecast" inspect "$work/killed.mkv" --json 2>/dev/null | sed -n 's/.*"frames": \([0-9]*\).*/\1/p')
 check "killed archive readable (${frames:-0} frames)" test "${frames:-0}" -gt 0
 check "killed archive decodes" "$facecast" decode "$work/killed.mkv" --out "$work/dec_killed"
+# No Cues in a killed archive: --start falls back to a linear scan and gives the same frames.
+half=$(( ${frames:-2} / 2 ))
+start=$(awk "BEGIN { print $half / 25 }")
+check "killed archive decodes from --start $start (no Cues)" bash -c "'$facecast' decode '$work/killed.mkv' --start $start --out '$work/dec_killed_seek' >/dev/null && [ \$(find '$work/dec_killed_seek' -name 'frame_*.ply' | wc -l) -eq $(( ${frames:-2} - half )) ] && cmp '$work/dec_killed/frame_$(printf %05d $half).ply' '$work/dec_killed_seek/frame_$(printf %05d $half).ply'"
 
 # Bad input.
 expect_error "missing file" "cannot|no such|not a readable" "$facecast" decode "$work/nope.mkv" --out "$work/x"
@@ -92,6 +106,7 @@ check "encode --audio" "$facecast" encode "$work/seq" -o "$work/audio.mkv" --aud
 check "inspect shows the audio packets" bash -c "'$facecast' inspect '$work/audio.mkv' --json | grep -qE '\"audio_packets\": (2[4-9]|[3-9][0-9])'"
 check "ffprobe sees an Opus track" bash -c "ffprobe -v error -show_entries stream=codec_name '$work/audio.mkv' | grep -q opus"
 check "decode --audio" "$facecast" decode "$work/audio.mkv" --out "$work/dec_audio" --audio "$work/back.wav"
+check "decode --start --audio" bash -c "'$facecast' decode '$work/audio.mkv' --start 0.2 --out '$work/dec_audio_seek' --audio '$work/back_seek.wav' >/dev/null && [ \$(find '$work/dec_audio_seek' -name 'frame_*.ply' | wc -l) -eq 7 ] && test -s '$work/back_seek.wav'"
 check "decoded audio is 48 kHz WAV" bash -c "ffprobe -v error -show_entries stream=sample_rate '$work/back.wav' | grep -q 48000"
 expect_error "text file as audio" "audio|invalid|not" "$facecast" encode "$work/seq" -o "$work/b.mkv" --audio "$work/seq/sequence.txt"
 expect_error "decode --audio of a silent archive" "no audio track" "$facecast" decode "$work/a.mkv" --out "$work/x" --audio "$work/x.wav"

@@ -102,6 +102,8 @@ struct DracoRow {
 
 }  // namespace
 
+int RunBenchSeek(int argc, char** argv);  // cmd_bench_seek.cc
+
 int RunBench(int argc, char** argv) {
   std::vector<FlagSpec> flags = {{"out", "FILE.json", "write the results as JSON here", ""},
                                  {"frames", "N", "frames to code", "100"},
@@ -124,6 +126,7 @@ int RunBench(int argc, char** argv) {
   if (argc >= 2 && (!std::strcmp(argv[1], "filter") || !std::strcmp(argv[1], "alignment")))
     return RunBenchFilterAlign(argc - 1, argv + 1);
   if (argc >= 2 && !std::strcmp(argv[1], "speak")) return RunBenchSpeak(argc - 1, argv + 1);
+  if (argc >= 2 && !std::strcmp(argv[1], "seek")) return RunBenchSeek(argc - 1, argv + 1);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;

@@ -1,9 +1,12 @@
 #include "pipeline.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "args.h"
+#include "decode_range.h"
 #include "facecast/capture/speech/audio.h"
 
 namespace facecast::tools {
@@ -110,13 +113,43 @@ Status EncodeToArchive(const StreamParams& params, const EncoderOptions& options
   return writer->Close();
 }
 
+Status DecodeRange::Validate() const {
+  if (!std::isfinite(start_s) || start_s < 0)
+    return InvalidArgument("the start must be a time >= 0 s");
+  if (!std::isfinite(duration_s) || duration_s < 0)
+    return InvalidArgument("the duration must be a time >= 0 s");
+  if (start_s + duration_s > 1e9) return InvalidArgument("start or duration out of range");
+  return Status::Ok();
+}
+
 Status DecodeArchive(
     const std::string& archive_path,
     const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>& on_frame,
     int* frames, double* decode_seconds, std::vector<int16_t>* audio_pcm) {
+  return DecodeArchiveRange(archive_path, DecodeRange{}, on_frame, frames, decode_seconds,
+                            audio_pcm);
+}
+
+Status DecodeArchiveRange(
+    const std::string& archive_path, const DecodeRange& range,
+    const std::function<Status(const proto::StreamHeader&, EllipsoidFrame&&)>& on_frame,
+    int* frames, double* decode_seconds, std::vector<int16_t>* audio_pcm) {
+  FACECAST_RETURN_IF_ERROR(range.Validate());
   Result<std::unique_ptr<ArchiveReader>> reader = ArchiveReader::Open(archive_path);
   if (!reader.ok()) return reader.status();
   const proto::StreamHeader& header = (*reader)->header();
+  const double fps =
+      static_cast<double>(header.frame_rate().num()) / std::max(header.frame_rate().den(), 1);
+  // Frames [first, end) are passed on; the 1e-6 tolerance lands k / fps on frame k.
+  const auto first = static_cast<int64_t>(std::floor(range.start_s * fps + 1e-6));
+  const int64_t end =
+      range.duration_s > 0
+          ? static_cast<int64_t>(std::ceil((range.start_s + range.duration_s) * fps - 1e-6))
+          : std::numeric_limits<int64_t>::max();
+  if (first > 0 && range.seek) {
+    Result<ArchiveSeek> seek = (*reader)->Seek(first);
+    if (!seek.ok()) return seek.status().WithContext(archive_path);
+  }
   Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create(header);
   if (!decoder.ok()) return decoder.status();
   std::unique_ptr<AudioDecoder> audio_decoder;
@@ -127,11 +160,16 @@ Status DecodeArchive(
   }
   int count = 0;
   if (frames) *frames = 0;
+  int64_t last_pts = -1;
   for (;;) {
     EncodedFrame coded;
     Status status = (*reader)->Read(&coded);
     if (status.code() == StatusCode::kEndOfStream) break;
     FACECAST_RETURN_IF_ERROR(status);
+    if (coded.header.pts() >= end) break;
+    last_pts = coded.header.pts();
+    const bool shown = coded.header.pts() >= first;
+    const size_t pcm_before = audio_pcm ? audio_pcm->size() : 0;
     if (audio_decoder) {
       const size_t per_packet = header.audio().frame_samples() * header.audio().channels();
       for (const AudioPacket& packet : coded.audio) {
@@ -147,12 +185,18 @@ Status DecodeArchive(
     EllipsoidFrame frame;
     Status received = sent.ok() ? (*decoder)->ReceiveFrame(&frame) : sent;
     if (decode_seconds) *decode_seconds += NowSeconds() - start;
+    if (!shown && audio_pcm) audio_pcm->resize(pcm_before);  // run-up: primes the decoder
     if (received.code() == StatusCode::kNeedMoreInput) continue;
     FACECAST_RETURN_IF_ERROR(received.WithContext("frame " + std::to_string(coded.header.pts())));
+    if (!shown) continue;  // run-up from the keyframe
     FACECAST_RETURN_IF_ERROR(on_frame(header, std::move(frame)));
     ++count;
     if (frames) *frames = count;
   }
+  if (count == 0 && first > 0 && last_pts < first)
+    return InvalidArgument(
+        archive_path + ": frame " + std::to_string(first) + " is past the end of the archive" +
+        (last_pts < 0 ? std::string() : " (last complete frame " + std::to_string(last_pts) + ")"));
   if (count == 0) return InvalidData(archive_path + " holds no complete frame");
   return Status::Ok();
 }
