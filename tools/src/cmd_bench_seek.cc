@@ -199,7 +199,7 @@ int RunBenchSeek(int argc, char** argv) {
     std::printf("%8s %9s %7s %5s | %13s %12s | %13s %12s | %s\n", "start s", "keyframe", "frame",
                 "cues", "seek wall ms", "seek cpu ms", "linear wall", "linear cpu", "same mesh");
     for (const Row& r : rows)
-      std::printf("%8.1f %9lld %7lld %5s | %13.1f %12.1f | %13.1f %12.1f | %s\n", r.start_s,
+      std::printf("%8.2f %9lld %7lld %5s | %13.1f %12.1f | %13.1f %12.1f | %s\n", r.start_s,
                   static_cast<long long>(r.keyframe), static_cast<long long>(r.first),
                   r.used_cues ? "yes" : "no", r.seek.wall_s * 1000, r.seek.cpu_s * 1000,
                   r.linear.wall_s * 1000, r.linear.cpu_s * 1000, r.same ? "yes" : "NO");
