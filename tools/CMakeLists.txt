@@ -40,7 +40,8 @@ add_executable(facecast
   src/cmd_speak.cc
   src/cmd_eval_speech.cc
   src/cmd_eval_chain.cc
-  src/cmd_bench_speak.cc)
+  src/cmd_bench_speak.cc
+  src/cmd_bench_seek.cc)
 target_link_libraries(facecast PRIVATE facecast_tools_common facecast::eval OpenSSL::Crypto
   facecast::opencv)
 facecast_target_defaults(facecast)
