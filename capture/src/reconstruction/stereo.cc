@@ -908,6 +908,9 @@ Status StereoOptions::Validate() const {
   if (closing_size < 0 || closing_size > 31 || erosion_size < 0 || erosion_size > 31)
     return InvalidArgument("closing and erosion sizes outside 0..31");
   if (!(gradient_max >= 0)) return InvalidArgument("gradient_max must be >= 0");
+  if (!(t1_max > 0 && t1_max < 1)) return InvalidArgument("t1_max outside (0, 1)");
+  if (!(min_seed_fraction >= 0 && min_seed_fraction <= 0.5))
+    return InvalidArgument("min_seed_fraction outside 0..0.5");
   return Status::Ok();
 }
 
@@ -1050,36 +1053,72 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right,
   // ---- Neighbourhood consistency (§3.3.5) with the mutual constraint. ----
   const auto nc_start = std::chrono::steady_clock::now();
   MeanSigma(sweep.best, &stats.mean_best, &stats.sigma_best, &stats.candidates);
-  stats.t1 = stats.mean_best + options.t1_sigmas * stats.sigma_best;
+  stats.t1 = stats.t1_thesis = stats.mean_best + options.t1_sigmas * stats.sigma_best;
   stats.t2 = stats.mean_best - options.t2_sigmas * stats.sigma_best;
-  const float t1 = static_cast<float>(stats.t1), t2 = static_cast<float>(stats.t2);
+  const float t2 = static_cast<float>(stats.t2);
   const size_t n = static_cast<size_t>(W) * H;
   std::vector<int8_t>& chosen = workspace->chosen;
-  chosen.assign(n, -1);
   auto mutual_ok = [&](size_t p, int d) {
     if (options.mutual_tolerance < 0) return true;
     const int x = static_cast<int>(p % W), xr = x - d;
     if (xr < 0) return false;
     return std::abs(sweep.best_r_d[p - d] - d) <= options.mutual_tolerance;
   };
-  for (size_t p = 0; p < n; ++p) {
-    const Peak* list = &sweep.peaks[p * kPeaks];
-    int strong = 0, strong_index = -1, best_index = -1;
-    for (int k = 0; k < sweep.npeaks[p]; ++k) {
-      if (list[k].s[2] > t1) {
-        ++strong;
-        strong_index = k;
+  // First iteration: a single peak above t1 (consistency) or the best peak above t2 (plain
+  // best match); returns the number of pixels chosen.
+  auto select_seeds = [&](float t1) {
+    chosen.assign(n, -1);
+    int64_t seeds = 0;
+    for (size_t p = 0; p < n; ++p) {
+      const Peak* list = &sweep.peaks[p * kPeaks];
+      int strong = 0, strong_index = -1, best_index = -1;
+      for (int k = 0; k < sweep.npeaks[p]; ++k) {
+        if (list[k].s[2] > t1) {
+          ++strong;
+          strong_index = k;
+        }
+        if (best_index < 0 || list[k].s[2] > list[best_index].s[2]) best_index = k;
       }
-      if (best_index < 0 || list[k].s[2] > list[best_index].s[2]) best_index = k;
+      if (options.neighbourhood_consistency) {
+        if (strong == 1 && mutual_ok(p, list[strong_index].d)) {
+          chosen[p] = static_cast<int8_t>(strong_index);
+          ++seeds;
+        }
+      } else if (best_index >= 0 && list[best_index].s[2] > t2 &&
+                 mutual_ok(p, list[best_index].d)) {
+        chosen[p] = static_cast<int8_t>(best_index);
+        ++seeds;
+      }
     }
-    if (options.neighbourhood_consistency) {
-      if (strong == 1 && mutual_ok(p, list[strong_index].d))
-        chosen[p] = static_cast<int8_t>(strong_index);
-    } else if (best_index >= 0 && list[best_index].s[2] > t2 && mutual_ok(p, list[best_index].d)) {
-      chosen[p] = static_cast<int8_t>(best_index);
+    return seeds;
+  };
+  if (options.neighbourhood_consistency && stats.t1 > options.t1_max) {
+    // Scores piled up near 1 (a textured photograph): mean + sigma would admit no seed.
+    stats.t1 = options.t1_max;
+    stats.t1_capped = true;
+  }
+  stats.seeds = select_seeds(static_cast<float>(stats.t1));
+  const double wanted_seeds = options.min_seed_fraction * static_cast<double>(stats.candidates);
+  if (options.neighbourhood_consistency && stats.seeds < wanted_seeds && stats.candidates > 0) {
+    // Too few seeds for the iterations to spread from: lower t1 to the best-score quantile
+    // that q of the candidates exceed, doubling q until enough seeds (or t1 reaches t2).
+    std::vector<float> best;
+    best.reserve(static_cast<size_t>(stats.candidates));
+    for (float v : sweep.best)
+      if (v > kNone) best.push_back(v);
+    for (double q = options.min_seed_fraction; q <= 0.5 && stats.seeds < wanted_seeds; q *= 2) {
+      const size_t rank =
+          std::min(best.size() - 1,
+                   static_cast<size_t>(std::floor((1.0 - q) * static_cast<double>(best.size()))));
+      std::nth_element(best.begin(), best.begin() + static_cast<std::ptrdiff_t>(rank), best.end());
+      const double t = std::max(stats.t2, static_cast<double>(best[rank]));
+      if (t >= stats.t1) continue;
+      stats.t1 = t;
+      stats.t1_lowered = true;
+      stats.seeds = select_seeds(static_cast<float>(stats.t1));
+      if (t <= stats.t2) break;
     }
   }
-  for (size_t p = 0; p < n; ++p) stats.seeds += chosen[p] >= 0;
   if (options.neighbourhood_consistency) {
     // The unresolved pixels with peaks, in raster order: each iteration visits them forwards
     // or backwards exactly as a full raster scan would, without walking the rest.
@@ -1237,6 +1276,82 @@ Result<StereoResult> MatchStereo(const GrayImage& left, const GrayImage& right,
   for (size_t p = 0; p < n; ++p) stats.valid += result.disparity.values[p] > 0;
   stats.total_ms = Ms(start);
   return result;
+}
+
+GrayImage DownscaleImage(const GrayImage& image, int factor) {
+  factor = std::clamp(factor, 1, 16);
+  GrayImage out(image.width / factor, image.height / factor);
+  const int area = factor * factor;
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x) {
+      int sum = 0;
+      for (int v = 0; v < factor; ++v)
+        for (int u = 0; u < factor; ++u) sum += image.At(factor * x + u, factor * y + v);
+      out.At(x, y) = static_cast<uint8_t>((sum + area / 2) / area);
+    }
+  return out;
+}
+
+FloatImage DownscaleDisparity(const FloatImage& disparity, int factor) {
+  factor = std::clamp(factor, 1, 16);
+  FloatImage out(disparity.width / factor, disparity.height / factor);
+  for (int y = 0; y < out.height; ++y)
+    for (int x = 0; x < out.width; ++x) {
+      double sum = 0;
+      float lo = 1e30f, hi = -1e30f;
+      bool known = true;
+      for (int v = 0; v < factor && known; ++v)
+        for (int u = 0; u < factor; ++u) {
+          const float d = disparity.At(factor * x + u, factor * y + v);
+          if (!(d > 0) || !std::isfinite(d)) {
+            known = false;
+            break;
+          }
+          sum += d;
+          lo = std::min(lo, d);
+          hi = std::max(hi, d);
+        }
+      if (known && hi - lo <= static_cast<float>(factor))
+        out.At(x, y) = static_cast<float>(sum / (factor * factor) / factor);
+    }
+  return out;
+}
+
+DisparityComparison CompareDisparities(const FloatImage& disparity, const FloatImage& truth) {
+  DisparityComparison c;
+  const size_t n = std::min(disparity.values.size(), truth.values.size());
+  c.pixels = static_cast<int64_t>(disparity.values.size());
+  int64_t bad[3] = {}, bad_matched[3] = {}, inliers = 0;
+  double se = 0;
+  for (size_t k = 0; k < disparity.values.size(); ++k) c.matched += disparity.values[k] > 0;
+  for (size_t k = 0; k < n; ++k) {
+    const float t = truth.values[k], d = disparity.values[k];
+    if (!(t > 0) || !std::isfinite(t)) continue;
+    ++c.truth;
+    if (!(d > 0)) {
+      for (int64_t& b : bad) ++b;
+      continue;
+    }
+    ++c.truth_matched;
+    const double e = std::abs(static_cast<double>(d) - t);
+    for (int i = 0; i < 3; ++i)
+      if (e > kBadThresholds[i]) {
+        ++bad[i];
+        ++bad_matched[i];
+      }
+    if (e <= 2) {
+      se += e * e;
+      ++inliers;
+    }
+  }
+  c.density_percent = c.pixels ? 100.0 * static_cast<double>(c.matched) / c.pixels : 0;
+  for (int i = 0; i < 3; ++i) {
+    c.bad_percent[i] = c.truth ? 100.0 * static_cast<double>(bad[i]) / c.truth : 0;
+    c.bad_matched_percent[i] =
+        c.truth_matched ? 100.0 * static_cast<double>(bad_matched[i]) / c.truth_matched : 0;
+  }
+  c.rms_px = inliers ? std::sqrt(se / static_cast<double>(inliers)) : 0;
+  return c;
 }
 
 Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& right,

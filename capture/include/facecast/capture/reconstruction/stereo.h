@@ -39,6 +39,15 @@ struct StereoOptions {
   bool neighbourhood_consistency = true;
   double t1_sigmas = 1.0;
   double t2_sigmas = 1.0;
+  /// Bounds on t1 where the thesis's definition is not meaningful (its rig's best scores are
+  /// spread around 0.6-0.8, Table 3.2; on a textured photograph they pile up near 1, so that
+  /// mean + sigma can exceed 1 and admit no seed at all):
+  /// t1 is capped at t1_max (NCC <= 1, keep it < 1), and when fewer than min_seed_fraction of
+  /// the candidate pixels are seeds, t1 is lowered to the best-score quantile that this
+  /// fraction exceeds (doubling the fraction until there are enough seeds, never below t2).
+  /// StereoStats::t1_capped / t1_lowered say when a bound applied; 0 disables the seed bound.
+  double t1_max = 0.99;
+  double min_seed_fraction = 0.02;
   /// A resolved match must lie within this many px of its reliable neighbours' mean.
   double consistency_max_jump = 2.0;
   /// Mutual constraint: the right-to-left best match must come back within this many px;
@@ -100,9 +109,12 @@ struct StereoStats {
   int64_t refine_rejected = 0;              ///< pixels dropped because the refinement failed
   int64_t outliers = 0;                     ///< pixels dropped by the outlier filter
   double mean_best = 0, sigma_best = 0, t1 = 0, t2 = 0;  ///< NCC statistics (Table 3.2)
-  int64_t candidates = 0;                                ///< pixels with a textured window
-  int64_t seeds = 0;                                     ///< single peak above t1 (first iteration)
-  int64_t resolved = 0;                                  ///< added by the neighbourhood iterations
+  double t1_thesis = 0;     ///< mean + t1_sigmas * sigma before the bounds
+  bool t1_capped = false;   ///< t1_thesis exceeded StereoOptions::t1_max
+  bool t1_lowered = false;  ///< t1 lowered to reach StereoOptions::min_seed_fraction
+  int64_t candidates = 0;   ///< pixels with a textured window
+  int64_t seeds = 0;        ///< single peak above t1 (first iteration)
+  int64_t resolved = 0;     ///< added by the neighbourhood iterations
   int iterations = 0;
   int64_t valid = 0;              ///< non-zero disparities in the output
   int window_histogram[16] = {};  ///< pixels per window half-size
@@ -124,6 +136,32 @@ enum class OpenCvStereo { kBlockMatching, kSgbm };
 Result<FloatImage> MatchStereoOpenCv(const GrayImage& left, const GrayImage& right,
                                      int min_disparity, int max_disparity, OpenCvStereo kind,
                                      int block_size);
+
+/// A disparity map against a ground-truth map of the same size (px; truth <= 0 or not finite
+/// = unknown, disparity <= 0 = unmatched): the Middlebury bad-pixel rates.
+struct DisparityComparison {
+  int64_t pixels = 0;          ///< width * height
+  int64_t matched = 0;         ///< disparity > 0
+  int64_t truth = 0;           ///< pixels with a known truth
+  int64_t truth_matched = 0;   ///< of those, matched
+  double density_percent = 0;  ///< matched / pixels
+  /// Truth pixels off by more than 1, 2, 4 px, unmatched ones counted as bad, % of truth.
+  double bad_percent[3] = {};
+  /// The same among the matched truth pixels only, % of truth_matched.
+  double bad_matched_percent[3] = {};
+  double rms_px = 0;  ///< RMS error of the matched truth pixels within 2 px
+};
+/// Thresholds of DisparityComparison::bad_percent, px.
+inline constexpr double kBadThresholds[3] = {1.0, 2.0, 4.0};
+DisparityComparison CompareDisparities(const FloatImage& disparity, const FloatImage& truth);
+
+/// Box-downscales a rectified image by an integer factor (1..16; the remainder rows and
+/// columns are dropped), for matching big photographs at a reduced size.
+GrayImage DownscaleImage(const GrayImage& image, int factor);
+/// The matching ground-truth disparity map: the mean of each factor x factor block divided by
+/// factor where the whole block is known (> 0, finite) and spans at most `factor` px of
+/// disparity; 0 (unknown) elsewhere.
+FloatImage DownscaleDisparity(const FloatImage& disparity, int factor);
 
 /// Binary-mask helpers shared with the ellipsoidal hole filling: square structuring
 /// elements of side `size` (odd) on a 0/1 mask.
