@@ -3,6 +3,7 @@
 #include "capture_tools.h"
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <system_error>
 
@@ -118,8 +119,21 @@ void AppendRefinementFlags(std::vector<FlagSpec>* flags) {
                     "drop pixels with less than this fraction of matched neighbours", "0.7"});
 }
 
-StereoOptions StereoFromArgs(const Args& args, Status* status) {
+StereoOptions StereoFromArgs(const Args& args, Status* status, bool face_steps) {
   StereoOptions o;
+  const StereoOptions defaults;
+  auto on_off = [&](const char* name, bool fallback) {
+    if (!args.Has(name)) return fallback;
+    const std::string v = args.Get(name);
+    if (v == "on") return true;
+    if (v == "off") return false;
+    *status = InvalidArgument(std::string("--") + name + " must be on or off");
+    return fallback;
+  };
+  const bool silhouette = on_off("silhouette", face_steps);
+  o.closing_size = silhouette ? defaults.closing_size : 0;
+  o.erosion_size = silhouette ? defaults.erosion_size : 0;
+  o.largest_component = on_off("largest-component", face_steps);
   if (Status s = RefinementFromArgs(args, &o); !s.ok()) *status = s;
   auto get_int = [&](const char* name, int lo, int hi, int* out) {
     if (!args.Has(name)) return;
@@ -139,10 +153,36 @@ StereoOptions StereoFromArgs(const Args& args, Status* status) {
     get_int("window", 1, 15, &o.fixed_window);
   }
   if (args.Has("no-consistency")) o.neighbourhood_consistency = false;
+  auto get_double = [&](const char* name, double lo, double hi, double* out) {
+    if (!args.Has(name)) return;
+    Result<double> v = args.GetDouble(name, lo, hi);
+    if (!v.ok())
+      *status = v.status();
+    else
+      *out = *v;
+  };
+  get_double("t1-max", 0.01, 0.9999, &o.t1_max);
+  get_double("min-seeds", 0, 0.5, &o.min_seed_fraction);
   return o;
 }
 
-void AppendStereoFlags(std::vector<FlagSpec>* flags) {
+std::string ThresholdBoundNote(const StereoStats& s, const StereoOptions& o) {
+  if (!s.t1_capped && !s.t1_lowered) return "";
+  char line[320];
+  int used = std::snprintf(line, sizeof line, "stereo: t1 bound applied: mean + sigma = %.3f",
+                           s.t1_thesis);
+  if (s.t1_capped && used > 0 && used < static_cast<int>(sizeof line))
+    used += std::snprintf(line + used, sizeof line - static_cast<size_t>(used),
+                          " > t1 max %.3f, capped", o.t1_max);
+  if (s.t1_lowered && used > 0 && used < static_cast<int>(sizeof line))
+    std::snprintf(line + used, sizeof line - static_cast<size_t>(used),
+                  "; fewer than %.1f %% of the %lld candidates were seeds, t1 lowered to the "
+                  "best-score quantile %.3f",
+                  100 * o.min_seed_fraction, static_cast<long long>(s.candidates), s.t1);
+  return line;
+}
+
+void AppendStereoFlags(std::vector<FlagSpec>* flags, bool face_steps) {
   flags->push_back({"guided", "R",
                     "dense search only +-R px around the coarse disparities (0 = full range)",
                     "0"});
@@ -152,6 +192,15 @@ void AppendStereoFlags(std::vector<FlagSpec>* flags) {
   flags->push_back(
       {"no-consistency", "", "plain best match above t2 (no neighbourhood consistency)", ""});
   flags->push_back({"threads", "N", "worker threads", "2"});
+  flags->push_back({"t1-max", "T", "cap on t1 = mean + sigma (NCC, < 1)", "0.99"});
+  flags->push_back({"min-seeds", "F",
+                    "lower t1 until this fraction of the candidates are seeds (0 = off)", "0.02"});
+  flags->push_back({"silhouette", "on|off",
+                    "face capture: silhouette filter (closing then erosion, eq. 3.10)",
+                    face_steps ? "on" : "off"});
+  flags->push_back({"largest-component", "on|off",
+                    "face capture: keep only the largest connected disparity region",
+                    face_steps ? "on" : "off"});
   AppendRefinementFlags(flags);
 }
 

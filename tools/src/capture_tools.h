@@ -35,8 +35,12 @@ Result<TriangleMesh> SceneMesh(const std::string& source, const ProceduralHead& 
 Status RefinementFromArgs(const Args& args, StereoOptions* o);
 void AppendRefinementFlags(std::vector<FlagSpec>* flags);
 /// The stereo flags (AppendStereoFlags) into StereoOptions; a bad flag sets `*status`.
-StereoOptions StereoFromArgs(const Args& args, Status* status);
-void AppendStereoFlags(std::vector<FlagSpec>* flags);
+/// `face_steps`: whether the face-capture steps (silhouette filter, largest component) are on
+/// when --silhouette / --largest-component are not given (on for the rig, off for photographs).
+StereoOptions StereoFromArgs(const Args& args, Status* status, bool face_steps = true);
+void AppendStereoFlags(std::vector<FlagSpec>* flags, bool face_steps = true);
+/// One line saying which bound on t1 applied (empty when none): the log of a stereo run.
+std::string ThresholdBoundNote(const StereoStats& stats, const StereoOptions& options);
 
 /// The simulated rig and a reconstructor with its exact calibration.
 struct Scene {

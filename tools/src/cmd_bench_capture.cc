@@ -21,6 +21,7 @@
 #include "facecast/capture/reconstruction/rig.h"
 #include "facecast/capture/reconstruction/stereo.h"
 #include "facecast/codec/sequence.h"
+#include "facecast/model/image_io.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -59,8 +60,145 @@ DisparityScore ScoreDisparity(const FloatImage& d, const FloatImage& gt_depth,
   return score;
 }
 
+// A ground-truth disparity map: PFM in px (0 or infinite = unknown) or a grey PNG whose value
+// divided by `scale` is the disparity (0 = unknown, the Middlebury convention).
+Result<FloatImage> ReadTruth(const std::string& path, double scale) {
+  const bool pfm = path.size() > 4 && (path.substr(path.size() - 4) == ".pfm" ||
+                                       path.substr(path.size() - 4) == ".PFM");
+  if (pfm) {
+    int w = 0, h = 0;
+    Result<std::vector<float>> values = ReadPfm(path, &w, &h);
+    if (!values.ok()) return values.status();
+    FloatImage truth(w, h);
+    truth.values = std::move(*values);
+    for (float& v : truth.values)
+      if (!std::isfinite(v) || v < 0) v = 0;
+    return truth;
+  }
+  Result<GrayImage> grey = ReadGray(path);
+  if (!grey.ok()) return grey.status();
+  FloatImage truth(grey->width, grey->height);
+  for (size_t k = 0; k < truth.values.size(); ++k)
+    truth.values[k] = static_cast<float>(grey->pixels[k] / scale);
+  return truth;
+}
+
+// bench stereo --left L --right R: ours against StereoSGBM on any rectified pair.
+int BenchStereoPair(const Args& args) {
+  Result<GrayImage> l = ReadGray(args.Get("left"));
+  if (!l.ok()) return Fail("bench", l.status());
+  Result<GrayImage> r = ReadGray(args.Get("right"));
+  if (!r.ok()) return Fail("bench", r.status());
+  if (l->width != r->width || l->height != r->height)
+    return Fail("bench", InvalidArgument("left and right images differ in size"));
+  FloatImage truth;
+  if (!args.Get("truth").empty()) {
+    Result<double> scale = args.GetDouble("truth-scale", 1e-3, 1e3);
+    if (!scale.ok()) return Fail("bench", scale.status());
+    Result<FloatImage> t = ReadTruth(args.Get("truth"), *scale);
+    if (!t.ok()) return Fail("bench", t.status());
+    if (t->width != l->width || t->height != l->height)
+      return Fail("bench", InvalidArgument("truth and images differ in size"));
+    truth = std::move(*t);
+  }
+  Result<int> factor = args.GetInt("downscale", 1, 16);
+  if (!factor.ok()) return Fail("bench", factor.status());
+  if (*factor > 1) {
+    *l = DownscaleImage(*l, *factor);
+    *r = DownscaleImage(*r, *factor);
+    if (!truth.values.empty()) truth = DownscaleDisparity(truth, *factor);
+  }
+  Status status;
+  StereoOptions o = StereoFromArgs(args, &status, /*face_steps=*/false);
+  if (!status.ok()) return Fail("bench", status);
+  Result<int> lo = args.GetInt("min-disparity", 0, 4000);
+  if (!lo.ok()) return Fail("bench", lo.status());
+  Result<int> hi = args.GetInt("max-disparity", *lo + 2, 4000);
+  if (!hi.ok()) return Fail("bench", hi.status());
+  o.min_disparity = std::max(1, *lo);
+  o.max_disparity = *hi;
+  if (!args.Has("threads")) o.threads = 1;
+  if (Status v = o.Validate(); !v.ok()) return Fail("bench", v);
+  Result<int> repeat = args.GetInt("repeat", 1, 100);
+  if (!repeat.ok()) return Fail("bench", repeat.status());
+  std::printf("bench stereo: %s | %s, %dx%d, disparities %d..%d, %d thread(s)%s\n",
+              args.Get("left").c_str(), args.Get("right").c_str(), l->width, l->height,
+              o.min_disparity, o.max_disparity, o.threads,
+              truth.values.empty() ? ", no truth" : "");
+  std::printf("%-26s %9s %9s %8s %8s %8s %8s %8s\n", "matcher", "CPU ms", "density%", "bad1%",
+              "bad2%", "bad4%", "bad2m%", "rms px");
+  std::vector<std::string> rows;
+  auto report = [&](const std::string& name, double ms, const FloatImage& d) {
+    const DisparityComparison c = CompareDisparities(d, truth);
+    if (truth.values.empty()) {
+      std::printf("%-26s %9.1f %9.1f\n", name.c_str(), ms, c.density_percent);
+    } else {
+      std::printf("%-26s %9.1f %9.1f %8.2f %8.2f %8.2f %8.2f %8.3f\n", name.c_str(), ms,
+                  c.density_percent, c.bad_percent[0], c.bad_percent[1], c.bad_percent[2],
+                  c.bad_matched_percent[1], c.rms_px);
+    }
+    JsonObject row;
+    row.Add("matcher", name).Add("ms", ms).Add("density_percent", c.density_percent);
+    if (!truth.values.empty())
+      row.Add("bad1_percent", c.bad_percent[0])
+          .Add("bad2_percent", c.bad_percent[1])
+          .Add("bad4_percent", c.bad_percent[2])
+          .Add("bad2_matched_percent", c.bad_matched_percent[1])
+          .Add("rms_px", c.rms_px);
+    rows.push_back(row.str());
+  };
+  double best_ms = 1e30;
+  Result<StereoResult> res = InvalidArgument("not run");
+  for (int k = 0; k < *repeat; ++k) {
+    const double t0 = CpuSeconds();
+    res = MatchStereo(*l, *r, o);
+    if (!res.ok()) return Fail("bench", res.status());
+    best_ms = std::min(best_ms, 1000 * (CpuSeconds() - t0));
+  }
+  report("ncc (facecast stereo)", best_ms, res->disparity);
+  const StereoStats& st = res->stats;
+  std::printf("  best NCC mean %.3f sigma %.3f, t1 %.3f t2 %.3f, %lld seeds of %lld candidates\n",
+              st.mean_best, st.sigma_best, st.t1, st.t2, static_cast<long long>(st.seeds),
+              static_cast<long long>(st.candidates));
+  if (const std::string note = ThresholdBoundNote(st, o); !note.empty())
+    std::printf("  %s\n", note.c_str());
+  if (!args.Get("output").empty()) {
+    if (Status w = WritePfm(args.Get("output"), res->disparity.width, res->disparity.height,
+                            res->disparity.values);
+        !w.ok())
+      return Fail("bench", w);
+  }
+  best_ms = 1e30;
+  Result<FloatImage> sgbm = InvalidArgument("not run");
+  for (int k = 0; k < *repeat; ++k) {
+    const double t0 = CpuSeconds();
+    sgbm = MatchStereoOpenCv(*l, *r, o.min_disparity, o.max_disparity, OpenCvStereo::kSgbm, 5);
+    if (!sgbm.ok()) return Fail("bench", sgbm.status());
+    best_ms = std::min(best_ms, 1000 * (CpuSeconds() - t0));
+  }
+  report("opencv StereoSGBM (5x5)", best_ms, *sgbm);
+  if (!truth.values.empty())
+    std::printf(
+        "  bad N%%: truth pixels off by > N px, unmatched counted as bad; bad2m%%: among "
+        "the matched ones\n");
+  if (args.Has("json")) std::cout << JsonObject().AddRaw("matchers", JsonArray(rows)).str() << "\n";
+  return 0;
+}
+
 int BenchStereo(int argc, char** argv) {
   std::vector<FlagSpec> flags = {
+      {"left", "L.png", "a rectified left image (any pair; instead of the simulated rig)", ""},
+      {"right", "R.png", "its right image", ""},
+      {"truth", "T.pfm|T.png",
+       "ground-truth disparity of the left image (PFM px, or PNG value / --truth-scale; 0 = "
+       "unknown)",
+       ""},
+      {"truth-scale", "S", "PNG truth: disparity = value / S", "1"},
+      {"min-disparity", "A", "--left/--right: smallest disparity searched, px", "1"},
+      {"max-disparity", "N", "--left/--right: largest disparity searched, px", "64"},
+      {"output", "OUT.pfm", "--left/--right: write our disparity map", ""},
+      {"downscale", "F",
+       "--left/--right: box-downscale the pair and the truth by F first (disparities / F)", "1"},
       {"scale", "S", "rig image scale (1 = 768x576)", "1"},
       {"source", "SCENE", "head, plane, sphere or a PLY mesh", "head"},
       {"dump", "DIR",
@@ -76,11 +214,15 @@ int BenchStereo(int argc, char** argv) {
       "On the rectified IR pairs of the simulated rig (middle unit), the NCC matcher (full\n"
       "range and guided) against OpenCV StereoBM and StereoSGBM on the same pair and range:\n"
       "milliseconds, coverage of the ground-truth pixels, bad-pixel rate (> 1 px) and RMS of\n"
-      "the remaining pixels.",
+      "the remaining pixels. With --left/--right [--truth]: any rectified pair, ours\n"
+      "(face-capture steps off) against StereoSGBM: density, bad > 1/2/4 px, CPU time.",
       flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
+  if (args.Has("left") != args.Has("right"))
+    return Fail("bench", InvalidArgument("--left and --right go together"));
+  if (args.Has("left")) return BenchStereoPair(args);
   Result<double> scale = args.GetDouble("scale", 0.1, 2);
   if (!scale.ok()) return Fail("bench", scale.status());
   RigOptions rig_options;
@@ -220,6 +362,9 @@ int BenchRig(int argc, char** argv) {
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;
+  if (args.Has("left") != args.Has("right"))
+    return Fail("bench", InvalidArgument("--left and --right go together"));
+  if (args.Has("left")) return BenchStereoPair(args);
   Result<double> scale = args.GetDouble("scale", 0.1, 2);
   Result<int> frames = args.GetInt("frames", 1, 100);
   Result<int> repeat = args.GetInt("repeat", 1, 100);

@@ -19,12 +19,14 @@ int RunStereo(int argc, char** argv) {
       {"output", "OUT.pfm", "float disparities u_left - u_right, 0 = unknown (also -o)", ""},
       {"score", "FILE.pfm", "also write the NCC score of each match", ""},
   };
-  AppendStereoFlags(&flags);
+  AppendStereoFlags(&flags, /*face_steps=*/false);
   Args args("stereo", "LEFT.png RIGHT.png --min-disp A --max-disp B -o OUT.pfm [options]",
             "Matches a rectified stereo pair (rows are epipolar lines) with the NCC algorithm of\n"
             "thesis §3.3.4-3.3.7: adaptive window (w = 2..6 from the coarse disparity gradient),\n"
-            "mutual, ordering and neighbourhood-consistency constraints, sub-pixel parabola,\n"
-            "silhouette filter and largest connected component.",
+            "mutual, ordering and neighbourhood-consistency constraints (t1 = mean + sigma,\n"
+            "t2 = mean - sigma of the best scores; t1 bounded below 1 and lowered when it leaves\n"
+            "too few seeds, said in the log), sub-pixel parabola. The face-capture steps\n"
+            "(silhouette filter, largest connected component) are off here, on in capture.",
             flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
@@ -33,7 +35,7 @@ int RunStereo(int argc, char** argv) {
     return Fail("stereo", InvalidArgument("expected LEFT and RIGHT image paths"));
   if (args.Get("output").empty()) return Fail("stereo", InvalidArgument("-o OUT.pfm is required"));
   Status status;
-  StereoOptions options = StereoFromArgs(args, &status);
+  StereoOptions options = StereoFromArgs(args, &status, /*face_steps=*/false);
   if (!status.ok()) return Fail("stereo", status);
   if (!args.Has("threads")) options.threads = 2;
   Result<GrayImage> left = ReadGray(args.positionals()[0]);
@@ -51,6 +53,8 @@ int RunStereo(int argc, char** argv) {
     if (!write.ok()) return Fail("stereo", write);
   }
   const StereoStats& s = result->stats;
+  if (const std::string note = ThresholdBoundNote(s, options); !note.empty())
+    std::printf("%s\n", note.c_str());
   std::printf(
       "stereo: %lld matched px of %dx%d, %.0f ms; best NCC mean %.3f sigma %.3f, t1 %.3f t2 %.3f; "
       "%lld seeds, %lld resolved in %d iterations\n",
