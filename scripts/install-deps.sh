@@ -20,6 +20,9 @@ PACKAGES=(
   # images, calibration, optical flow
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libopencv-calib3d-dev libopencv-video-dev libopencv-flann-dev
+  # OpenCV's sample data: the Middlebury Aloe stereo pair with ground truth (aloeL.jpg,
+  # aloeR.jpg, aloeGT.png), the real-photograph test of the stereo matcher
+  opencv-doc
   # ray casting for the rig simulator
   libembree-dev
   # promtool, to check the server's metrics exposition in tests

@@ -9,3 +9,13 @@ facecast_add_test(reconstruction_capture_session_test SOURCES capture_session_te
 add_test(NAME reconstruction_capture_cli
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/capture_cli_test.sh $<TARGET_FILE:facecast>)
 set_tests_properties(reconstruction_capture_cli PROPERTIES TIMEOUT 300)
+# The thesis's matching steps switched off one at a time on crafted pairs.
+facecast_add_test(reconstruction_stereo_steps_test SOURCES stereo_steps_test.cc
+  LIBS facecast::capture)
+# A real photograph pair with ground truth (Middlebury Aloe from Debian's opencv-doc).
+set(FACECAST_OPENCV_SAMPLES "/usr/share/doc/opencv-doc/examples/data" CACHE PATH
+  "OpenCV sample data (Debian opencv-doc): the Aloe stereo pair with ground truth")
+facecast_add_test(reconstruction_stereo_photo_test SOURCES stereo_photo_test.cc
+  LIBS facecast::capture)
+target_compile_definitions(reconstruction_stereo_photo_test PRIVATE
+  FACECAST_OPENCV_SAMPLES="${FACECAST_OPENCV_SAMPLES}")
