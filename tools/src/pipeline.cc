@@ -158,6 +158,18 @@ Status DecodeArchiveRange(
     if (!created.ok()) return created.status();
     audio_decoder = std::move(*created);
   }
+  // Audio alignment: the Opus decoder drops the pre-skip P (OpusHead bytes 10-11) from the
+  // first samples it decodes, here those of the keyframe's packets when the decoding starts
+  // after a seek. Sample 0 of the output is made the one at the first shown frame's time
+  // (coded timeline: time t is sample t * rate + P), as in a full decode.
+  int64_t pre_skip = 0;
+  if (header.has_audio()) {
+    const std::string& head = header.audio().extradata();
+    if (head.size() >= 12 && head.compare(0, 8, "OpusHead") == 0)
+      pre_skip = static_cast<uint8_t>(head[10]) | static_cast<uint8_t>(head[11]) << 8;
+  }
+  int64_t decoded_from = -1;  // coded-timeline sample where the decoder's output begins
+  bool audio_aligned = false;
   int count = 0;
   if (frames) *frames = 0;
   int64_t last_pts = -1;
@@ -173,10 +185,27 @@ Status DecodeArchiveRange(
     if (audio_decoder) {
       const size_t per_packet = header.audio().frame_samples() * header.audio().channels();
       for (const AudioPacket& packet : coded.audio) {
+        if (decoded_from < 0) decoded_from = packet.pts + pre_skip;
         const size_t before = audio_pcm->size();
         if (!audio_decoder->Decode(packet.data, audio_pcm).ok()) {
           audio_pcm->resize(before);
           audio_pcm->resize(before + per_packet, 0);  // conceal a corrupted packet
+        }
+      }
+      if (shown && !audio_aligned && !coded.audio.empty()) {
+        audio_aligned = true;
+        const int64_t rate = header.audio().sample_rate(), channels = header.audio().channels();
+        const int64_t wanted =
+            first * rate * header.frame_rate().den() / std::max(header.frame_rate().num(), 1) +
+            pre_skip;
+        const int64_t have = std::max(coded.audio.front().pts, decoded_from);
+        const int64_t shift = wanted - have;  // > 0: drop samples; < 0: pad with silence
+        const auto at = audio_pcm->begin() + static_cast<std::ptrdiff_t>(pcm_before);
+        const int64_t produced = static_cast<int64_t>(audio_pcm->size() - pcm_before) / channels;
+        if (shift > 0 && shift <= produced) {
+          audio_pcm->erase(at, at + static_cast<std::ptrdiff_t>(shift * channels));
+        } else if (shift < 0 && -shift <= rate) {
+          audio_pcm->insert(at, static_cast<size_t>(-shift * channels), int16_t{0});
         }
       }
     }
