@@ -1,8 +1,8 @@
 // facecast bench seek: time to the first mesh of `decode --start S` through the archive's
 // Cues, against a linear scan (decode from frame 0 and drop the frames before S).
 #include <algorithm>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
