@@ -49,7 +49,10 @@ struct ArchiveSeek {
   int64_t target_pts = 0;    ///< the frame asked for (frame index)
   int64_t keyframe_pts = 0;  ///< the keyframe the next Read returns (<= target_pts)
   int64_t first_pts = 0;     ///< the first frame with pts >= target_pts (the first to show)
-  bool used_cues = false;    ///< true: positioned through the Cues; false: linear scan
+  /// true: positioned by av_seek_frame, since the SeekHead lists Cues (if the Cues were cut
+  /// off after Close, libavformat's own search does it: slower, still not growing with the
+  /// position, docs/results.md); false: the reader's linear scan from the first frame.
+  bool used_cues = false;
 };
 
 struct ArchiveReaderOptions {
