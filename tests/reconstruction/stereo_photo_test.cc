@@ -24,10 +24,9 @@ Result<GrayImage> ReadGrey(const std::string& path) {
   if (!rgb.ok()) return rgb.status();
   GrayImage grey(rgb->width, rgb->height);
   for (size_t k = 0; k < grey.pixels.size(); ++k)
-    grey.pixels[k] = static_cast<uint8_t>(
-        (rgb->pixels[3 * k] * 77 + rgb->pixels[3 * k + 1] * 150 + rgb->pixels[3 * k + 2] * 29 +
-         128) >>
-        8);
+    grey.pixels[k] = static_cast<uint8_t>((rgb->pixels[3 * k] * 77 + rgb->pixels[3 * k + 1] * 150 +
+                                           rgb->pixels[3 * k + 2] * 29 + 128) >>
+                                          8);
   return grey;
 }
 
@@ -59,8 +58,8 @@ TEST(StereoPhoto, AloeHalfSizeDenserThanSixtyPercentAndNoWorseThanSgbm) {
   const StereoOptions options = PhotoOptions(140);
   Result<StereoResult> ours = MatchStereo(l, r, options);
   ASSERT_TRUE(ours.ok()) << ours.status().message();
-  Result<FloatImage> sgbm = MatchStereoOpenCv(l, r, options.min_disparity, options.max_disparity,
-                                              OpenCvStereo::kSgbm, 5);
+  Result<FloatImage> sgbm =
+      MatchStereoOpenCv(l, r, options.min_disparity, options.max_disparity, OpenCvStereo::kSgbm, 5);
   ASSERT_TRUE(sgbm.ok()) << sgbm.status().message();
   const DisparityComparison a = CompareDisparities(ours->disparity, t),
                             b = CompareDisparities(*sgbm, t);

@@ -51,7 +51,7 @@ struct Scene {
   bool bg_textured = true;
   int periodic_x0 = 0, periodic_x1 = 0;  // background columns with a texture periodic in x
   double period = 13;
-  double noise = 60;  // sensor noise per view, grey levels peak to peak
+  double noise = 60;          // sensor noise per view, grey levels peak to peak
   double periodic_noise = 4;  // the same in the periodic band (all its aliases score high)
   std::vector<Box> boxes;
 };
@@ -65,14 +65,14 @@ double BackgroundTexture(const Scene& s, double x, double y) {
 
 struct Crafted {
   GrayImage left, right;
-  FloatImage truth;           // px, 0 where occluded in the right view
+  FloatImage truth;               // px, 0 where occluded in the right view
   std::vector<uint8_t> occluded;  // left pixels the right camera does not see
 };
 
 Crafted Render(const Scene& s) {
   Crafted c{GrayImage(s.width, s.height), GrayImage(s.width, s.height),
-            FloatImage(s.width, s.height), std::vector<uint8_t>(
-                                               static_cast<size_t>(s.width) * s.height, 0)};
+            FloatImage(s.width, s.height),
+            std::vector<uint8_t>(static_cast<size_t>(s.width) * s.height, 0)};
   // Small independent sensor noise per view, deterministic.
   // Sensor noise at a pixel that sees the background at left position xb (or a box: xb < 0).
   auto sensor = [&](int x, int y, uint32_t view, double xb) {
@@ -338,8 +338,9 @@ TEST(StereoSteps, ThresholdBoundsApplyOnlyWhereNeeded) {
   EXPECT_GT(bounded.stats.t1_thesis, 1.0);
   EXPECT_TRUE(bounded.stats.t1_capped);
   EXPECT_LE(bounded.stats.t1, o.t1_max);
-  EXPECT_GE(bounded.stats.seeds,
-            static_cast<int64_t>(o.min_seed_fraction * static_cast<double>(bounded.stats.candidates)));
+  EXPECT_GE(
+      bounded.stats.seeds,
+      static_cast<int64_t>(o.min_seed_fraction * static_cast<double>(bounded.stats.candidates)));
   EXPECT_GT(bounded.stats.valid, 15000);
   o.t1_max = 0.9999;  // as good as unbounded: NCC does not reach it
   o.min_seed_fraction = 0;

@@ -160,6 +160,8 @@ int BenchStereoPair(const Args& args) {
   std::printf("  best NCC mean %.3f sigma %.3f, t1 %.3f t2 %.3f, %lld seeds of %lld candidates\n",
               st.mean_best, st.sigma_best, st.t1, st.t2, static_cast<long long>(st.seeds),
               static_cast<long long>(st.candidates));
+  std::printf("  thesis Table 3.2 (its rig, a face, w = 1..7): best NCC mean 0.549-0.822, t1 "
+              "0.882-0.983\n");
   if (const std::string note = ThresholdBoundNote(st, o); !note.empty())
     std::printf("  %s\n", note.c_str());
   if (!args.Get("output").empty()) {
@@ -296,6 +298,13 @@ int BenchStereo(int argc, char** argv) {
     const StereoStats& st = res->stats;
     std::printf("  stages ms: coarse %.1f, dense %.1f, consistency %.1f, post %.1f\n", st.coarse_ms,
                 st.dense_ms, st.consistency_ms, st.post_ms);
+    std::printf(
+        "  best NCC mean %.3f sigma %.3f, t1 %.3f t2 %.3f, %lld seeds of %lld candidates%s\n",
+        st.mean_best, st.sigma_best, st.t1, st.t2, static_cast<long long>(st.seeds),
+        static_cast<long long>(st.candidates),
+        st.t1_capped || st.t1_lowered ? "" : " (no t1 bound applied)");
+    if (const std::string note = ThresholdBoundNote(st, o); !note.empty())
+      std::printf("  %s\n", note.c_str());
   }
   for (int kind = 0; kind < 2; ++kind) {
     double best_ms = 1e30;
