@@ -11,6 +11,7 @@ add_library(facecast_codec STATIC
   src/pictures.cc
   src/yuv_to_rgb.cc
   src/experiments.cc
+  src/bilevel_mask.cc
   src/encoder.cc
   src/decoder.cc
   src/audio.cc

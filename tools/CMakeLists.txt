@@ -39,7 +39,8 @@ add_executable(facecast
   src/speech_tools.cc
   src/cmd_speak.cc
   src/cmd_eval_speech.cc
-  src/cmd_bench_speak.cc)
+  src/cmd_bench_speak.cc
+  src/cmd_bench_mask.cc)
 target_link_libraries(facecast PRIVATE facecast_tools_common OpenSSL::Crypto facecast::opencv)
 facecast_target_defaults(facecast)
 

@@ -18,9 +18,20 @@ namespace {
 constexpr const char* kHeaderAttachmentName = "facecast-stream-header.pb";
 constexpr const char* kHeaderMimeType = "application/x-protobuf";
 constexpr size_t kMaxHeaderBytes = 1u << 20;
-constexpr uint64_t kFrameHeaderAdditionId = 1;  // BlockAddID of the FrameHeader
+// BlockAddID of the FrameHeader (on the displacement block) and of the bi-level mask packet
+// (on the texture block): FFmpeg 5.1's Matroska muxer writes BlockAddID 1 only.
+constexpr uint64_t kFrameHeaderAdditionId = 1;
+constexpr uint64_t kMaskAdditionId = 1;
 // 60 ms Opus packets at 1 fps would be 17 per frame; more is corruption or abuse.
 constexpr size_t kMaxAudioPacketsPerFrame = 64;
+
+// Bi-level masks have no Matroska track: their packets ride on the texture blocks.
+bool MaskHasTrack(const proto::StreamHeader& header) {
+  return header.has_mask() && header.mask().codec() != proto::CODEC_BILEVEL_MASK;
+}
+bool MaskRidesOnTexture(const proto::StreamHeader& header) {
+  return header.has_mask() && header.mask().codec() == proto::CODEC_BILEVEL_MASK;
+}
 
 AVCodecID CodecIdOf(proto::Codec codec) {
   switch (codec) {
@@ -69,7 +80,7 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     const AVRational frame_time{header.frame_rate().den(), header.frame_rate().num()};
     frame_time_ = frame_time;
     std::vector<const proto::VideoTrack*> tracks = {&header.displacement(), &header.texture()};
-    if (header.has_mask()) tracks.push_back(&header.mask());
+    if (MaskHasTrack(header)) tracks.push_back(&header.mask());
     for (const proto::VideoTrack* track : tracks) {
       AVStream* stream = avformat_new_stream(raw, nullptr);
       if (!stream) return ResourceExhausted("cannot add stream");
@@ -82,10 +93,13 @@ class ArchiveWriterImpl final : public ArchiveWriter {
       FACECAST_RETURN_IF_ERROR(SetExtradata(par, track->extradata()));
       stream->time_base = frame_time;
       stream->avg_frame_rate = AVRational{header.frame_rate().num(), header.frame_rate().den()};
-      const char* title = track == &header.texture() ? "facecast texture"
-                          : track == &header.mask()  ? "facecast mask (255 = measured)"
-                          : header.has_mask()        ? "facecast displacement (windowed, mm)"
-                                                     : "facecast displacement (24-bit packed, mm)";
+      const char* title =
+          track == &header.texture()
+              ? (MaskRidesOnTexture(header) ? "facecast texture (BlockAdditional: validity mask)"
+                                            : "facecast texture")
+          : track == &header.mask() ? "facecast mask (255 = measured)"
+          : header.has_mask()       ? "facecast displacement (windowed, mm)"
+                                    : "facecast displacement (24-bit packed, mm)";
       av_dict_set(&stream->metadata, "title", title, 0);
     }
     if (header.has_audio()) {
@@ -156,9 +170,17 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     std::string serialized;
     if (!frame.header.SerializeToString(&serialized))
       return Internal("cannot serialise frame header");
-    FACECAST_RETURN_IF_ERROR(WritePacket(0, frame, frame.displacement, &serialized));
-    FACECAST_RETURN_IF_ERROR(WritePacket(1, frame, frame.texture, nullptr));
-    if (header_.has_mask()) FACECAST_RETURN_IF_ERROR(WritePacket(2, frame, frame.mask, nullptr));
+    const auto* header_bytes = reinterpret_cast<const uint8_t*>(serialized.data());
+    FACECAST_RETURN_IF_ERROR(WritePacket(0, frame, frame.displacement, kFrameHeaderAdditionId,
+                                         header_bytes, serialized.size()));
+    if (MaskRidesOnTexture(header_)) {
+      FACECAST_RETURN_IF_ERROR(WritePacket(1, frame, frame.texture, kMaskAdditionId,
+                                           frame.mask.data(), frame.mask.size()));
+    } else {
+      FACECAST_RETURN_IF_ERROR(WritePacket(1, frame, frame.texture, 0, nullptr, 0));
+    }
+    if (MaskHasTrack(header_))
+      FACECAST_RETURN_IF_ERROR(WritePacket(2, frame, frame.mask, 0, nullptr, 0));
     if (options_.flush_every_frame) {
       // A null packet closes the cluster; then everything up to this frame is on disk.
       const int error = av_write_frame(context_.get(), nullptr);
@@ -183,8 +205,9 @@ class ArchiveWriterImpl final : public ArchiveWriter {
   }
 
  private:
+  // Writes one block; `additional` (when not null) becomes its BlockAdditional `id`.
   Status WritePacket(int stream_index, const EncodedFrame& frame, const std::vector<uint8_t>& data,
-                     const std::string* additional) {
+                     uint64_t id, const uint8_t* additional, size_t additional_size) {
     AVPacket* p = packet_.get();
     if (const int e = av_new_packet(p, static_cast<int>(data.size())); e < 0)
       return av::ToStatus(e, "packet");
@@ -196,13 +219,13 @@ class ArchiveWriterImpl final : public ArchiveWriter {
     if (frame.header.keyframe()) p->flags |= AV_PKT_FLAG_KEY;
     if (additional) {
       uint8_t* side =
-          av_packet_new_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL, 8 + additional->size());
+          av_packet_new_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL, 8 + additional_size);
       if (!side) {
         av_packet_unref(p);
         return ResourceExhausted("side data");
       }
-      AV_WB64(side, kFrameHeaderAdditionId);
-      std::memcpy(side + 8, additional->data(), additional->size());
+      AV_WB64(side, id);
+      std::memcpy(side + 8, additional, additional_size);
     }
     const int error = av_write_frame(context_.get(), p);
     av_packet_unref(p);
@@ -293,9 +316,11 @@ class ArchiveReaderImpl final : public ArchiveReader {
       return InvalidData(name + ": stream header attachment is not a valid StreamHeader");
     Status valid = ValidateStreamHeader(header_);
     if (!valid.ok()) return valid.WithContext(name);
-    if (displacement_stream_ < 0 || texture_stream_ < 0 || (header_.has_mask() && mask_stream_ < 0))
+    if (displacement_stream_ < 0 || texture_stream_ < 0 ||
+        (MaskHasTrack(header_) && mask_stream_ < 0))
       return InvalidData(name + ": archive lacks one of the tracks its stream header announces");
-    if (!header_.has_mask()) mask_stream_ = -1;
+    if (!MaskHasTrack(header_)) mask_stream_ = -1;
+    mask_on_texture_ = MaskRidesOnTexture(header_);
     if (header_.has_audio() && audio_stream_ < 0)
       return InvalidData(name + ": archive lacks the audio track its stream header announces");
     if (!header_.has_audio()) audio_stream_ = -1;
@@ -385,11 +410,23 @@ class ArchiveReaderImpl final : public ArchiveReader {
       } else {
         const bool texture = p->stream_index == texture_stream_;
         Count(texture ? &texture_stats_ : &mask_stats_, p);
+        if (texture && mask_on_texture_) {
+          size_t side_size = 0;
+          const uint8_t* side =
+              av_packet_get_side_data(p, AV_PKT_DATA_MATROSKA_BLOCKADDITIONAL, &side_size);
+          if (!side || side_size <= 8 || AV_RB64(side) != kMaskAdditionId ||
+              side_size - 8 > static_cast<size_t>(options_.max_packet_bytes))
+            return InvalidData("texture block without its mask packet");
+          ++mask_stats_.packets;
+          mask_stats_.bytes += static_cast<int64_t>(side_size - 8);
+          if (p->flags & AV_PKT_FLAG_KEY) ++mask_stats_.keyframes;
+          if (has_pending_ && pts == pending_pts_) pending_.mask.assign(side + 8, side + side_size);
+        }
         if (!has_pending_ || pts != pending_pts_) continue;  // orphan packet
         (texture ? pending_.texture : pending_.mask).assign(p->data, p->data + p->size);
       }
       if (has_pending_ && !pending_.texture.empty() &&
-          (mask_stream_ < 0 || !pending_.mask.empty())) {
+          ((mask_stream_ < 0 && !mask_on_texture_) || !pending_.mask.empty())) {
         has_pending_ = false;
         last_pts_ = pending_.header.pts();
         *out = std::move(pending_);
@@ -431,6 +468,7 @@ class ArchiveReaderImpl final : public ArchiveReader {
   av::PacketPtr packet_;
   proto::StreamHeader header_;
   int displacement_stream_ = -1, texture_stream_ = -1, mask_stream_ = -1, audio_stream_ = -1;
+  bool mask_on_texture_ = false;  // CODEC_BILEVEL_MASK: mask packets in the texture blocks
   std::vector<AudioPacket> pending_audio_;  // audio read ahead of its frame's displacement
   AVRational frame_time_{1, 25};
   EncodedFrame pending_;

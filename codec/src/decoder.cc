@@ -7,6 +7,7 @@
 #include <map>
 #include <optional>
 
+#include "bilevel_mask.h"
 #include "facecast/codec/frame_header.h"
 #include "facecast/codec/options.h"
 #include "facecast/model/proto_geometry.h"
@@ -48,7 +49,14 @@ class FrameDecoderImpl final : public FrameDecoder {
     if (header.texture().pixel_format() == "yuv420p")
       FACECAST_RETURN_IF_ERROR(colour_.PrepareFrameToRgb(
           static_cast<int>(header.texture().width()), static_cast<int>(header.texture().height())));
-    if (windowed_) FACECAST_RETURN_IF_ERROR(open(header.mask(), "mask", &mask_));
+    if (windowed_) {
+      has_mask_ = true;
+      if (header.mask().codec() == proto::CODEC_BILEVEL_MASK)
+        bilevel_.emplace(static_cast<int>(header.mask().width()),
+                         static_cast<int>(header.mask().height()));
+      else
+        FACECAST_RETURN_IF_ERROR(open(header.mask(), "mask", &mask_));
+    }
     return Status::Ok();
   }
 
@@ -57,7 +65,7 @@ class FrameDecoderImpl final : public FrameDecoder {
     FACECAST_RETURN_IF_ERROR(ApplyFrameHeader(frame.header, &meta));
     const int64_t pts = frame.header.pts();
     const bool key = frame.header.keyframe();
-    if (frame.displacement.empty() || frame.texture.empty() || (mask_ && frame.mask.empty()))
+    if (frame.displacement.empty() || frame.texture.empty() || (has_mask_ && frame.mask.empty()))
       return InvalidData("frame " + std::to_string(pts) + " has an empty video packet");
     if (awaiting_keyframe_ && !key)
       return InvalidData("frame " + std::to_string(pts) +
@@ -68,7 +76,9 @@ class FrameDecoderImpl final : public FrameDecoder {
                             frame.header.displacement_crc32(), frame.header.texture_crc32()};
     Status d = displacement_->Send(frame.displacement, pts, key);
     Status t = texture_->Send(frame.texture, pts, key);
-    Status m = mask_ ? mask_->Send(frame.mask, pts, key) : Status::Ok();
+    Status m = mask_      ? mask_->Send(frame.mask, pts, key)
+               : bilevel_ ? DecodeBilevelMask(frame.mask, pts)
+                          : Status::Ok();
     Status collected = Collect();
     Status status = !d.ok()   ? d.WithContext("displacement track")
                     : !t.ok() ? t.WithContext("texture track")
@@ -79,16 +89,16 @@ class FrameDecoderImpl final : public FrameDecoder {
   }
 
   Status ReceiveFrame(EllipsoidFrame* out) override {
-    while (!displacements_.empty() && !textures_.empty() && (!mask_ || !masks_.empty())) {
+    while (!displacements_.empty() && !textures_.empty() && (!has_mask_ || !masks_.empty())) {
       const int64_t dpts = displacements_.front().pts, tpts = textures_.front().pts;
-      const int64_t mpts = mask_ ? masks_.front().pts : dpts;
+      const int64_t mpts = has_mask_ ? masks_.front().pts : dpts;
       // A picture lost to corruption on one track leaves its partners unmatched: drop the
       // oldest until the fronts agree.
       const int64_t newest = std::max({dpts, tpts, mpts});
       if (dpts != newest || tpts != newest || mpts != newest) {
         if (dpts < newest) displacements_.pop_front();
         if (tpts < newest) textures_.pop_front();
-        if (mask_ && mpts < newest) masks_.pop_front();
+        if (has_mask_ && mpts < newest) masks_.pop_front();
         continue;
       }
       auto header = headers_.find(dpts);
@@ -97,7 +107,7 @@ class FrameDecoderImpl final : public FrameDecoder {
       displacements_.pop_front();
       textures_.pop_front();
       std::optional<Picture> m;
-      if (mask_) {
+      if (has_mask_) {
         m = std::move(masks_.front());
         masks_.pop_front();
       }
@@ -172,6 +182,7 @@ class FrameDecoderImpl final : public FrameDecoder {
     (void)displacement_->Reset();
     (void)texture_->Reset();
     if (mask_) (void)mask_->Reset();
+    if (bilevel_) bilevel_->Reset();
     displacements_.clear();
     textures_.clear();
     masks_.clear();
@@ -210,6 +221,23 @@ class FrameDecoderImpl final : public FrameDecoder {
     return av::PackWindowedDisplacement(&df, &mf, codes_, packed);
   }
 
+  // Bi-level masks decode at once into a gray picture (0 or 255) like the video mask track's.
+  Status DecodeBilevelMask(const std::vector<uint8_t>& packet, int64_t pts) {
+    Picture picture;
+    picture.pts = pts;
+    if (!spare_planes_.empty()) {
+      picture.plane = std::move(spare_planes_.back());
+      spare_planes_.pop_back();
+    }
+    FACECAST_RETURN_IF_ERROR(bilevel_->Decode(packet.data(), packet.size(), &picture.plane,
+                                              &picture.width, &picture.height));
+    for (uint8_t& v : picture.plane) v = v ? 255 : 0;
+    picture.format = AV_PIX_FMT_GRAY8;
+    if (masks_.size() >= kMaxQueuedFrames) masks_.pop_front();
+    masks_.push_back(std::move(picture));
+    return Status::Ok();
+  }
+
   static Status CollectTrack(FrameDecoderImpl* self, av::TrackDecoder* decoder, bool rgb,
                              std::deque<Picture>* queue) {
     for (;;) {
@@ -233,6 +261,8 @@ class FrameDecoderImpl final : public FrameDecoder {
   bool windowed_ = false;
   av::WindowedCodeTable codes_;  // windowed streams
   std::optional<av::TrackDecoder> displacement_, texture_, mask_;
+  bool has_mask_ = false;                        // windowed streams, any mask codec
+  std::optional<bilevel::MaskDecoder> bilevel_;  // CODEC_BILEVEL_MASK
   av::ColourConverter colour_;
   struct Pending {
     EllipsoidFrame meta;

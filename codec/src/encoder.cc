@@ -5,6 +5,7 @@
 #include <limits>
 #include <optional>
 
+#include "bilevel_mask.h"
 #include "facecast/codec/decoder.h"
 #include "facecast/codec/frame_header.h"
 #include "facecast/model/metrics.h"
@@ -117,10 +118,17 @@ class FrameEncoderImpl final : public FrameEncoder {
     displacement_ = std::move(*d);
     texture_ = std::move(*t);
     if (!options_.lossless) {
-      Result<av::TrackEncoder> m =
-          open(VideoCodec::kH264, av::TrackRate{true, 0, 0}, header_.mutable_mask(), "mask");
-      if (!m.ok()) return m.status();
-      mask_ = std::move(*m);
+      has_mask_ = true;
+      if (options_.mask_codec == MaskCodec::kBilevel) {
+        bilevel_.emplace(
+            bilevel::MaskCoderOptions{options_.mask_temporal, options_.mask_typical_prediction});
+      } else {
+        Result<av::TrackEncoder> m =
+            open(options_.mask_codec == MaskCodec::kFfv1 ? VideoCodec::kFfv1 : VideoCodec::kH264,
+                 av::TrackRate{true, 0, 0}, header_.mutable_mask(), "mask");
+        if (!m.ok()) return m.status();
+        mask_ = std::move(*m);
+      }
       if (options_.max_error_mm > 0) {
         // A decoder of our own displacement track closes the loop on the error bound.
         Result<av::TrackDecoder> check = av::TrackDecoder::Open(header_.displacement());
@@ -200,8 +208,12 @@ class FrameEncoderImpl final : public FrameEncoder {
           pts, keyframe));
       FACECAST_RETURN_IF_ERROR(texture_->Send(
           [&](AVFrame* f) { return colour_.RgbToFrame(frame->texture, f); }, pts, keyframe));
-      FACECAST_RETURN_IF_ERROR(mask_->Send(
-          [&](AVFrame* f) { return av::FillMask(frame->displacement, f); }, pts, keyframe));
+      if (bilevel_) {
+        FACECAST_RETURN_IF_ERROR(CodeBilevelMask(frame->displacement, pts, keyframe));
+      } else {
+        FACECAST_RETURN_IF_ERROR(mask_->Send(
+            [&](AVFrame* f) { return av::FillMask(frame->displacement, f); }, pts, keyframe));
+      }
       if (check_) sources_.push_back(frame->displacement);
       if (texture_check_) texture_sources_.push_back({frame->texture, frame->displacement});
     }
@@ -210,7 +222,7 @@ class FrameEncoderImpl final : public FrameEncoder {
 
   Status ReceiveFrame(EncodedFrame* out) override {
     const bool ready = !displacement_packets_.empty() && !texture_packets_.empty() &&
-                       !pending_headers_.empty() && (!mask_ || !mask_packets_.empty());
+                       !pending_headers_.empty() && (!has_mask_ || !mask_packets_.empty());
     if (!ready) {
       if (flushing_) return EndOfStream();
       return {StatusCode::kNeedMoreInput, "encoder needs more frames"};
@@ -218,10 +230,10 @@ class FrameEncoderImpl final : public FrameEncoder {
     av::TrackPacket& d = displacement_packets_.front();
     av::TrackPacket& t = texture_packets_.front();
     proto::FrameHeader& h = pending_headers_.front();
-    if (d.pts != h.pts() || t.pts != h.pts() || (mask_ && mask_packets_.front().pts != h.pts()))
+    if (d.pts != h.pts() || t.pts != h.pts() || (has_mask_ && mask_packets_.front().pts != h.pts()))
       return Internal("encoders returned packets out of order");
     bool keyframe = d.keyframe && t.keyframe;
-    if (mask_) {
+    if (has_mask_) {
       keyframe = keyframe && mask_packets_.front().keyframe;
       out->mask = std::move(mask_packets_.front().data);
       mask_packets_.pop_front();
@@ -256,6 +268,10 @@ class FrameEncoderImpl final : public FrameEncoder {
     }
     const size_t mask_before = mask_packets_.size();
     if (mask_) FACECAST_RETURN_IF_ERROR(mask_->Drain(&mask_packets_));
+    while (!bilevel_packets_.empty()) {
+      mask_packets_.push_back(std::move(bilevel_packets_.front()));
+      bilevel_packets_.pop_front();
+    }
     if (rate_loop_) {
       for (size_t k = before; k < displacement_packets_.size(); ++k)
         Account(displacement_packets_[k], crf_, &displacement_model_);
@@ -275,6 +291,23 @@ class FrameEncoderImpl final : public FrameEncoder {
         ++stats_.frames_coded;
       }
     }
+    return Status::Ok();
+  }
+
+  // Codes the validity mask of a packed map (code 0: no measurement) with the bi-level coder.
+  Status CodeBilevelMask(const ImageRgb8& packed, int64_t pts, bool keyframe) {
+    mask_plane_.resize(static_cast<size_t>(packed.width) * static_cast<size_t>(packed.height));
+    for (size_t k = 0; k < mask_plane_.size(); ++k) {
+      const uint8_t* p = &packed.pixels[3 * k];
+      mask_plane_[k] = (p[0] | p[1] | p[2]) ? 1 : 0;
+    }
+    av::TrackPacket packet;
+    packet.pts = pts;
+    FACECAST_RETURN_IF_ERROR(
+        bilevel_->Encode(mask_plane_.data(), packed.width, packed.height, keyframe, &packet.data));
+    packet.keyframe = packet.data.size() > bilevel::kHeaderBytes &&
+                      (packet.data[5] & bilevel::kFlagKeyframe) != 0;
+    bilevel_packets_.push_back(std::move(packet));
     return Status::Ok();
   }
 
@@ -529,6 +562,11 @@ class FrameEncoderImpl final : public FrameEncoder {
   std::optional<av::TrackDecoder> check_;
   av::ColourConverter colour_;
   std::deque<av::TrackPacket> displacement_packets_, texture_packets_, mask_packets_;
+  // Bi-level mask (the default mask codec): coded at once, queued until the next Drain.
+  bool has_mask_ = false;
+  std::optional<bilevel::MaskEncoder> bilevel_;
+  std::deque<av::TrackPacket> bilevel_packets_;
+  std::vector<uint8_t> mask_plane_;
   std::deque<proto::FrameHeader> pending_headers_;
   std::deque<ImageRgb8> sources_;
   // Closed-loop rate control.

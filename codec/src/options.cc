@@ -41,7 +41,8 @@ Status ValidateTrack(const proto::VideoTrack& track, TrackKind kind, int bits, c
 }  // namespace
 
 const char* TrackPixelFormat(VideoCodec codec, TrackKind kind, bool lossless, int bits) {
-  if (kind == TrackKind::kMask) return codec == VideoCodec::kH264 && lossless ? "gray" : "";
+  if (kind == TrackKind::kMask)
+    return (codec == VideoCodec::kH264 || codec == VideoCodec::kFfv1) && lossless ? "gray" : "";
   if (lossless) {
     switch (codec) {
       case VideoCodec::kFfv1:
@@ -60,6 +61,38 @@ const char* TrackPixelFormat(VideoCodec codec, TrackKind kind, bool lossless, in
   if (bits == 8) return "gray";
   if (bits <= 10) return "gray10le";
   return codec == VideoCodec::kHevc && bits <= 12 ? "gray12le" : "";
+}
+
+Result<MaskCodec> ParseMaskCodec(const std::string& name) {
+  if (name == "bilevel") return MaskCodec::kBilevel;
+  if (name == "x264" || name == "h264") return MaskCodec::kH264;
+  if (name == "ffv1") return MaskCodec::kFfv1;
+  return InvalidArgument("unknown mask codec '" + name + "' (expected bilevel, x264 or ffv1)");
+}
+
+const char* MaskCodecName(MaskCodec codec) {
+  switch (codec) {
+    case MaskCodec::kBilevel:
+      return "bilevel";
+    case MaskCodec::kH264:
+      return "x264";
+    case MaskCodec::kFfv1:
+      return "ffv1";
+  }
+  return "?";
+}
+
+const char* MaskCodecName(proto::Codec codec) {
+  switch (codec) {
+    case proto::CODEC_BILEVEL_MASK:
+      return "bilevel";
+    case proto::CODEC_H264:
+      return "x264";
+    case proto::CODEC_FFV1:
+      return "ffv1";
+    default:
+      return "unknown";
+  }
 }
 
 Result<VideoCodec> ParseVideoCodec(const std::string& name) {
@@ -203,8 +236,17 @@ proto::StreamHeader MakeStreamHeader(const StreamParams& params, const EncoderOp
     q->set_bits(static_cast<uint32_t>(options.displacement_bits));
     q->set_window_min_mm(window_min_mm);
     q->set_window_max_mm(window_max_mm);
-    FillTrack(VideoCodec::kH264, TrackKind::kMask, params.map.width, params.map.height, true, 8,
-              header.mutable_mask());
+    if (options.mask_codec == MaskCodec::kBilevel) {
+      proto::VideoTrack* mask = header.mutable_mask();
+      mask->set_codec(proto::CODEC_BILEVEL_MASK);
+      mask->set_width(static_cast<uint32_t>(params.map.width));
+      mask->set_height(static_cast<uint32_t>(params.map.height));
+      mask->set_lossless(true);
+    } else {
+      FillTrack(options.mask_codec == MaskCodec::kFfv1 ? VideoCodec::kFfv1 : VideoCodec::kH264,
+                TrackKind::kMask, params.map.width, params.map.height, true, 8,
+                header.mutable_mask());
+    }
     // Informative: the split of the total (automatic: the total on both tracks, since the
     // loop moves the split as it goes).
     const double share = options.displacement_share;
@@ -266,7 +308,14 @@ Status ValidateStreamHeader(const proto::StreamHeader& header) {
     FACECAST_RETURN_IF_ERROR(ValidateTrack(header.displacement(), TrackKind::kDisplacement,
                                            static_cast<int>(q.bits()), "displacement"));
     if (!header.has_mask()) return InvalidData("windowed packing requires the mask track");
-    FACECAST_RETURN_IF_ERROR(ValidateTrack(header.mask(), TrackKind::kMask, 8, "mask"));
+    if (header.mask().codec() == proto::CODEC_BILEVEL_MASK) {
+      if (!header.mask().pixel_format().empty() || !header.mask().extradata().empty() ||
+          !header.mask().lossless())
+        return InvalidData(
+            "bi-level mask track must be lossless, without pixel format or extradata");
+    } else {
+      FACECAST_RETURN_IF_ERROR(ValidateTrack(header.mask(), TrackKind::kMask, 8, "mask"));
+    }
     if (header.mask().width() != header.map().width() ||
         header.mask().height() != header.map().height())
       return InvalidData("mask track size differs from the map geometry");

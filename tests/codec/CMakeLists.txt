@@ -10,3 +10,6 @@ facecast_add_test(codec_rate_control_test SOURCES rate_control_test.cc LIBS face
 facecast_add_test(codec_pictures_test SOURCES pictures_test.cc LIBS facecast::codec facecast::capture facecast::av PkgConfig::FFMPEG)
 target_include_directories(codec_pictures_test PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
 facecast_add_test(codec_sequence_test SOURCES sequence_test.cc LIBS facecast::codec facecast::capture)
+# The private bi-level mask coder (codec/src/bilevel_mask.h), and the lossy stream with it.
+facecast_add_test(codec_bilevel_mask_test SOURCES bilevel_mask_test.cc LIBS facecast::codec facecast::capture)
+target_include_directories(codec_bilevel_mask_test PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)

@@ -37,6 +37,22 @@ foreach(target fuzz_archive fuzz_framing fuzz_viseme_library)
   endif()
 endforeach()
 
+# The bi-level mask decoder, private to the codec library (codec/src/bilevel_mask.h).
+add_executable(fuzz_mask_replay fuzz_mask.cc replay_main.cc)
+target_link_libraries(fuzz_mask_replay PRIVATE facecast::codec)
+target_include_directories(fuzz_mask_replay PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
+facecast_target_defaults(fuzz_mask_replay)
+add_test(NAME fuzz_mask_replay COMMAND fuzz_mask_replay ${CMAKE_CURRENT_SOURCE_DIR}/corpus/mask)
+set_tests_properties(fuzz_mask_replay PROPERTIES TIMEOUT 120)
+if(FACECAST_FUZZ)
+  add_executable(fuzz_mask fuzz_mask.cc)
+  target_link_libraries(fuzz_mask PRIVATE facecast::codec)
+  target_include_directories(fuzz_mask PRIVATE ${PROJECT_SOURCE_DIR}/codec/src)
+  facecast_target_defaults(fuzz_mask)
+  target_compile_options(fuzz_mask PRIVATE -fsanitize=fuzzer)
+  target_link_options(fuzz_mask PRIVATE -fsanitize=fuzzer)
+endif()
+
 # The audio reader of the speech front-end (capture library, libavformat + libswresample).
 add_executable(fuzz_wav_replay fuzz_wav.cc replay_main.cc)
 target_link_libraries(fuzz_wav_replay PRIVATE facecast::capture)
@@ -88,7 +104,8 @@ if(FACECAST_FUZZ)
 endif()
 
 add_executable(facecast_make_corpus make_corpus.cc ${facecast_handshake_sources})
-target_include_directories(facecast_make_corpus PRIVATE ${facecast_handshake_includes})
+target_include_directories(facecast_make_corpus PRIVATE ${facecast_handshake_includes}
+  ${PROJECT_SOURCE_DIR}/codec/src)
 target_compile_definitions(facecast_make_corpus PRIVATE ${facecast_handshake_definitions})
 target_link_libraries(facecast_make_corpus PRIVATE facecast::codec facecast::capture
   OpenSSL::Crypto)

@@ -20,6 +20,7 @@
 #include "facecast/codec/framing.h"
 #include "facecast/net/auth.h"
 #include "handshake.h"
+#include "mask_seeds.h"
 
 namespace {
 
@@ -248,6 +249,14 @@ int main(int argc, char** argv) {
   const fs::path out = argv[1];
   fs::create_directories(out / "archive");
   fs::create_directories(out / "framing");
+  fs::create_directories(out / "mask");
+  const std::vector<std::pair<std::string, std::vector<uint8_t>>> mask_seeds =
+      fuzz_seeds::MaskSeeds();
+  if (mask_seeds.empty()) {
+    Fail("mask seeds", Internal("the mask encoder failed"));
+    return 1;
+  }
+  for (const auto& [name, bytes] : mask_seeds) WriteFile(out / "mask" / name, bytes);
 
   Stream h264, ffv1, mixed;
   if (!EncodeStream(VideoCodec::kH264Rgb, VideoCodec::kH264Rgb, 16, 32, 3, 2, &h264) ||

@@ -130,6 +130,8 @@ struct VectorSpec {
   bool lossless = true;
   int64_t bitrate_bps = 0;
   int bits = 10;
+  // The vectors written before issue 15 keep their lossless H.264 mask track.
+  MaskCodec mask = MaskCodec::kH264;
 };
 
 constexpr VectorSpec kVectors[] = {
@@ -140,6 +142,8 @@ constexpr VectorSpec kVectors[] = {
     {"lossy_x264_crf_gop4", VideoCodec::kH264, VideoCodec::kH264, 4, false, 0, 10},
     {"lossy_x264_150k_gop8", VideoCodec::kH264, VideoCodec::kH264, 8, false, 150000, 10},
     {"lossy_x265_12bit_gop4", VideoCodec::kHevc, VideoCodec::kHevc, 4, false, 0, 12},
+    {"lossy_x264_crf_gop4_bilevel_mask", VideoCodec::kH264, VideoCodec::kH264, 4, false, 0, 10,
+     MaskCodec::kBilevel},
 };
 
 // Lossy decoders may differ between builds: a lossy vector passes within these factors of
@@ -168,6 +172,7 @@ int Generate(const std::string& dir) {
     options.lossless = spec.lossless;
     options.bitrate_bps = spec.bitrate_bps;
     options.displacement_bits = spec.bits;
+    options.mask_codec = spec.mask;
     const std::string file =
         "v" + std::to_string(proto::FORMAT_VERSION_CURRENT) + "_" + spec.name + ".mkv";
     EncodeStats stats;

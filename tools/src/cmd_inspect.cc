@@ -59,33 +59,36 @@ int RunInspect(int argc, char** argv) {
   const ArchiveTrackStats m = (*reader)->mask_stats(), a = (*reader)->audio_stats();
   if (args.Has("json")) {
     const proto::MapGeometry& map = header.map();
-    std::cout << JsonObject()
-                     .Add("format_version", static_cast<int>(header.format_version()))
-                     .Add("encoder", header.encoder())
-                     .Add("frames", frames)
-                     .Add("keyframes", keyframes)
-                     .Add("seconds", seconds)
-                     .Add("fps", static_cast<double>(header.frame_rate().num()) /
-                                     header.frame_rate().den())
-                     .AddRaw("map", JsonObject()
-                                        .Add("width", static_cast<int>(map.width()))
-                                        .Add("height", static_cast<int>(map.height()))
-                                        .Add("theta_min_rad", map.theta_min_rad())
-                                        .Add("theta_max_rad", map.theta_max_rad())
-                                        .Add("phi_min_rad", map.phi_min_rad())
-                                        .Add("phi_max_rad", map.phi_max_rad())
-                                        .Add("alpha", map.alpha())
-                                        .str())
-                     .Add("range_mm", header.quantisation().range_mm())
-                     .AddRaw("displacement", TrackJson(header.displacement(), d, seconds))
-                     .AddRaw("texture", TrackJson(header.texture(), t, seconds))
-                     .Add("audio_packets", a.packets)
-                     .Add("audio_kbit_per_s", seconds > 0 ? a.bytes * 8 / seconds / 1000 : 0)
-                     .Add("kbit_per_s",
-                          seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000
-                                      : 0)
-                     .str()
-              << "\n";
+    std::cout
+        << JsonObject()
+               .Add("format_version", static_cast<int>(header.format_version()))
+               .Add("encoder", header.encoder())
+               .Add("frames", frames)
+               .Add("keyframes", keyframes)
+               .Add("seconds", seconds)
+               .Add("fps",
+                    static_cast<double>(header.frame_rate().num()) / header.frame_rate().den())
+               .AddRaw("map", JsonObject()
+                                  .Add("width", static_cast<int>(map.width()))
+                                  .Add("height", static_cast<int>(map.height()))
+                                  .Add("theta_min_rad", map.theta_min_rad())
+                                  .Add("theta_max_rad", map.theta_max_rad())
+                                  .Add("phi_min_rad", map.phi_min_rad())
+                                  .Add("phi_max_rad", map.phi_max_rad())
+                                  .Add("alpha", map.alpha())
+                                  .str())
+               .Add("range_mm", header.quantisation().range_mm())
+               .AddRaw("displacement", TrackJson(header.displacement(), d, seconds))
+               .AddRaw("texture", TrackJson(header.texture(), t, seconds))
+               .Add("mask_codec",
+                    std::string(header.has_mask() ? MaskCodecName(header.mask().codec()) : "none"))
+               .Add("mask_kbit_per_s", seconds > 0 ? m.bytes * 8 / seconds / 1000 : 0)
+               .Add("audio_packets", a.packets)
+               .Add("audio_kbit_per_s", seconds > 0 ? a.bytes * 8 / seconds / 1000 : 0)
+               .Add("kbit_per_s",
+                    seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000 : 0)
+               .str()
+        << "\n";
     return 0;
   }
   proto::StreamHeader printable = header;
@@ -107,7 +110,13 @@ int RunInspect(int argc, char** argv) {
   };
   line("displacement", d);
   line("texture", t);
-  if (header.has_mask()) line("mask", m);
+  if (header.has_mask()) {
+    line("mask", m);
+    std::printf("mask codec    %s%s\n", MaskCodecName(header.mask().codec()),
+                header.mask().codec() == proto::CODEC_BILEVEL_MASK
+                    ? " (bi-level context coder, packets in the texture blocks' BlockAdditional)"
+                    : " (lossless gray video track)");
+  }
   if (header.has_audio()) line("audio (Opus)", a);
   std::printf("total         %.1f kbit/s (container overhead excluded)\n",
               seconds > 0 ? (d.bytes + t.bytes + m.bytes + a.bytes) * 8 / seconds / 1000 : 0);

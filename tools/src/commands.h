@@ -32,6 +32,7 @@ int RunEvalSpeech(int argc, char** argv);        ///< cmd_eval_speech.cc
 int RunBenchFilterAlign(int argc,
                         char** argv);      ///< `bench filter|alignment`, cmd_bench_filter_align.cc
 int RunBenchSpeak(int argc, char** argv);  ///< `bench speak`, cmd_bench_speak.cc
+int RunBenchMask(int argc, char** argv);   ///< `bench mask`, cmd_bench_mask.cc
 // Archive-to-archive analysis (thesis ch. 5), tools/src/cmd_archive_analysis.cc.
 int RunRegister(int argc, char** argv);
 int RunTranscode(int argc, char** argv);

@@ -41,6 +41,12 @@ void AppendEncoderFlags(std::vector<FlagSpec>* flags) {
   flags->push_back(
       {"displacement-crf", "Q", "lossy without --bitrate: displacement quality", "18"});
   flags->push_back({"texture-crf", "Q", "lossy without --bitrate: texture quality", "24"});
+  flags->push_back({"mask-codec", "NAME",
+                    "lossy: codec of the exact validity mask: bilevel (context coder), "
+                    "x264 (lossless H.264, the format before issue 15) or ffv1",
+                    MaskCodecName(defaults.mask_codec)});
+  flags->push_back({"mask-intra", "", "lossy, bilevel mask: no temporal context", ""});
+  flags->push_back({"mask-no-tp", "", "lossy, bilevel mask: no typical-row prediction", ""});
 }
 
 Result<int64_t> ParseBitRate(const std::string& text) {
@@ -113,6 +119,11 @@ Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args) {
     if (!tcrf.ok()) return tcrf.status();
     options.displacement_crf = *dcrf;
     options.texture_crf = *tcrf;
+    Result<MaskCodec> mask = ParseMaskCodec(args.Get("mask-codec"));
+    if (!mask.ok()) return mask.status().WithContext("--mask-codec");
+    options.mask_codec = *mask;
+    options.mask_temporal = !args.Has("mask-intra");
+    options.mask_typical_prediction = !args.Has("mask-no-tp");
   }
   FACECAST_RETURN_IF_ERROR(options.Validate());
   return options;

@@ -31,7 +31,7 @@ const Command kCommands[] = {
     {"align", facecast::tools::RunAlign, "non-rigid alignment, dense flow fields (thesis 5.3)"},
     {"phonemes", facecast::tools::RunPhonemes, "timed phonemes and visemes of a WAV file"},
     {"speak", facecast::tools::RunSpeak, "visual speech synthesis from audio (thesis ch. 6)"},
-    {"bench", facecast::tools::RunBench, "benchmarks (codec, rd, rig, stereo, registration)"},
+    {"bench", facecast::tools::RunBench, "benchmarks (codec, rd, rig, stereo, registration, mask)"},
 #ifdef FACECAST_HAVE_CLIENT
     {"token", facecast::tools::RunToken, "mint a room-scoped access token"},
     {"publish", facecast::tools::RunPublish, "publish a live stream to a server"},

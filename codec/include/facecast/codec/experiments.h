@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "facecast/codec/options.h"
 #include "facecast/model/maps.h"
 #include "facecast/model/status.h"
 
@@ -14,5 +15,21 @@ namespace facecast {
 /// the windowed lossy mode replaces. `bytes` receives the coded size.
 Result<std::vector<ImageRgb8>> CodeNaivePacked(const std::vector<ImageRgb8>& maps, int fps,
                                                double crf, int64_t* bytes);
+
+/// What coding a sequence of validity masks cost (docs/mask-coding.md, `facecast bench mask`).
+struct MaskCodingResult {
+  int64_t bytes = 0;           ///< all packets
+  int64_t keyframe_bytes = 0;  ///< the first packet
+  double encode_ms = 0;        ///< thread CPU time per frame, encoder
+  double decode_ms = 0;        ///< thread CPU time per frame, decoder
+  bool exact = false;          ///< every decoded mask equals its input
+};
+
+/// Codes `masks` (width * height bytes each, nonzero = measured) with `codec` as the lossy
+/// encoder would (keyframe every `gop` frames; `temporal` and `typical_prediction` apply to
+/// the bi-level coder), decodes them again and compares.
+Result<MaskCodingResult> MeasureMaskCoding(const std::vector<std::vector<uint8_t>>& masks,
+                                           int width, int height, MaskCodec codec, bool temporal,
+                                           bool typical_prediction, int gop, int fps);
 
 }  // namespace facecast

@@ -24,6 +24,18 @@ const char* VideoCodecName(VideoCodec codec);
 proto::Codec ToProtoCodec(VideoCodec codec);
 Result<VideoCodec> FromProtoCodec(proto::Codec codec);
 
+/// Codecs of the validity mask of lossy streams (docs/mask-coding.md compares them).
+enum class MaskCodec {
+  kBilevel,  ///< facecast's bi-level context coder (CODEC_BILEVEL_MASK, docs/format.md §3.3)
+  kH264,     ///< lossless 8-bit gray H.264 [libx264 qp 0] (the format before issue 15)
+  kFfv1,     ///< lossless 8-bit gray FFV1 [ffv1], intra only
+};
+/// Parses "bilevel", "x264"/"h264", "ffv1"; the error names the accepted values.
+Result<MaskCodec> ParseMaskCodec(const std::string& name);
+const char* MaskCodecName(MaskCodec codec);
+/// Human-readable name of the mask codec a stream header states ("bilevel", "x264", ...).
+const char* MaskCodecName(proto::Codec codec);
+
 /// What a stream carries, independent of how it is coded.
 struct StreamParams {
   MapGeometry map;                                           ///< displacement map geometry
@@ -94,6 +106,14 @@ struct EncoderOptions {
   /// 20% on either side. Values outside the window are clamped.
   double window_min_mm = 0;
   double window_max_mm = 0;
+  /// Codec of the exact validity mask. Default kBilevel (about 40x smaller than the lossless
+  /// H.264 mask on a captured session, docs/mask-coding.md); kH264 writes the format used
+  /// before issue 15.
+  MaskCodec mask_codec = MaskCodec::kBilevel;
+  /// Bi-level mask coder only: use the previous mask as context on inter frames (default
+  /// true) and the per-row typical prediction (default true). Off: measured alternatives.
+  bool mask_temporal = true;
+  bool mask_typical_prediction = true;
   /// Constant-quality settings when bitrate_bps == 0 (x264/x265 CRF, 0..51).
   double displacement_crf = 18;
   double texture_crf = 24;
