@@ -1,5 +1,6 @@
 // facecast bench mask: the validity-mask codecs of lossy streams side by side on the masks
 // of an archive (docs/mask-coding.md): kbit/s and encode/decode CPU time per frame.
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
@@ -14,6 +15,10 @@ namespace facecast::tools {
 int RunBenchMask(int argc, char** argv) {
   std::vector<FlagSpec> flags = {{"gop", "N", "frames from one keyframe to the next", "25"},
                                  {"frames", "N", "masks to code at most", "100000"},
+                                 {"stabilise", "N",
+                                  "first replace each mask by the majority of the masks "
+                                  "N frames either side (a temporally stable mask)",
+                                  "0"},
                                  {"json", "", "print the figures as JSON", ""}};
   Args args("bench mask", "ARCHIVE.mkv [--gop N] [--json]",
             "Decodes the archive, takes every frame's validity mask (packed code != 0) and\n"
@@ -31,6 +36,8 @@ int RunBenchMask(int argc, char** argv) {
   if (!gop.ok()) return Fail("bench mask", gop.status());
   Result<int> limit = args.GetInt("frames", 1, 100000);
   if (!limit.ok()) return Fail("bench mask", limit.status());
+  Result<int> stabilise = args.GetInt("stabilise", 0, 50);
+  if (!stabilise.ok()) return Fail("bench mask", stabilise.status());
   Result<std::unique_ptr<ArchiveReader>> reader = ArchiveReader::Open(args.positionals()[0]);
   if (!reader.ok()) return Fail("bench mask", reader.status());
   const proto::StreamHeader& header = (*reader)->header();
@@ -64,6 +71,18 @@ int RunBenchMask(int argc, char** argv) {
   }
   if (masks.empty()) return Fail("bench mask", InvalidData("the archive has no frames"));
   if (static_cast<int>(masks.size()) > *limit) masks.resize(static_cast<size_t>(*limit));
+  if (*stabilise > 0) {
+    const std::vector<std::vector<uint8_t>> source = masks;
+    const int count = static_cast<int>(source.size());
+    for (int k = 0; k < count; ++k) {
+      const int first = std::max(0, k - *stabilise), last = std::min(count - 1, k + *stabilise);
+      for (size_t i = 0; i < masks[static_cast<size_t>(k)].size(); ++i) {
+        int votes = 0;
+        for (int j = first; j <= last; ++j) votes += source[static_cast<size_t>(j)][i];
+        masks[static_cast<size_t>(k)][i] = 2 * votes > last - first + 1 ? 1 : 0;
+      }
+    }
+  }
   const int fps_num = header.frame_rate().num(), fps_den = header.frame_rate().den();
   const double seconds = static_cast<double>(masks.size()) * fps_den / fps_num;
   double valid = 0;
@@ -84,11 +103,14 @@ int RunBenchMask(int argc, char** argv) {
   json.Add("frames", static_cast<int64_t>(masks.size()))
       .Add("width", width)
       .Add("height", height)
-      .Add("gop", *gop);
+      .Add("gop", *gop)
+      .Add("stabilise", *stabilise);
   if (!args.Has("json"))
     std::printf("%zu masks of %dx%d (%.1f%% valid), GOP %d, %.2f s at %d/%d fps\n", masks.size(),
                 width, height, 100 * valid / (static_cast<double>(masks.size()) * width * height),
                 *gop, seconds, fps_num, fps_den);
+  if (!args.Has("json") && *stabilise > 0)
+    std::printf("masks stabilised: majority over %d frames either side\n", *stabilise);
   if (!args.Has("json"))
     std::printf("%-24s %10s %12s %11s %11s %6s\n", "codec", "kbit/s", "key bytes", "enc ms/fr",
                 "dec ms/fr", "exact");
