@@ -290,6 +290,40 @@ TEST(BilevelMask, LossyStreamDecodesTheExactMaskAndCodesItSmall) {
   EXPECT_LT(bytes[0] * 5, bytes[1]);
 }
 
+TEST(BilevelMask, CorruptedMaskPacketStopsDecodingUntilTheNextKeyframe) {
+  const int map = 64, count = 12;
+  const std::vector<EllipsoidFrame> frames = MovingBlobFrames(map, count);
+  const StreamParams params = testing::ParamsFor(testing::HeadOptions(map, 128));
+  EncoderOptions options;
+  options.lossless = false;
+  options.displacement_codec = options.texture_codec = VideoCodec::kH264;
+  options.gop_size = 6;
+  proto::StreamHeader header;
+  std::vector<EncodedFrame> coded = EncodeLossy(params, options, frames, &header);
+  ASSERT_EQ(coded.size(), frames.size());
+  coded[2].mask[coded[2].mask.size() / 2] ^= 0x40;  // an inter frame's mask packet
+  Result<std::unique_ptr<FrameDecoder>> decoder = FrameDecoder::Create(header);
+  ASSERT_TRUE(decoder.ok()) << decoder.status().message();
+  int decoded = 0;
+  for (int k = 0; k < count; ++k) {
+    const Status s = (*decoder)->SendFrame(coded[static_cast<size_t>(k)]);
+    if (k >= 2 && k < 6) {  // the corrupted frame, then inter frames without their reference
+      EXPECT_EQ(s.code(), StatusCode::kInvalidData) << "frame " << k;
+      if (k == 2) {
+        EXPECT_NE(s.message().find("mask"), std::string::npos) << s.message();
+      }
+      continue;
+    }
+    ASSERT_TRUE(s.ok()) << "frame " << k << ": " << s.message();
+    EllipsoidFrame out;
+    ASSERT_TRUE((*decoder)->ReceiveFrame(&out).ok()) << "frame " << k;
+    EXPECT_EQ(MaskOf(out.displacement), MaskOf(frames[static_cast<size_t>(k)].displacement))
+        << "frame " << k;
+    ++decoded;
+  }
+  EXPECT_EQ(decoded, count - 4);
+}
+
 TEST(BilevelMask, ArchiveCarriesTheMaskPacketOnTheTextureBlock) {
   const int map = 64, count = 6;
   const std::vector<EllipsoidFrame> frames = MovingBlobFrames(map, count);
