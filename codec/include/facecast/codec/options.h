@@ -106,7 +106,7 @@ struct EncoderOptions {
   /// 20% on either side. Values outside the window are clamped.
   double window_min_mm = 0;
   double window_max_mm = 0;
-  /// Codec of the exact validity mask. Default kBilevel (about 40x smaller than the lossless
+  /// Codec of the exact validity mask. Default kBilevel (9x smaller than the lossless
   /// H.264 mask on a captured session, docs/mask-coding.md); kH264 writes the format used
   /// before issue 15.
   MaskCodec mask_codec = MaskCodec::kBilevel;
@@ -120,6 +120,13 @@ struct EncoderOptions {
 
   Status Validate() const;
 };
+
+/// The low-rate profile for teleconference endpoints and distribution: lossy, x264 on both
+/// tracks (H.264 4:2:0 texture, which browsers' WebCodecs decode), the closed-loop rate
+/// control at `bitrate_bps` in total (default 300 kbit/s) with the automatic split, preset
+/// "veryfast" (real time for a 256x256 map and a 512x512 texture on one core), GOP 25.
+/// What `publish` sends by default and `eval chain` measures.
+EncoderOptions LowRateProfile(int64_t bitrate_bps = 300000);
 
 /// Builds the stream header for `params` coded with `options` (extradata not yet filled).
 /// `window_min_mm`/`window_max_mm` are the resolved lossy window (ignored when lossless).
