@@ -53,13 +53,18 @@ if command -v ffprobe >/dev/null; then
   check "ffprobe lists two video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/a.mkv' | wc -l) -eq 2 ]"
 fi
 
-# Lossy mode: the mask stays exact (demo exits non-zero otherwise), the archive has 3 tracks.
+# Lossy mode: the mask stays exact (demo exits non-zero otherwise); the bi-level mask rides on
+# the texture blocks (2 video tracks), the H.264 mask of --mask-codec x264 is a third track.
 check "lossy demo keeps the mask exact" "$facecast" demo --out "$work/lossy" --seconds 1 --map-size 64 --texture-size 128 --bitrate 300k
 check "lossy demo reports lossy" grep -q '"lossless": false' "$work/lossy/report.json"
 check "lossy encode with an error bound" "$facecast" encode "$work/seq" -o "$work/bound.mkv" --max-error 0.2
 check "lossy archive decodes" "$facecast" decode "$work/bound.mkv" --out "$work/dec_bound"
+check "inspect names the bi-level mask codec" bash -c "'$facecast' inspect '$work/bound.mkv' | grep -q '^mask codec    bilevel'"
+check "lossy encode with the H.264 mask" "$facecast" encode "$work/seq" -o "$work/bound_x264.mkv" --max-error 0.2 --mask-codec x264
+check "H.264-mask archive decodes" "$facecast" decode "$work/bound_x264.mkv" --out "$work/dec_bound_x264"
 if command -v ffprobe >/dev/null; then
-  check "lossy archive has three video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/bound.mkv' | wc -l) -eq 3 ]"
+  check "bi-level-mask archive has two video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/bound.mkv' | wc -l) -eq 2 ]"
+  check "H.264-mask archive has three video tracks" bash -c "[ \$(ffprobe -v error -select_streams v -show_entries stream=index -of csv=p=0 '$work/bound_x264.mkv' | wc -l) -eq 3 ]"
 fi
 check "lossy archive decodes from --start" bash -c "'$facecast' decode '$work/bound.mkv' --start 0.3 --out '$work/dec_bound_seek' >/dev/null && [ \$(find '$work/dec_bound_seek' -name 'frame_*.ply' | wc -l) -eq 5 ] && cmp '$work/dec_bound/frame_00009.ply' '$work/dec_bound_seek/frame_00009.ply'"
 expect_error "bit rate below the floor" "below" "$facecast" encode "$work/seq" -o "$work/b.mkv" --bitrate 5k

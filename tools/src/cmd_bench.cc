@@ -127,6 +127,7 @@ int RunBench(int argc, char** argv) {
     return RunBenchFilterAlign(argc - 1, argv + 1);
   if (argc >= 2 && !std::strcmp(argv[1], "speak")) return RunBenchSpeak(argc - 1, argv + 1);
   if (argc >= 2 && !std::strcmp(argv[1], "seek")) return RunBenchSeek(argc - 1, argv + 1);
+  if (argc >= 2 && !std::strcmp(argv[1], "mask")) return RunBenchMask(argc - 1, argv + 1);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
   if (done) return code;

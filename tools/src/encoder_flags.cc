@@ -49,6 +49,12 @@ void AppendEncoderFlags(std::vector<FlagSpec>* flags, const EncoderOptions& prof
                     number(profile.displacement_crf)});
   flags->push_back({"texture-crf", "Q", "lossy without --bitrate: texture quality",
                     number(profile.texture_crf)});
+  flags->push_back({"mask-codec", "NAME",
+                    "lossy: codec of the exact validity mask: bilevel (context coder), "
+                    "x264 (lossless H.264, the format before issue 15) or ffv1",
+                    MaskCodecName(profile.mask_codec)});
+  flags->push_back({"mask-intra", "", "lossy, bilevel mask: no temporal context", ""});
+  flags->push_back({"mask-no-tp", "", "lossy, bilevel mask: no typical-row prediction", ""});
 }
 
 Result<int64_t> ParseBitRate(const std::string& text) {
@@ -141,8 +147,16 @@ Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args, const EncoderOpt
     FACECAST_RETURN_IF_ERROR(set_double("texture-psnr", 20, 60, &options.texture_psnr_db));
     FACECAST_RETURN_IF_ERROR(set_double("displacement-crf", 0, 51, &options.displacement_crf));
     FACECAST_RETURN_IF_ERROR(set_double("texture-crf", 0, 51, &options.texture_crf));
+    if (args.Has("mask-codec")) {
+      Result<MaskCodec> mask = ParseMaskCodec(args.Get("mask-codec"));
+      if (!mask.ok()) return mask.status().WithContext("--mask-codec");
+      options.mask_codec = *mask;
+    }
+    if (args.Has("mask-intra")) options.mask_temporal = false;
+    if (args.Has("mask-no-tp")) options.mask_typical_prediction = false;
   } else if (lossy_flag || args.Has("displacement-bits") || args.Has("displacement-share") ||
-             args.Has("texture-psnr") || args.Has("displacement-crf") || args.Has("texture-crf")) {
+             args.Has("texture-psnr") || args.Has("displacement-crf") || args.Has("texture-crf") ||
+             args.Has("mask-codec") || args.Has("mask-intra") || args.Has("mask-no-tp")) {
     return InvalidArgument("the lossy settings need --lossy (or --bitrate / --max-error)");
   }
   FACECAST_RETURN_IF_ERROR(options.Validate());
