@@ -28,7 +28,7 @@ class LiveSource final : public FrameSource {
       : producer_(std::move(producer)), encoder_(std::move(encoder)), options_(options) {}
   const proto::StreamHeader& header() const override { return encoder_->header(); }
   std::string QualityNote() const override {
-    return QualityShortfallNote(options_, encoder_->stats());
+    return QualityShortfallNote(options_, encoder_->stats(), frame_rate());
   }
 
   // Codes frame 0 ahead: a lossy encoder completes its header (the displacement window) from

@@ -353,15 +353,23 @@ StreamParams StreamParamsFromHeader(const proto::StreamHeader& header) {
   return params;
 }
 
-std::string QualityShortfallNote(const EncoderOptions& options, const EncoderStats& stats) {
+std::string QualityShortfallNote(const EncoderOptions& options, const EncoderStats& stats,
+                                 double fps) {
   if (options.lossless || options.bitrate_bps <= 0 || stats.frames_coded == 0) return "";
   std::string note;
   char text[256];
   const double kbps = static_cast<double>(options.bitrate_bps) / 1000;
+  const double spent_kbps =
+      static_cast<double>(stats.bits_spent) / static_cast<double>(stats.frames_coded) * fps / 1000;
+  if (fps > 0 && spent_kbps > 1.05 * kbps) {
+    std::snprintf(text, sizeof text, "the total came to %.0f kbit/s", spent_kbps);
+    note += text;
+  }
   if (options.displacement_share == 0 && std::isfinite(stats.last_texture_psnr_db) &&
       stats.last_texture_psnr_db > 0 && stats.last_texture_psnr_db < options.texture_psnr_db - 1) {
     std::snprintf(text, sizeof text, "the texture holds %.1f dB, not the %.1f dB target",
                   stats.last_texture_psnr_db, options.texture_psnr_db);
+    if (!note.empty()) note += ", ";
     note += text;
   }
   if (options.max_error_mm <= 0 && stats.displacement_crf >= 50) {
@@ -371,7 +379,7 @@ std::string QualityShortfallNote(const EncoderOptions& options, const EncoderSta
   if (note.empty()) return "";
   std::snprintf(text, sizeof text,
                 "note: at %.0f kbit/s this content cannot hold its quality: ", kbps);
-  return text + note + "; the rate is held (a higher --bitrate restores it)";
+  return text + note + " (a higher --bitrate restores it)";
 }
 
 }  // namespace facecast

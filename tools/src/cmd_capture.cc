@@ -182,7 +182,8 @@ int RunCapture(int argc, char** argv) {
       args.Get("output"), &stats);
   progress.Finish();
   if (!status.ok()) return Fail("capture", status);
-  if (const std::string note = QualityShortfallNote(*encoder, stats.final); !note.empty())
+  if (const std::string note = QualityShortfallNote(*encoder, stats.final, options.frame_rate_hz);
+      !note.empty())
     std::fprintf(stderr, "facecast capture: %s\n", note.c_str());
   std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (%d threads)\n",
               stats.frames, source.c_str(), args.Get("output").c_str(),

@@ -66,7 +66,10 @@ int RunEncode(int argc, char** argv) {
       params, *options, sequence->frame_count(), [&](int k) { return sequence->ReadFrame(k); },
       args.Get("output"), &stats, audio ? &*audio : nullptr);
   if (!status.ok()) return Fail("encode", status);
-  if (const std::string note = QualityShortfallNote(*options, stats.final); !note.empty())
+  if (const std::string note =
+          QualityShortfallNote(*options, stats.final,
+                               params.frame_rate_num / static_cast<double>(params.frame_rate_den));
+      !note.empty())
     std::fprintf(stderr, "facecast encode: %s\n", note.c_str());
   const double seconds =
       stats.frames * static_cast<double>(params.frame_rate_den) / params.frame_rate_num;

@@ -104,7 +104,10 @@ int RunTranscode(int argc, char** argv) {
       input->has_audio ? &input->audio : nullptr);
   const double encode_cpu = ThreadCpuSeconds() - start;
   if (!written.ok()) return Fail("transcode", written);
-  if (const std::string note = QualityShortfallNote(*options, stats.final); !note.empty())
+  if (const std::string note =
+          QualityShortfallNote(*options, stats.final,
+                               params.frame_rate_num / static_cast<double>(params.frame_rate_den));
+      !note.empty())
     std::fprintf(stderr, "facecast transcode: %s\n", note.c_str());
   Result<ArchiveContents> output = ReadArchive(out);
   if (!output.ok()) return Fail("transcode", output.status().WithContext("reading back"));

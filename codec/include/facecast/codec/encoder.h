@@ -41,11 +41,13 @@ struct EncoderStats {
 };
 
 /// One line saying where a rate-controlled lossy coding (options.bitrate_bps > 0) could not
-/// hold its quality at the target, from the encoder's final `stats`: the automatic split's
-/// texture PSNR more than 1 dB under options.texture_psnr_db, or the displacement track at its
-/// coarsest setting (CRF >= 50). The rate itself is held either way. Empty when neither
-/// happened, or for lossless and constant-quality coding.
-std::string QualityShortfallNote(const EncoderOptions& options, const EncoderStats& stats);
+/// hold its quality or its rate, from the encoder's final `stats` at `fps` frames per second:
+/// the total over 5 % above the target (the exact mask and the frame headers are not
+/// rate-controlled), the automatic split's texture PSNR more than 1 dB under
+/// options.texture_psnr_db, or the displacement track at its coarsest setting (CRF >= 50).
+/// Empty when none happened, or for lossless and constant-quality coding.
+std::string QualityShortfallNote(const EncoderOptions& options, const EncoderStats& stats,
+                                 double fps);
 
 class FrameEncoder {
  public:
