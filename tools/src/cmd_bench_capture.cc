@@ -160,8 +160,9 @@ int BenchStereoPair(const Args& args) {
   std::printf("  best NCC mean %.3f sigma %.3f, t1 %.3f t2 %.3f, %lld seeds of %lld candidates\n",
               st.mean_best, st.sigma_best, st.t1, st.t2, static_cast<long long>(st.seeds),
               static_cast<long long>(st.candidates));
-  std::printf("  thesis Table 3.2 (its rig, a face, w = 1..7): best NCC mean 0.549-0.822, t1 "
-              "0.882-0.983\n");
+  std::printf(
+      "  thesis Table 3.2 (its rig, a face, w = 1..7): best NCC mean 0.549-0.822, t1 "
+      "0.882-0.983\n");
   if (const std::string note = ThresholdBoundNote(st, o); !note.empty())
     std::printf("  %s\n", note.c_str());
   if (!args.Get("output").empty()) {
