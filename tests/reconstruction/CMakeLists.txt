@@ -9,3 +9,5 @@ facecast_add_test(reconstruction_capture_session_test SOURCES capture_session_te
 add_test(NAME reconstruction_capture_cli
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/capture_cli_test.sh $<TARGET_FILE:facecast>)
 set_tests_properties(reconstruction_capture_cli PROPERTIES TIMEOUT 300)
+facecast_add_test(reconstruction_texture_mask_test SOURCES texture_mask_test.cc
+  LIBS facecast::capture)

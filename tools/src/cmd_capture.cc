@@ -19,6 +19,7 @@
 #include "facecast/capture/reconstruction/rig.h"
 #include "facecast/codec/encoder.h"
 #include "facecast/codec/sequence.h"
+#include "facecast/model/metrics.h"
 #include "pipeline.h"
 
 namespace facecast::tools {
@@ -46,6 +47,14 @@ int RunCapture(int argc, char** argv) {
        "each frame is measured on the last registered ellipsoid, registered, and mapped again "
        "onto its own E_t, so the stream carries the estimated head pose and stabilised maps and "
        "textures (stereo runs once a frame; mapping, fusion, hole filling and texture twice)",
+       ""},
+      {"no-stable-mask", "",
+       "keep every frame's validity mask as measured (default: stabilised over time, "
+       "MaskStabilityOptions)",
+       ""},
+      {"no-texture-fill", "",
+       "leave texels no camera sees black, inside and outside the valid region (default: "
+       "inpainted inside, filled smoothly outside)",
        ""},
   };
   Args args(
@@ -78,6 +87,8 @@ int RunCapture(int argc, char** argv) {
   rec_options.stereo.guided_radius = *guided;
   rec_options.threads = *threads;
   options.register_frames = args.Has("register");
+  rec_options.mask_stability.enabled = !args.Has("no-stable-mask");
+  rec_options.texture.inpaint = rec_options.texture.fill_outside = !args.Has("no-texture-fill");
   Result<std::unique_ptr<RigSimulator>> rig = RigSimulator::Create(rig_options);
   if (!rig.ok()) return Fail("capture", rig.status());
   const std::vector<RigUnit>& units = (*rig)->units();
@@ -117,6 +128,13 @@ int RunCapture(int argc, char** argv) {
   params.texture_height = rec_options.texture.height;
   double reconstruct_seconds = 0;
   double pose_rotation_error_deg = 0, pose_translation_error_mm = 0;  // procedural head only
+  // Figures of the frames as emitted: texels inside the valid region (nearest map pixel valid)
+  // left black, the validity mask's change from frame to frame, and (procedural head) the
+  // fused surface against the exact ground truth.
+  double worst_black = 0, sum_black = 0, sum_inpainted = 0;
+  int64_t flips = 0;
+  std::vector<uint8_t> last_mask;
+  MapError truth_error;
   EncodeStats stats;
   Progress progress("capture", *frames);
   Status status = EncodeToArchive(
@@ -161,6 +179,37 @@ int RunCapture(int argc, char** argv) {
           (void)WritePng(dir + "/displacement.png", rec->frame.displacement);
           (void)WritePng(dir + "/texture.png", rec->frame.texture);
         }
+        {
+          const EllipsoidFrame& f = rec->frame;
+          const DisplacementMap unpacked =
+              DisplacementQuantiser(rec_options.range_mm).Unpack(f.displacement);
+          MapGeometry tex = rec_options.map;
+          tex.width = f.texture.width;
+          tex.height = f.texture.height;
+          int64_t inside = 0, black = 0;
+          for (int y = 0; y < f.texture.height; ++y)
+            for (int x = 0; x < f.texture.width; ++x) {
+              const int i =
+                  std::clamp(static_cast<int>(std::lround(rec_options.map.Column(tex.Theta(x)))), 0,
+                             unpacked.width - 1);
+              const int j =
+                  std::clamp(static_cast<int>(std::lround(rec_options.map.Row(tex.Phi(y)))), 0,
+                             unpacked.height - 1);
+              if (!unpacked.mask[unpacked.Index(i, j)]) continue;
+              ++inside;
+              const uint8_t* p = f.texture.At(x, y);
+              black += p[0] == 0 && p[1] == 0 && p[2] == 0;
+            }
+          const double fraction = inside ? static_cast<double>(black) / inside : 0;
+          worst_black = std::max(worst_black, fraction);
+          sum_black += fraction;
+          const TextureStats& ts = rec->stats.texture;
+          sum_inpainted += ts.inside ? static_cast<double>(ts.inpainted) / ts.inside : 0;
+          if (!last_mask.empty())
+            for (size_t q = 0; q < last_mask.size(); ++q) flips += last_mask[q] != unpacked.mask[q];
+          last_mask = unpacked.mask;
+          if (source == "head") truth_error.Accumulate(rec->fused, head.GroundTruth(index));
+        }
         progress.Update(k + 1);
         return std::move(rec->frame);
       },
@@ -170,6 +219,24 @@ int RunCapture(int argc, char** argv) {
   std::printf("capture: %d frames of '%s' -> %s; reconstruction %.2f frames/s (%d threads)\n",
               stats.frames, source.c_str(), args.Get("output").c_str(),
               stats.frames / std::max(reconstruct_seconds, 1e-9), *threads);
+  if (stats.frames > 0) {
+    std::printf(
+        "texture: black inside the valid region %.3f %% of its texels (mean), %.3f %% (worst "
+        "frame); inpainted %.3f %% (mean)\n",
+        100 * sum_black / stats.frames, 100 * worst_black, 100 * sum_inpainted / stats.frames);
+    std::printf("mask: %.1f pixels change validity per frame (mean over %d frame pairs; %s)\n",
+                stats.frames > 1 ? static_cast<double>(flips) / (stats.frames - 1) : 0.0,
+                stats.frames - 1,
+                rec_options.mask_stability.enabled ? "stabilised" : "as measured");
+  }
+  if (source == "head" && truth_error.compared > 0) {
+    truth_error.Finish();
+    std::printf(
+        "surface vs ground truth: RMS %.4f mm, max %.3f mm over %.0f pixels per frame (valid in "
+        "both)\n",
+        truth_error.rms_mm, truth_error.max_mm,
+        static_cast<double>(truth_error.compared) / std::max(stats.frames, 1));
+  }
   if (options.register_frames && source == "head" && stats.frames > 1)
     std::printf(
         "registration in the loop: mean head-pose error %.4f deg, %.4f mm (against the procedural "

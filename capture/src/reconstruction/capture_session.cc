@@ -33,6 +33,7 @@ struct CaptureSession::State {
   OnlineRegistration online;
   uint32_t frames = 0;
   Ellipsoid first;
+  MaskHistory mask_history;  // the stable mask of the frames so far
 };
 
 CaptureSession::CaptureSession(std::unique_ptr<State> state) : state_(std::move(state)) {}
@@ -78,7 +79,11 @@ Result<Reconstruction> CaptureSession::ProcessReconstruction(const RigFrame& ima
                         : registering  ? &s.online.predicted()
                         : s.frames > 0 ? &s.first
                                        : nullptr;
-  Result<Reconstruction> rec = s.reconstructor->Reconstruct(images, on, index, timestamp_us);
+  // The mask is stabilised against the previous frames' (in the map domain, before texturing).
+  const MaskHistory* history =
+      s.options.reconstruction.mask_stability.enabled ? &s.mask_history : nullptr;
+  Result<Reconstruction> rec =
+      s.reconstructor->Reconstruct(images, on, index, timestamp_us, history);
   if (!rec.ok()) return rec.status();
   if (s.options.register_frames && !registering) {
     FACECAST_RETURN_IF_ERROR(s.online.SetReference(rec->fused, rec->frame.ellipsoid));
@@ -91,12 +96,14 @@ Result<Reconstruction> CaptureSession::ProcessReconstruction(const RigFrame& ima
     Result<Ellipsoid> registered = s.online.Register(rec->fused, rec->frame.ellipsoid);
     if (!registered.ok())
       return registered.status().WithContext("registering frame " + std::to_string(index));
-    rec = s.reconstructor->Remap(images, std::move(rec.value()), *registered, index, timestamp_us);
+    rec = s.reconstructor->Remap(images, std::move(rec.value()), *registered, index, timestamp_us,
+                                 history);
     if (!rec.ok()) return rec.status();
     FACECAST_RETURN_IF_ERROR(s.online.Accept(rec->fused));
   }
   if (s.options.register_frames) rec->frame.pose = s.online.head_pose();
   if (s.frames == 0) s.first = rec->frame.ellipsoid;
+  if (history) s.mask_history = rec->mask_history;
   ++s.frames;
   return rec;
 }

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <thread>
 
 #include <time.h>
@@ -22,25 +23,37 @@ using parallel::ProcessCpuMs;
 using parallel::ThreadCpuMs;
 double Ms(std::chrono::steady_clock::time_point since) { return parallel::ElapsedMs(since); }
 
-// Bilinear sample of a map; false unless all four neighbours are valid.
-bool SampleMap(const DisplacementMap& map, double column, double row, double* value) {
+// Bilinear sample of a map over the valid ones of the four neighbours (weights renormalised;
+// indices clamped to the map); false when none of them is valid.
+bool SampleValid(const DisplacementMap& map, double column, double row, double* value) {
   const int i0 = static_cast<int>(std::floor(column)), j0 = static_cast<int>(std::floor(row));
-  if (i0 < 0 || j0 < 0 || i0 + 1 >= map.width || j0 + 1 >= map.height) return false;
   const double fx = column - i0, fy = row - j0;
-  double acc = 0;
+  double acc = 0, total = 0;
   for (int dj = 0; dj < 2; ++dj)
     for (int di = 0; di < 2; ++di) {
-      const size_t k = map.Index(i0 + di, j0 + dj);
-      if (!map.mask[k]) return false;
-      acc += (di ? fx : 1 - fx) * (dj ? fy : 1 - fy) * map.distance_mm[k];
+      const int i = i0 + di, j = j0 + dj;
+      if (i < 0 || j < 0 || i >= map.width || j >= map.height) continue;
+      const size_t k = map.Index(i, j);
+      if (!map.mask[k]) continue;
+      const double w = (di ? fx : 1 - fx) * (dj ? fy : 1 - fy);
+      acc += w * map.distance_mm[k];
+      total += w;
     }
-  *value = acc;
+  if (total <= 1e-9) return false;
+  *value = acc / total;
   return true;
 }
 
+// Bilinear sample of a colour image; false outside it or where one of the four pixels is
+// background (0, 0, 0: no surface there), which would darken the colour of a rim point.
 bool SampleColour(const ImageRgb8& image, const Eigen::Vector2d& px, double rgb[3]) {
   const int x0 = static_cast<int>(std::floor(px.x())), y0 = static_cast<int>(std::floor(px.y()));
   if (x0 < 0 || y0 < 0 || x0 + 1 >= image.width || y0 + 1 >= image.height) return false;
+  for (int dy = 0; dy < 2; ++dy)
+    for (int dx = 0; dx < 2; ++dx) {
+      const uint8_t* p = image.At(x0 + dx, y0 + dy);
+      if (p[0] == 0 && p[1] == 0 && p[2] == 0) return false;
+    }
   const double fx = px.x() - x0, fy = px.y() - y0;
   for (int c = 0; c < 3; ++c) {
     rgb[c] = (1 - fx) * (1 - fy) * image.At(x0, y0)[c] + fx * (1 - fy) * image.At(x0 + 1, y0)[c] +
@@ -415,6 +428,117 @@ int64_t FillHoles(DisplacementMap* map, const HoleFillingOptions& options) {
   return count;
 }
 
+Status MaskStabilityOptions::Validate() const {
+  if (opening_size < 1 || opening_size > 15)
+    return InvalidArgument("mask opening size outside 1..15");
+  if (persistence_frames < 1 || persistence_frames > 100)
+    return InvalidArgument("mask persistence outside 1..100 frames");
+  if (neighbour_support < 1 || neighbour_support > 9)
+    return InvalidArgument("mask neighbour support outside 1..9");
+  if (fill_radius < 1 || fill_radius > 16) return InvalidArgument("mask fill radius outside 1..16");
+  return Status::Ok();
+}
+
+MaskHistory StabiliseMask(DisplacementMap* map, const MaskHistory& previous,
+                          const MaskStabilityOptions& options, MaskStabilityStats* stats) {
+  const int W = map->width, H = map->height;
+  const size_t n = static_cast<size_t>(W) * H;
+  MaskStabilityStats counts;
+  // The frame's observation: its mask opened (isolated pixels and thin spurs removed).
+  std::vector<uint8_t> observed = map->mask;
+  if (options.opening_size > 1)
+    observed = Dilate(Erode(observed, W, H, options.opening_size), W, H, options.opening_size);
+  for (size_t k = 0; k < n; ++k) {
+    observed[k] = observed[k] && map->mask[k];
+    counts.opened += map->mask[k] && !observed[k];
+  }
+  MaskHistory next;
+  next.pending.assign(n, 0);
+  const bool first = previous.stable.size() != n || previous.pending.size() != n;
+  if (first) {
+    next.stable = observed;
+  } else {
+    next.stable = previous.stable;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const size_t k = map->Index(x, y);
+        const uint8_t was = previous.stable[k], now = observed[k];
+        counts.raw_flips += was != map->mask[k];
+        if (now == was) continue;
+        int support = 0;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            if (dx == 0 && dy == 0) continue;
+            const int xx = x + dx, yy = y + dy;
+            const uint8_t s =
+                xx >= 0 && yy >= 0 && xx < W && yy < H ? previous.stable[map->Index(xx, yy)] : 0;
+            support += s == now;
+          }
+        const int seen = previous.pending[k] + 1;
+        if (seen >= options.persistence_frames || support >= options.neighbour_support) {
+          next.stable[k] = now;
+        } else {
+          next.pending[k] = static_cast<uint8_t>(std::min(seen, 255));
+        }
+      }
+  }
+  // Kept pixels without a measurement: a weighted least-squares plane d = a + b dx + c dy
+  // through the measured pixels around them (w = 1 / (dx^2 + dy^2)); none nearby: dropped.
+  const int r = options.fill_radius;
+  std::vector<double> value(n, 0.0);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t k = map->Index(x, y);
+      if (!next.stable[k] || observed[k]) continue;
+      if (map->mask[k]) {  // measured, only removed by the opening: its own value
+        value[k] = map->distance_mm[k];
+        continue;
+      }
+      Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+      double sw = 0, swd = 0;
+      int samples = 0;
+      for (int dy = -r; dy <= r; ++dy)
+        for (int dx = -r; dx <= r; ++dx) {
+          const int xx = x + dx, yy = y + dy;
+          if (xx < 0 || yy < 0 || xx >= W || yy >= H) continue;
+          const size_t q = map->Index(xx, yy);
+          if (!observed[q]) continue;
+          const double w = 1.0 / (dx * dx + dy * dy);
+          const Eigen::Vector3d a(1.0, dx, dy);
+          ata += w * a * a.transpose();
+          atb += w * map->distance_mm[q] * a;
+          sw += w;
+          swd += w * map->distance_mm[q];
+          ++samples;
+        }
+      if (samples == 0) {
+        next.stable[k] = 0;
+        continue;
+      }
+      double d = swd / sw;
+      if (samples >= 6) {
+        Eigen::LDLT<Eigen::Matrix3d> ldlt(ata);
+        const Eigen::Vector3d c = ldlt.solve(atb);
+        if (ldlt.info() == Eigen::Success && std::isfinite(c(0)) && c(0) > 0) d = c(0);
+      }
+      value[k] = d;
+    }
+  for (size_t k = 0; k < n; ++k) {
+    if (next.stable[k] && !observed[k]) {
+      if (!map->mask[k]) ++counts.kept;
+      map->distance_mm[k] = value[k];
+    } else if (!next.stable[k] && map->mask[k]) {
+      ++counts.dropped;
+      map->distance_mm[k] = 0;
+    }
+    map->mask[k] = next.stable[k];
+    if (!first) counts.flips += next.stable[k] != previous.stable[k];
+  }
+  if (stats) *stats = counts;
+  return next;
+}
+
 Status TextureOptions::Validate() const {
   if (width < 2 || height < 2 || width > MapGeometry::kMaxDimension ||
       height > MapGeometry::kMaxDimension)
@@ -422,14 +546,109 @@ Status TextureOptions::Validate() const {
   if (band_pixels < 1 || band_pixels > 256 || !(zone_rad > 0 && zone_rad < kPi / 2))
     return InvalidArgument("bad texture blending band");
   if (threads < 1 || threads > 64) return InvalidArgument("texture threads outside 1..64");
+  if (!(min_facing_cos >= -1 && min_facing_cos < 1))
+    return InvalidArgument("texture min_facing_cos outside [-1, 1)");
+  if (!(occlusion_tolerance_mm >= 0 && occlusion_tolerance_mm <= 1000))
+    return InvalidArgument("texture occlusion tolerance outside 0..1000 mm");
   return Status::Ok();
+}
+
+void PushPullFill(ImageRgb8* image, const std::vector<uint8_t>& known,
+                  const std::vector<uint8_t>& write) {
+  const int W = image->width, H = image->height;
+  const size_t n = static_cast<size_t>(W) * H;
+  if (W <= 0 || H <= 0 || known.size() != n || (!write.empty() && write.size() != n)) return;
+  // Level l: premultiplied colour (3 per px) and weight in [0, 1].
+  struct Level {
+    int w = 0, h = 0;
+    std::vector<float> colour, weight;
+  };
+  std::vector<Level> levels(1);
+  Level& base = levels[0];
+  base.w = W;
+  base.h = H;
+  base.colour.assign(n * 3, 0.0f);
+  base.weight.assign(n, 0.0f);
+  bool any = false;
+  for (size_t k = 0; k < n; ++k)
+    if (known[k]) {
+      any = true;
+      base.weight[k] = 1.0f;
+      for (int c = 0; c < 3; ++c) base.colour[k * 3 + c] = image->pixels[k * 3 + c];
+    }
+  if (!any) return;
+  // Pull: 2x2 sums, weight capped at 1 (the colour rescaled with it).
+  while (levels.back().w > 1 || levels.back().h > 1) {
+    const Level& fine = levels.back();
+    Level coarse;
+    coarse.w = (fine.w + 1) / 2;
+    coarse.h = (fine.h + 1) / 2;
+    coarse.colour.assign(static_cast<size_t>(coarse.w) * coarse.h * 3, 0.0f);
+    coarse.weight.assign(static_cast<size_t>(coarse.w) * coarse.h, 0.0f);
+    for (int y = 0; y < coarse.h; ++y)
+      for (int x = 0; x < coarse.w; ++x) {
+        float sw = 0, sc[3] = {0, 0, 0};
+        for (int dy = 0; dy < 2; ++dy)
+          for (int dx = 0; dx < 2; ++dx) {
+            const int fx = 2 * x + dx, fy = 2 * y + dy;
+            if (fx >= fine.w || fy >= fine.h) continue;
+            const size_t f = static_cast<size_t>(fy) * fine.w + fx;
+            sw += fine.weight[f];
+            for (int c = 0; c < 3; ++c) sc[c] += fine.colour[f * 3 + c];
+          }
+        const size_t k = static_cast<size_t>(y) * coarse.w + x;
+        if (sw <= 0) continue;
+        const float w = std::min(1.0f, sw);
+        coarse.weight[k] = w;
+        for (int c = 0; c < 3; ++c) coarse.colour[k * 3 + c] = sc[c] / sw * w;
+      }
+    levels.push_back(std::move(coarse));
+  }
+  // Push: from the top, each level's filled colour F = C + (1 - w) * bilinear(F_coarser).
+  std::vector<float> filled(3, 0.0f);
+  {
+    const Level& top = levels.back();
+    for (int c = 0; c < 3; ++c) filled[c] = top.weight[0] > 0 ? top.colour[c] / top.weight[0] : 0;
+  }
+  for (int l = static_cast<int>(levels.size()) - 2; l >= 0; --l) {
+    const Level& fine = levels[l];
+    const Level& coarse = levels[l + 1];
+    std::vector<float> next(static_cast<size_t>(fine.w) * fine.h * 3);
+    for (int y = 0; y < fine.h; ++y) {
+      const double cy = std::clamp((y + 0.5) / 2 - 0.5, 0.0, coarse.h - 1.0);
+      const int y0 = static_cast<int>(cy), y1 = std::min(y0 + 1, coarse.h - 1);
+      const float fy = static_cast<float>(cy - y0);
+      for (int x = 0; x < fine.w; ++x) {
+        const double cx = std::clamp((x + 0.5) / 2 - 0.5, 0.0, coarse.w - 1.0);
+        const int x0 = static_cast<int>(cx), x1 = std::min(x0 + 1, coarse.w - 1);
+        const float fx = static_cast<float>(cx - x0);
+        const size_t k = static_cast<size_t>(y) * fine.w + x;
+        const float rest = 1.0f - fine.weight[k];
+        for (int c = 0; c < 3; ++c) {
+          auto at = [&](int xx, int yy) {
+            return filled[(static_cast<size_t>(yy) * coarse.w + xx) * 3 + c];
+          };
+          const float up = (1 - fx) * (1 - fy) * at(x0, y0) + fx * (1 - fy) * at(x1, y0) +
+                           (1 - fx) * fy * at(x0, y1) + fx * fy * at(x1, y1);
+          next[k * 3 + c] = fine.colour[k * 3 + c] + rest * up;
+        }
+      }
+    }
+    filled = std::move(next);
+  }
+  for (size_t k = 0; k < n; ++k) {
+    if (known[k] || (!write.empty() && !write[k])) continue;
+    for (int c = 0; c < 3; ++c)
+      image->pixels[k * 3 + c] =
+          static_cast<uint8_t>(std::clamp(std::lround(filled[k * 3 + c]), 0L, 255L));
+  }
 }
 
 TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>& views,
                         const Ellipsoid& ellipsoid, const MapGeometry& geometry,
                         const std::vector<CameraModel>& cameras,
                         const std::vector<ImageRgb8>& images, int centre_view,
-                        const TextureOptions& options) {
+                        const TextureOptions& options, TextureStats* stats) {
   TextureMap texture(options.width, options.height);
   const int n_views = static_cast<int>(std::min({views.size(), cameras.size(), images.size()}));
   MapGeometry tex_geometry = geometry;
@@ -441,19 +660,135 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
     double phi;
     if (!ellipsoid.Angles(cameras[v].Centre(), &camera_theta[v], &phi)) camera_theta[v] = 0;
   }
+  const int MW = fused.width, MH = fused.height;
+  const size_t map_pixels = static_cast<size_t>(MW) * MH;
+  // The fused surface: a point and an outward normal per valid map pixel.
+  std::vector<Eigen::Vector3d> surface(map_pixels, Eigen::Vector3d::Zero());
+  std::vector<Eigen::Vector3d> normal(map_pixels, Eigen::Vector3d::Zero());
+  for (int j = 0; j < MH; ++j)
+    for (int i = 0; i < MW; ++i) {
+      const size_t k = fused.Index(i, j);
+      if (fused.mask[k])
+        surface[k] = ellipsoid.centre +
+                     fused.distance_mm[k] * ellipsoid.Ray(geometry.Theta(i), geometry.Phi(j));
+    }
+  auto valid = [&](int i, int j) {
+    return i >= 0 && j >= 0 && i < MW && j < MH && fused.mask[fused.Index(i, j)];
+  };
+  ParallelFor(MH, options.threads, [&](int j) {
+    for (int i = 0; i < MW; ++i) {
+      const size_t k = fused.Index(i, j);
+      if (!fused.mask[k]) continue;
+      const Eigen::Vector3d& p = surface[k];
+      // Central differences where both neighbours are valid, one-sided otherwise.
+      const Eigen::Vector3d right = valid(i + 1, j) ? surface[fused.Index(i + 1, j)] : p;
+      const Eigen::Vector3d left = valid(i - 1, j) ? surface[fused.Index(i - 1, j)] : p;
+      const Eigen::Vector3d up = valid(i, j - 1) ? surface[fused.Index(i, j - 1)] : p;
+      const Eigen::Vector3d down = valid(i, j + 1) ? surface[fused.Index(i, j + 1)] : p;
+      Eigen::Vector3d nrm = (right - left).cross(up - down);
+      const Eigen::Vector3d outward = p - ellipsoid.centre;
+      if (nrm.squaredNorm() < 1e-12) nrm = outward;
+      if (nrm.dot(outward) < 0) nrm = -nrm;
+      normal[k] = nrm.normalized();
+    }
+  });
+  // Each colour camera's depth buffer of the fused surface (two triangles per 2x2 block of
+  // valid map pixels, depth interpolated linearly in the image), kept per thread between
+  // frames like the sample buffers below.
+  thread_local std::vector<std::vector<float>> tl_depth;
+  std::vector<std::vector<float>>& depth_buffer = tl_depth;
+  depth_buffer.resize(std::max<size_t>(depth_buffer.size(), static_cast<size_t>(n_views)));
+  constexpr float kFar = std::numeric_limits<float>::infinity();
+  ParallelFor(n_views, options.threads, [&](int v) {
+    const CameraModel& cam = cameras[v];
+    std::vector<float>& z = depth_buffer[v];
+    z.assign(static_cast<size_t>(cam.width) * cam.height, kFar);
+    std::vector<Eigen::Vector3d> projected(map_pixels, Eigen::Vector3d::Zero());  // u, v, depth
+    std::vector<uint8_t> in_front(map_pixels, 0);
+    for (size_t k = 0; k < map_pixels; ++k) {
+      if (!fused.mask[k]) continue;
+      Eigen::Vector2d px;
+      double depth;
+      if (!cam.Project(surface[k], &px, &depth)) continue;
+      projected[k] = {px.x(), px.y(), depth};
+      in_front[k] = 1;
+    }
+    auto raster = [&](size_t a, size_t b, size_t c) {
+      if (!in_front[a] || !in_front[b] || !in_front[c]) return;
+      const Eigen::Vector3d &pa = projected[a], &pb = projected[b], &pc = projected[c];
+      const double area =
+          (pb.x() - pa.x()) * (pc.y() - pa.y()) - (pc.x() - pa.x()) * (pb.y() - pa.y());
+      if (std::abs(area) < 1e-12) return;
+      const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({pa.x(), pb.x(), pc.x()}))));
+      const int x1 =
+          std::min(cam.width - 1, static_cast<int>(std::floor(std::max({pa.x(), pb.x(), pc.x()}))));
+      const int y0 = std::max(0, static_cast<int>(std::ceil(std::min({pa.y(), pb.y(), pc.y()}))));
+      const int y1 = std::min(cam.height - 1,
+                              static_cast<int>(std::floor(std::max({pa.y(), pb.y(), pc.y()}))));
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x) {
+          const double wa = ((pb.x() - x) * (pc.y() - y) - (pc.x() - x) * (pb.y() - y)) / area;
+          const double wb = ((pc.x() - x) * (pa.y() - y) - (pa.x() - x) * (pc.y() - y)) / area;
+          const double wc = 1 - wa - wb;
+          if (wa < -1e-9 || wb < -1e-9 || wc < -1e-9) continue;
+          const float d = static_cast<float>(wa * pa.z() + wb * pb.z() + wc * pc.z());
+          float& cell = z[static_cast<size_t>(y) * cam.width + x];
+          cell = std::min(cell, d);
+        }
+    };
+    for (int j = 0; j + 1 < MH; ++j)
+      for (int i = 0; i + 1 < MW; ++i) {
+        const size_t a = fused.Index(i, j), b = fused.Index(i + 1, j), c = fused.Index(i, j + 1),
+                     d = fused.Index(i + 1, j + 1);
+        const bool ha = fused.mask[a], hb = fused.mask[b], hc = fused.mask[c], hd = fused.mask[d];
+        if (ha && hb && hc && hd) {
+          raster(a, b, d);
+          raster(a, d, c);
+        } else if (ha && hb && hc) {
+          raster(a, b, c);
+        } else if (hb && hc && hd) {
+          raster(b, d, c);
+        } else if (ha && hb && hd) {
+          raster(a, b, d);
+        } else if (ha && hc && hd) {
+          raster(a, d, c);
+        }
+      }
+  });
+  // Visible: the depth at the projection is at most the tolerance behind the largest depth
+  // of the four surrounding buffer pixels (so that a surface seen obliquely is not taken for
+  // its own occluder).
+  auto visible = [&](int v, const Eigen::Vector2d& px, double depth) {
+    const CameraModel& cam = cameras[v];
+    const int x0 = static_cast<int>(std::floor(px.x())), y0 = static_cast<int>(std::floor(px.y()));
+    float limit = -kFar;
+    for (int dy = 0; dy < 2; ++dy)
+      for (int dx = 0; dx < 2; ++dx) {
+        const int x = std::clamp(x0 + dx, 0, cam.width - 1),
+                  y = std::clamp(y0 + dy, 0, cam.height - 1);
+        limit = std::max(limit, depth_buffer[v][static_cast<size_t>(y) * cam.width + x]);
+      }
+    return limit == kFar || depth <= limit + options.occlusion_tolerance_mm;
+  };
   const size_t texels = static_cast<size_t>(options.width) * options.height;
   // Per-thread buffers kept between frames: fresh multi-MB allocations fault in new pages
   // every frame, which on this VM cost more than the sampling itself.
   // (Named through references: the worker threads below must use this thread's buffers.)
   thread_local std::vector<std::array<float, 3>> tl_samples;
   thread_local std::vector<uint8_t> tl_has;
+  thread_local std::vector<float> tl_facing;
   thread_local std::vector<double> tl_texel_theta;
+  thread_local std::vector<uint8_t> tl_inside;
   std::vector<std::array<float, 3>>& samples = tl_samples;
   std::vector<uint8_t>& has = tl_has;
+  std::vector<float>& facing = tl_facing;
   std::vector<double>& texel_theta = tl_texel_theta;
+  std::vector<uint8_t>& inside = tl_inside;
   samples.resize(texels * n_views);  // read only where `has` is set
+  facing.resize(texels * n_views);
   has.assign(texels * n_views, 0);
   texel_theta.assign(texels, 0.0);
+  inside.assign(texels, 0);
   // Ellipsoid::Ray(theta, phi) with its sines and cosines tabulated per column and row (the
   // same expression, so the same rays).
   std::vector<double> sin_theta(options.width), cos_theta(options.width), sin_phi(options.height),
@@ -472,24 +807,30 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
       const double theta = tex_geometry.Theta(x);
       const size_t t = static_cast<size_t>(y) * options.width + x;
       texel_theta[t] = theta;
+      const double column = geometry.Column(theta), row = geometry.Row(phi);
+      const int mi = std::clamp(static_cast<int>(std::lround(column)), 0, geometry.width - 1);
+      const int mj = std::clamp(static_cast<int>(std::lround(row)), 0, geometry.height - 1);
+      const size_t nearest = fused.Index(mi, mj);
+      if (!fused.mask[nearest]) continue;  // no displacement along this texel's ray
+      inside[t] = 1;
       double d;
-      if (!SampleMap(fused, geometry.Column(theta), geometry.Row(phi), &d)) continue;
+      if (!SampleValid(fused, column, row, &d)) d = fused.distance_mm[nearest];
       const Eigen::Vector3d e = cp * sin_theta[x] * ellipsoid.axis1 + sin_phi[y] * ellipsoid.axis2 +
                                 cp * cos_theta[x] * ellipsoid.axis3;
       const Eigen::Vector3d point = ellipsoid.centre + d * e.normalized();
-      const int mi =
-          std::clamp(static_cast<int>(std::lround(geometry.Column(theta))), 0, geometry.width - 1);
-      const int mj =
-          std::clamp(static_cast<int>(std::lround(geometry.Row(phi))), 0, geometry.height - 1);
       for (int v = 0; v < n_views; ++v) {
-        if (!views[v].map.mask[views[v].map.Index(mi, mj)]) continue;  // not seen by this unit
+        const Eigen::Vector3d to_camera = (cameras[v].Centre() - point).normalized();
+        const double cosine = normal[nearest].dot(to_camera);
+        if (cosine < options.min_facing_cos) continue;  // faces away from this camera
         Eigen::Vector2d px;
         double depth;
         double rgb[3];
         if (!cameras[v].Project(point, &px, &depth) || !SampleColour(images[v], px, rgb)) continue;
+        if (!visible(v, px, depth)) continue;         // occluded by the surface
         if (rgb[0] + rgb[1] + rgb[2] <= 0) continue;  // background
         samples[t * n_views + v] = {static_cast<float>(rgb[0]), static_cast<float>(rgb[1]),
                                     static_cast<float>(rgb[2])};
+        facing[t * n_views + v] = static_cast<float>(cosine);
         has[t * n_views + v] = 1;
       }
     }
@@ -522,9 +863,13 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
     }
   }
   const double width = options.band_pixels * kPi / options.width;  // theta_width = m pi / n_i
+  thread_local std::vector<uint8_t> tl_known;
+  std::vector<uint8_t>& known = tl_known;
+  known.assign(texels, 0);
   ParallelFor(options.height, options.threads, [&](int row) {
     for (size_t t = static_cast<size_t>(row) * options.width;
          t < static_cast<size_t>(row + 1) * options.width; ++t) {
+      if (!inside[t]) continue;
       double acc[3] = {0, 0, 0}, total = 0;
       const double theta = texel_theta[t];
       for (int v = 0; v < n_views; ++v) {
@@ -550,20 +895,43 @@ TextureMap BlendTexture(const DisplacementMap& fused, const std::vector<ViewMap>
           acc[c] += w * (correction[v][c] * samples[t * n_views + v][c] + correction[v][3 + c]);
         total += w;
       }
-      if (total <= 0) {  // the preferred camera did not see it: any camera that did
+      if (total <= 0) {
+        // The preferred cameras do not see it: the one that faces it most squarely.
+        int best = -1;
         for (int v = 0; v < n_views; ++v)
-          if (has[t * n_views + v]) {
-            for (int c = 0; c < 3; ++c)
-              acc[c] += correction[v][c] * samples[t * n_views + v][c] + correction[v][3 + c];
-            total += 1;
-          }
+          if (has[t * n_views + v] &&
+              (best < 0 || facing[t * n_views + v] > facing[t * n_views + best]))
+            best = v;
+        if (best >= 0) {
+          for (int c = 0; c < 3; ++c)
+            acc[c] = correction[best][c] * samples[t * n_views + best][c] + correction[best][3 + c];
+          total = 1;
+        }
       }
       if (total <= 0) continue;
+      known[t] = 1;
       for (int c = 0; c < 3; ++c)
         texture.pixels[t * 3 + c] =
             static_cast<uint8_t>(std::clamp(std::lround(acc[c] / total), 0L, 255L));
     }
   });
+  TextureStats counts;
+  for (size_t t = 0; t < texels; ++t) {
+    counts.inside += inside[t];
+    counts.from_camera += known[t];
+  }
+  if (options.inpaint || options.fill_outside) {
+    // Inpainting inside the valid region and the smooth fill outside it: one push-pull from
+    // the camera-coloured texels, written where the options ask for it.
+    std::vector<uint8_t> write(texels, 0);
+    for (size_t t = 0; t < texels; ++t)
+      write[t] = !known[t] && (inside[t] ? options.inpaint : options.fill_outside);
+    PushPullFill(&texture, known, write);
+    if (counts.from_camera > 0)
+      for (size_t t = 0; t < texels; ++t)
+        if (write[t]) ++(inside[t] ? counts.inpainted : counts.outside_filled);
+  }
+  if (stats) *stats = counts;
   return texture;
 }
 
@@ -572,6 +940,7 @@ Status ReconstructionOptions::Validate() const {
   FACECAST_RETURN_IF_ERROR(map.Validate());
   FACECAST_RETURN_IF_ERROR(holes.Validate());
   FACECAST_RETURN_IF_ERROR(texture.Validate());
+  FACECAST_RETURN_IF_ERROR(mask_stability.Validate());
   FACECAST_RETURN_IF_ERROR(DisplacementQuantiser(range_mm).Validate());
   if (!(near_mm > 10 && far_mm > near_mm && far_mm < 100000))
     return InvalidArgument("bad near/far capture distances");
@@ -605,7 +974,8 @@ Result<std::unique_ptr<Reconstructor>> Reconstructor::Create(
 
 Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images,
                                                   const Ellipsoid* ellipsoid, uint32_t index,
-                                                  int64_t timestamp_us) const {
+                                                  int64_t timestamp_us,
+                                                  const MaskHistory* history) const {
   const auto start = std::chrono::steady_clock::now();
   const int units = static_cast<int>(pairs_.size());
   if (static_cast<int>(images.units.size()) != units)
@@ -685,14 +1055,15 @@ Result<Reconstruction> Reconstructor::Reconstruct(const RigFrame& images,
     if (points.empty()) return InvalidData("reconstruction: no surface points were matched");
     e = EllipsoidFromPoints(points, options_.map.alpha);
   }
-  MapOntoEllipsoid(images, e, index, timestamp_us, &out);
+  MapOntoEllipsoid(images, e, index, timestamp_us, history, &out);
   out.stats.total_ms = Ms(start);
   return out;
 }
 
 Result<Reconstruction> Reconstructor::Remap(const RigFrame& images, Reconstruction measured,
                                             const Ellipsoid& ellipsoid, uint32_t index,
-                                            int64_t timestamp_us) const {
+                                            int64_t timestamp_us,
+                                            const MaskHistory* history) const {
   const auto start = std::chrono::steady_clock::now();
   const size_t units = pairs_.size();
   if (images.units.size() != units || measured.meshes.size() != units)
@@ -705,13 +1076,16 @@ Result<Reconstruction> Reconstructor::Remap(const RigFrame& images, Reconstructi
   st.map_cpu_ms = st.fuse_cpu_ms = st.holes_cpu_ms = st.texture_cpu_ms = 0;
   st.mapped = st.filled = st.non_injective = 0;
   const double measured_ms = st.total_ms;
-  MapOntoEllipsoid(images, ellipsoid, index, timestamp_us, &measured);
+  st.texture = {};
+  st.mask = {};
+  MapOntoEllipsoid(images, ellipsoid, index, timestamp_us, history, &measured);
   st.total_ms = measured_ms + Ms(start);
   return measured;
 }
 
 void Reconstructor::MapOntoEllipsoid(const RigFrame& images, const Ellipsoid& e, uint32_t index,
-                                     int64_t timestamp_us, Reconstruction* out_ptr) const {
+                                     int64_t timestamp_us, const MaskHistory* history,
+                                     Reconstruction* out_ptr) const {
   Reconstruction& out = *out_ptr;
   const int units = static_cast<int>(pairs_.size());
   auto t0 = std::chrono::steady_clock::now();
@@ -733,6 +1107,9 @@ void Reconstructor::MapOntoEllipsoid(const RigFrame& images, const Ellipsoid& e,
   holes.threads = std::max(holes.threads, options_.threads);
   out.stats.filled = FillHoles(&out.fused, holes);
   out.stats.holes_ms = Ms(t0);
+  if (history && options_.mask_stability.enabled)
+    out.mask_history =
+        StabiliseMask(&out.fused, *history, options_.mask_stability, &out.stats.mask);
   out.stats.holes_cpu_ms = ProcessCpuMs() - c0;
   t0 = std::chrono::steady_clock::now();
   c0 = ProcessCpuMs();
@@ -741,7 +1118,7 @@ void Reconstructor::MapOntoEllipsoid(const RigFrame& images, const Ellipsoid& e,
   TextureOptions texture = options_.texture;
   texture.threads = std::max(texture.threads, options_.threads);
   out.frame.texture = BlendTexture(out.fused, out.views, e, options_.map, colour_, colour_images,
-                                   units / 2, texture);
+                                   units / 2, texture, &out.stats.texture);
   out.stats.texture_ms = Ms(t0);
   out.stats.texture_cpu_ms = ProcessCpuMs() - c0;
   out.frame.displacement = DisplacementQuantiser(options_.range_mm).Pack(out.fused);

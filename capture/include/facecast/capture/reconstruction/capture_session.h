@@ -35,10 +35,12 @@ namespace facecast {
 SequenceRegistrationOptions CaptureLoopRegistrationOptions();
 
 /// Settings of a CaptureSession. Defaults: ReconstructionOptions' (256 x 256 map, 512 x 512
-/// texture, capture volume 450..950 mm from each unit, 2 threads), no registration,
-/// 25 frames/s.
+/// texture, capture volume 450..950 mm from each unit, 2 threads, the validity mask
+/// stabilised over time: `reconstruction.mask_stability`), no registration, 25 frames/s.
 struct CaptureSessionOptions {
   /// The per-frame reconstruction; `reconstruction.map` is also the grid registration runs on.
+  /// With `reconstruction.mask_stability.enabled` (default) each frame's validity mask is
+  /// stabilised against the previous frames' (StabiliseMask) before its texture is made.
   ReconstructionOptions reconstruction;
   /// Register every frame to frame 0 in the loop (what `facecast capture --register` does).
   /// Frame t > 0 is measured on the last registered ellipsoid E_{t-1}, registered, and its
