@@ -40,8 +40,8 @@ std::vector<uint8_t> InsideTexels(const EllipsoidFrame& frame, const MapGeometry
   std::vector<uint8_t> inside(static_cast<size_t>(tex.width) * tex.height, 0);
   for (int y = 0; y < tex.height; ++y)
     for (int x = 0; x < tex.width; ++x) {
-      const int i = std::clamp(static_cast<int>(std::lround(map.Column(tex.Theta(x)))), 0,
-                               map.width - 1);
+      const int i =
+          std::clamp(static_cast<int>(std::lround(map.Column(tex.Theta(x)))), 0, map.width - 1);
       const int j =
           std::clamp(static_cast<int>(std::lround(map.Row(tex.Phi(y)))), 0, map.height - 1);
       inside[static_cast<size_t>(y) * tex.width + x] = d.mask[d.Index(i, j)];
@@ -74,7 +74,8 @@ class TextureMaskTest : public ::testing::Test {
     for (int variant = 0; variant < 2; ++variant) {
       // 0: the defaults (stable mask, filled texture); 1: both off (the previous behaviour
       // for the mask and the outside, the camera sampling is the same).
-      auto session = CaptureSession::CreateForRig(rig_->units(), Options(variant == 0, variant == 0));
+      auto session =
+          CaptureSession::CreateForRig(rig_->units(), Options(variant == 0, variant == 0));
       ASSERT_TRUE(session.ok()) << session.status().message();
       runs_[variant] = new CaptureRun();
       for (uint32_t k = 0; k < kFrames; ++k) {
@@ -118,7 +119,8 @@ TEST_F(TextureMaskTest, NoBlackTexelsInsideTheValidRegion) {
       black += p[0] == 0 && p[1] == 0 && p[2] == 0;
     }
     ASSERT_GT(n, 2000) << "frame " << k;
-    EXPECT_LE(static_cast<double>(black) / n, 0.005) << "frame " << k << ": " << black << " of " << n;
+    EXPECT_LE(static_cast<double>(black) / n, 0.005)
+        << "frame " << k << ": " << black << " of " << n;
     // Most of the region is coloured by a camera, not inpainted; measured 89.2 % from the
     // cameras on frame 0 (the rest: the strips at the far sides of the map that the IR pairs
     // measured but no colour camera sees, and the silhouette rim).
