@@ -19,3 +19,5 @@ facecast_add_test(reconstruction_stereo_photo_test SOURCES stereo_photo_test.cc
   LIBS facecast::capture)
 target_compile_definitions(reconstruction_stereo_photo_test PRIVATE
   FACECAST_OPENCV_SAMPLES="${FACECAST_OPENCV_SAMPLES}")
+facecast_add_test(reconstruction_texture_mask_test SOURCES texture_mask_test.cc
+  LIBS facecast::capture)
