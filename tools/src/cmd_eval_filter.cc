@@ -13,6 +13,7 @@
 #include "analysis_tools.h"
 #include "args.h"
 #include "commands.h"
+#include "facecast/capture/analysis/denoise.h"
 #include "facecast/capture/analysis/filtering.h"
 #include "facecast/capture/procedural_head.h"
 #include "facecast/model/metrics.h"
@@ -63,6 +64,7 @@ int EvalFilter(int argc, char** argv) {
              {"frames", "N", "frames per sequence", "30"},
              {"noise", "MM", "RMS measurement noise (mm)", "1.036"},
              {"correlation", "PX", "noise correlation length (Gaussian sigma, px)", "1.5"},
+             {"texture-noise", "GREY", "texture noise (grey levels RMS, per channel)", "8"},
              {"seed", "N", "random seed", "1"}});
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
@@ -72,8 +74,9 @@ int EvalFilter(int argc, char** argv) {
   Result<double> noise = args.GetDouble("noise", 0, 20);
   Result<double> corr = args.GetDouble("correlation", 0.1, 10);
   Result<int> seed = args.GetInt("seed", 0, 1 << 30);
-  for (const Status& s :
-       {size.status(), frames.status(), noise.status(), corr.status(), seed.status()})
+  Result<double> texture_noise = args.GetDouble("texture-noise", 0, 64);
+  for (const Status& s : {size.status(), frames.status(), noise.status(), corr.status(),
+                          seed.status(), texture_noise.status()})
     if (!s.ok()) return Fail("eval filter", s);
   const bool json = args.Has("json");
   std::mt19937 rng(static_cast<uint32_t>(*seed));
@@ -99,7 +102,7 @@ int EvalFilter(int argc, char** argv) {
   for (auto& m : noisy) AddNoise(&m, *noise, *corr, &rng);
   struct Measured {
     TableRow row;
-    FitError fit;
+    FitError fit, motion;  // the thesis's fixed filter; the motion-adaptive one, same n, m, g
   };
   std::vector<Measured> table;
   for (const TableRow& row : kTable52) {
@@ -107,17 +110,23 @@ int EvalFilter(int argc, char** argv) {
     o.adaptive = false;
     o.spatial_size = row.spatial;
     o.temporal_size = row.temporal;
-    Result<std::vector<DisplacementMap>> filtered = FilterSequence(noisy, o);
-    if (!filtered.ok()) return Fail("eval filter", filtered.status());
-    FitError total;
-    double sum = 0;
-    for (const auto& m : *filtered) {
-      const FitError e = MeasuredSphereFit(m, ellipsoid, rays);
-      sum += e.rms_mm * e.rms_mm;
-      total.max_mm = std::max(total.max_mm, e.max_mm);
+    SpatioTemporalFilterOptions motion = DenoiseOptions::MotionAdaptiveShape();
+    motion.spatial_size = row.spatial;
+    motion.temporal_size = row.temporal;
+    FitError scores[2];
+    for (int which = 0; which < 2; ++which) {
+      Result<std::vector<DisplacementMap>> filtered =
+          FilterSequence(noisy, which == 0 ? o : motion);
+      if (!filtered.ok()) return Fail("eval filter", filtered.status());
+      double sum = 0;
+      for (const auto& m : *filtered) {
+        const FitError e = MeasuredSphereFit(m, ellipsoid, rays);
+        sum += e.rms_mm * e.rms_mm;
+        scores[which].max_mm = std::max(scores[which].max_mm, e.max_mm);
+      }
+      scores[which].rms_mm = std::sqrt(sum / filtered->size());
     }
-    total.rms_mm = std::sqrt(sum / filtered->size());
-    table.push_back({row, total});
+    table.push_back({row, scores[0], scores[1]});
   }
 
   // --- fig. 5.20: the talking head, fixed against adaptive g ---
@@ -125,10 +134,21 @@ int EvalFilter(int argc, char** argv) {
   head_options.map = g;
   ProceduralHead head(head_options);
   std::vector<DisplacementMap> head_truth, head_noisy;
+  std::vector<TextureMap> texture_truth, texture_noisy;
+  // The texture noise has its own generator: the map figures stay those of earlier versions.
+  std::mt19937 texture_rng(static_cast<uint32_t>(*seed) + 1);
+  std::normal_distribution<double> grey_noise(0.0, *texture_noise);
   for (int t = 0; t < *frames; ++t) {
-    head_truth.push_back(head.GroundTruth(static_cast<uint32_t>(t)));
+    DisplacementMap exact;
+    EllipsoidFrame frame = head.Frame(static_cast<uint32_t>(t), &exact);
+    head_truth.push_back(std::move(exact));
     head_noisy.push_back(head_truth.back());
     AddNoise(&head_noisy.back(), *noise, *corr, &rng);
+    texture_truth.push_back(frame.texture);
+    TextureMap noisy_texture = frame.texture;
+    for (uint8_t& v : noisy_texture.pixels)
+      v = static_cast<uint8_t>(std::clamp(std::lround(v + grey_noise(texture_rng)), 0L, 255L));
+    texture_noisy.push_back(std::move(noisy_texture));
   }
   // The mouth: where the exact surface itself moves by more than 0.5 mm RMS over time.
   const size_t n = head_truth[0].distance_mm.size();
@@ -153,6 +173,61 @@ int EvalFilter(int argc, char** argv) {
       FilterSequence(head_noisy, adaptive, nullptr, &sizes);
   if (!head_fixed.ok()) return Fail("eval filter", head_fixed.status());
   if (!head_adaptive.ok()) return Fail("eval filter", head_adaptive.status());
+  // Beyond the thesis: the motion-adaptive filter offline, and the streaming Denoiser (causal
+  // and with 5 frames of look-ahead) on maps and textures together.
+  Result<std::vector<DisplacementMap>> head_motion =
+      FilterSequence(head_noisy, DenoiseOptions::MotionAdaptiveShape());
+  if (!head_motion.ok()) return Fail("eval filter", head_motion.status());
+  struct Streamed {
+    std::vector<DisplacementMap> maps;
+    std::vector<TextureMap> textures;
+  };
+  auto stream = [&](int lookahead) -> Result<Streamed> {
+    DenoiseOptions o;
+    o.lookahead_frames = lookahead;
+    Denoiser denoiser(o);
+    FACECAST_RETURN_IF_ERROR(denoiser.Init());
+    Streamed out;
+    auto keep = [&](std::vector<DenoiseFrame>& ready) {
+      for (DenoiseFrame& f : ready) {
+        out.maps.push_back(std::move(f.map));
+        out.textures.push_back(std::move(f.texture));
+      }
+    };
+    for (size_t t = 0; t < head_noisy.size(); ++t) {
+      Result<std::vector<DenoiseFrame>> ready =
+          denoiser.Push(DenoiseFrame{head_noisy[t], texture_noisy[t]});
+      if (!ready.ok()) return ready.status();
+      keep(*ready);
+    }
+    Result<std::vector<DenoiseFrame>> rest = denoiser.Flush();
+    if (!rest.ok()) return rest.status();
+    keep(*rest);
+    return out;
+  };
+  Result<Streamed> causal = stream(0), delayed = stream(5);
+  if (!causal.ok()) return Fail("eval filter", causal.status());
+  if (!delayed.ok()) return Fail("eval filter", delayed.status());
+  Result<std::vector<TextureMap>> texture_offline =
+      FilterTextureSequence(texture_noisy, TextureFilterOptions{});
+  if (!texture_offline.ok()) return Fail("eval filter", texture_offline.status());
+  const std::vector<uint8_t> texture_mouth =
+      ProceduralHead::MouthRegion(g, texture_truth[0].width, texture_truth[0].height);
+  struct TextureScore {
+    double all_db = 0, mouth_db = 0;
+  };
+  auto texture_score = [&](const std::vector<TextureMap>& textures) {
+    ImageError all, in_mouth;
+    for (size_t t = 0; t < textures.size(); ++t) {
+      all.Add(textures[t], texture_truth[t]);
+      in_mouth.Add(textures[t], texture_truth[t], texture_mouth);
+    }
+    return TextureScore{all.psnr_db(), in_mouth.psnr_db()};
+  };
+  const TextureScore t_none = texture_score(texture_noisy),
+                     t_offline = texture_score(*texture_offline),
+                     t_causal = texture_score(causal->textures),
+                     t_delayed = texture_score(delayed->textures);
   struct RegionError {
     double mouth = 0, rigid = 0;
   };
@@ -170,7 +245,9 @@ int EvalFilter(int argc, char** argv) {
                        std::sqrt(sr / std::max<size_t>(cr, 1))};
   };
   const RegionError e_none = region_error(head_noisy), e_fixed = region_error(*head_fixed),
-                    e_adaptive = region_error(*head_adaptive);
+                    e_adaptive = region_error(*head_adaptive),
+                    e_motion = region_error(*head_motion), e_causal = region_error(causal->maps),
+                    e_delayed = region_error(delayed->maps);
   double g_mouth = 0, g_rigid = 0;
   size_t c_mouth = 0, c_rigid = 0;
   for (size_t k = 0; k < n; ++k) {
@@ -191,6 +268,8 @@ int EvalFilter(int argc, char** argv) {
                          .Add("thesis_max_mm", m.row.thesis_max)
                          .Add("rms_mm", m.fit.rms_mm)
                          .Add("max_mm", m.fit.max_mm)
+                         .Add("motion_adaptive_rms_mm", m.motion.rms_mm)
+                         .Add("motion_adaptive_max_mm", m.motion.max_mm)
                          .str());
     auto region = [](const RegionError& e) {
       return JsonObject().Add("mouth_rms_mm", e.mouth).Add("rigid_rms_mm", e.rigid).str();
@@ -203,6 +282,19 @@ int EvalFilter(int argc, char** argv) {
                      .AddRaw("head_unfiltered", region(e_none))
                      .AddRaw("head_fixed_g10", region(e_fixed))
                      .AddRaw("head_adaptive_gmax10", region(e_adaptive))
+                     .AddRaw("head_motion_adaptive", region(e_motion))
+                     .AddRaw("head_denoiser_causal", region(e_causal))
+                     .AddRaw("head_denoiser_lookahead5", region(e_delayed))
+                     .AddRaw("texture_psnr_db", JsonObject()
+                                                    .Add("unfiltered", t_none.all_db)
+                                                    .Add("unfiltered_mouth", t_none.mouth_db)
+                                                    .Add("offline", t_offline.all_db)
+                                                    .Add("offline_mouth", t_offline.mouth_db)
+                                                    .Add("causal", t_causal.all_db)
+                                                    .Add("causal_mouth", t_causal.mouth_db)
+                                                    .Add("lookahead5", t_delayed.all_db)
+                                                    .Add("lookahead5_mouth", t_delayed.mouth_db)
+                                                    .str())
                      .Add("adaptive_mean_g_mouth", g_mouth)
                      .Add("adaptive_mean_g_rigid", g_rigid)
                      .Add("mouth_pixels", static_cast<int64_t>(c_mouth))
@@ -214,11 +306,15 @@ int EvalFilter(int argc, char** argv) {
       "Table 5.2: RMS error of a sphere fitted to the filtered surface, sigma_s = sigma_t = 5\n"
       "(%dx%d maps, %d frames, noise %.3f mm RMS, correlation %.1f px)\n\n",
       *size, *size, *frames, *noise, *corr);
-  std::printf("%6s %6s | %12s %12s | %12s %12s\n", "m,n", "g", "thesis RMS", "thesis max", "RMS mm",
-              "max mm");
+  std::printf("%6s %6s | %12s %12s | %12s %12s | %12s %12s\n", "m,n", "g", "thesis RMS",
+              "thesis max", "RMS mm", "max mm", "motion RMS", "motion max");
   for (const Measured& m : table)
-    std::printf("%6d %6d | %12.3f %12.3f | %12.3f %12.3f\n", m.row.spatial, m.row.temporal,
-                m.row.thesis_rms, m.row.thesis_max, m.fit.rms_mm, m.fit.max_mm);
+    std::printf("%6d %6d | %12.3f %12.3f | %12.3f %12.3f | %12.3f %12.3f\n", m.row.spatial,
+                m.row.temporal, m.row.thesis_rms, m.row.thesis_max, m.fit.rms_mm, m.fit.max_mm,
+                m.motion.rms_mm, m.motion.max_mm);
+  std::printf(
+      "(RMS/max: the thesis's filter as written; motion: the motion-adaptive filter with the\n"
+      "same n, m, g, window kept whole at the sequence ends)\n");
   std::printf(
       "\nFig. 5.20: talking procedural head, error against the exact surface (mm RMS)\n"
       "(mouth = %zu pixels whose exact surface moves > 0.5 mm RMS; thesis: the adaptive\n"
@@ -229,8 +325,23 @@ int EvalFilter(int argc, char** argv) {
   std::printf("%-28s %12.3f %12.3f\n", "fixed g = 10, m,n = 4", e_fixed.mouth, e_fixed.rigid);
   std::printf("%-28s %12.3f %12.3f\n", "adaptive gmax = 10, m,n = 4", e_adaptive.mouth,
               e_adaptive.rigid);
+  std::printf("%-28s %12.3f %12.3f\n", "motion-adaptive g = 10 (ours)", e_motion.mouth,
+              e_motion.rigid);
+  std::printf("%-28s %12.3f %12.3f\n", "Denoiser causal (latency 0)", e_causal.mouth,
+              e_causal.rigid);
+  std::printf("%-28s %12.3f %12.3f\n", "Denoiser look-ahead 5", e_delayed.mouth, e_delayed.rigid);
   std::printf("adaptive g: mean %.2f frames in the mouth, %.2f on the rigid part\n", g_mouth,
               g_rigid);
+  std::printf(
+      "\nTemporal texture filter (no thesis figure): PSNR against the clean texture (dB), noise\n"
+      "%.1f grey levels RMS per channel; mouth = ProceduralHead::MouthRegion\n\n",
+      *texture_noise);
+  std::printf("%-28s %12s %12s\n", "", "whole map", "mouth");
+  std::printf("%-28s %12.2f %12.2f\n", "no filtering", t_none.all_db, t_none.mouth_db);
+  std::printf("%-28s %12.2f %12.2f\n", "offline g = 10", t_offline.all_db, t_offline.mouth_db);
+  std::printf("%-28s %12.2f %12.2f\n", "Denoiser causal", t_causal.all_db, t_causal.mouth_db);
+  std::printf("%-28s %12.2f %12.2f\n", "Denoiser look-ahead 5", t_delayed.all_db,
+              t_delayed.mouth_db);
   return 0;
 }
 

@@ -10,6 +10,7 @@
 #include "args.h"
 #include "commands.h"
 #include "encoder_flags.h"
+#include "facecast/capture/analysis/denoise.h"
 #include "facecast/codec/archive.h"
 #include "facecast/codec/options.h"
 #include "facecast/model/metrics.h"
@@ -71,6 +72,7 @@ int RunTranscode(int argc, char** argv) {
   std::vector<FlagSpec> flags = {
       {"output", "ARCHIVE", "archive to write (also -o)", ""},
       {"json", "", "print the figures as JSON", ""},
+      {"denoise", "", "denoise before coding (motion-adaptive filter of maps and textures)", ""},
   };
   AppendEncoderFlags(&flags);
   Args args("transcode", "IN.mkv -o OUT.mkv [coder options]",
@@ -79,7 +81,10 @@ int RunTranscode(int argc, char** argv) {
             "unchanged. Then decodes the new archive and prints its rate per track (kbit/s at the\n"
             "stream's frame rate), the displacement coding error against the input (RMS and max\n"
             "over pixels valid in both, mm), the pixels whose validity changed, and the texture\n"
-            "PSNR against the input (dB).",
+            "PSNR against the input (dB). --denoise filters the decoded frames first\n"
+            "(DenoiseSequence: the motion-adaptive spatio-temporal filter of the maps and the\n"
+            "temporal texture filter; the input should be registered, e.g. by facecast register);\n"
+            "the errors are then measured against the input before denoising.",
             flags);
   bool done = false;
   const int code = ParseOrExit(&args, argc, argv, &done);
@@ -95,11 +100,23 @@ int RunTranscode(int argc, char** argv) {
   Result<ArchiveContents> input = ReadArchive(in);
   if (!input.ok()) return Fail("transcode", input.status());
   const StreamParams params = StreamParamsFromHeader(input->header);
+  std::vector<EllipsoidFrame> to_code = input->frames;
+  if (args.Has("denoise")) {
+    const DisplacementQuantiser q(params.range_mm);
+    std::vector<DenoiseFrame> frames;
+    for (const EllipsoidFrame& f : to_code) frames.push_back({q.Unpack(f.displacement), f.texture});
+    Result<std::vector<DenoiseFrame>> clean = DenoiseSequence(frames, DenoiseOptions{});
+    if (!clean.ok()) return Fail("transcode", clean.status().WithContext("denoising"));
+    for (size_t t = 0; t < to_code.size(); ++t) {
+      to_code[t].displacement = q.Pack((*clean)[t].map);
+      to_code[t].texture = std::move((*clean)[t].texture);
+    }
+  }
   EncodeStats stats;
   const double start = ThreadCpuSeconds();
   Status written = EncodeToArchive(
       params, *options, static_cast<int>(input->frames.size()),
-      [&](int k) -> Result<EllipsoidFrame> { return input->frames[k]; }, out, &stats,
+      [&](int k) -> Result<EllipsoidFrame> { return to_code[k]; }, out, &stats,
       input->has_audio ? &input->audio : nullptr);
   const double encode_cpu = ThreadCpuSeconds() - start;
   if (!written.ok()) return Fail("transcode", written);

@@ -5,6 +5,7 @@ target_sources(facecast_capture PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/flow.cc
   ${CMAKE_CURRENT_LIST_DIR}/alignment.cc
   ${CMAKE_CURRENT_LIST_DIR}/filtering.cc
+  ${CMAKE_CURRENT_LIST_DIR}/denoise.cc
   ${CMAKE_CURRENT_LIST_DIR}/registration.cc
   ${CMAKE_CURRENT_LIST_DIR}/fan_search.cc
   ${CMAKE_CURRENT_LIST_DIR}/online_registration.cc

@@ -28,8 +28,59 @@ struct SpatioTemporalFilterOptions {
   bool adaptive = true;
   int histogram_bins = 100;  ///< bins of H(k) over the normalised error k in [0, 1]; 2..10000
 
+  /// Beyond the thesis: motion-adaptive support, so that no region is made worse by
+  /// averaging across real motion. Every pixel gets the full window g = temporal_size
+  /// (eq. 5.5 is not used, `adaptive` is ignored), but each sample is weighted by how well it
+  /// agrees with the pixel being filtered, against the noise level: spatially, a neighbour
+  /// (r, s) of frame t is kept with weight exp(-(D_t(r,s) - D_t(i,j))^2 / 2 (k sigma_D)^2)
+  /// (a bilateral kernel: the edge of the opening mouth is not blurred); temporally, frame tau
+  /// is kept with weight exp(-(S_tau(i,j) - S_t(i,j))^2 / 2 (k sigma_dS)^2), S the spatially
+  /// filtered maps and sigma_dS the noise of their frame differences, so a pixel that moves
+  /// by more than a few noise sigmas falls back to its own frame (spatial-only filtering),
+  /// while it is still averaged over the frames in which it is at rest. Noise levels are
+  /// estimated from the sequence (robust MAD of the frame differences) unless noise_mm > 0.
+  bool motion_adaptive = false;
+  /// k above for the temporal kernel: its width in noise sigmas of the difference; 0.5..20.
+  /// 2 by default (a pure noise difference keeps ~90 % weight, a 4-sigma motion ~13 %).
+  double range_sigmas = 2.0;
+  /// k above for the spatial (bilateral) kernel, in noise sigmas of one sample; 0.5..20.
+  /// 2.5 by default: noise between neighbours keeps ~85 % weight, a step of 6 sigmas ~6 %
+  /// (measured: 4 leaks across the lips and makes the mouth 5 % worse than unfiltered).
+  double spatial_range_sigmas = 2.5;
+  /// Safeguard: where the filter moved pixels by more than the noise explains, they are
+  /// pulled back towards their measurement. With r = D - filtered and E the mean of r^2 over
+  /// the 5 x 5 x 5 (pixels x frames) neighbourhood, the output is D - min(1, c sigma_r^2 / E) r,
+  /// sigma_r^2 the robust (median) r^2 of the whole sequence: a local bias b above
+  /// sqrt(c - 1) sigma_r (about the measurement noise for c = 2) shrinks the correction.
+  /// 0 = off; 1..100.
+  double safeguard_ratio = 0.0;
+  /// Fallback of moving pixels: the rest fraction rho of a pixel is the share of its
+  /// window's (Gaussian-weighted) samples that the temporal kernel keeps; below this value
+  /// the pixel keeps its measurement, above it + 0.3 it takes the filtered value, linear in
+  /// between (a rigid pixel has rho ~ 0.9 with range_sigmas 2, one that moves through its
+  /// window ~ 1 / (g + 1)). 0..0.7; 0 = never fall back.
+  double min_rest_fraction = 0.4;
+  /// Measurement noise of the displacement (mm RMS) for the spatial kernel; 0 = estimated.
+  double noise_mm = 0.0;
+  /// Keep the temporal window's g + 1 frames at the ends of the sequence by shifting it
+  /// inside (instead of cutting it): the first and last g/2 frames get as many samples as
+  /// the middle ones. Off = the thesis's centred window, cut at the ends.
+  bool full_window_at_ends = false;
+
   Status Validate() const;
 };
+
+/// Robust noise level of a registered sequence (mm RMS of one sample): RobustNoiseSigma of
+/// the frame-to-frame differences (up to 16 pairs) over the pixels measured in both frames,
+/// / sqrt 2; a minority of moving pixels barely biases it. With one frame, the horizontal neighbour
+/// differences are used instead (an underestimate for spatially correlated noise). Fails
+/// when fewer than 16 differences are measured.
+[[nodiscard]] Result<double> EstimateNoiseLevel(const std::vector<DisplacementMap>& registered);
+
+/// The standard deviation of zero-mean Gaussian noise from sample magnitudes |x| of which a
+/// minority are outliers (motion): median / 0.6745, refined five times as the median of the
+/// magnitudes below 2.5 sigma / 0.665. Reorders `magnitudes`; 0 when empty.
+double RobustNoiseSigma(std::vector<float>* magnitudes);
 
 /// Local registration error E(i, j) of a registered sequence (fig. 5.13): the RMS over the
 /// frames t >= 1 of D_t(i, j) - D_0(i, j) where both are measured (mm); -1 where a pixel is
