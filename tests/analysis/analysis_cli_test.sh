@@ -18,6 +18,9 @@ grep -q '"poses"' "$WORK/reg.json" || fail "register json"
 "$FACECAST" transcode "$WORK/in.mkv" -o "$WORK/lossy.mkv" --bitrate 300k --json > "$WORK/tc.json" || fail transcode
 grep -q '"total_kbps"' "$WORK/tc.json" && grep -q '"displacement_rms_mm"' "$WORK/tc.json" || fail "transcode json"
 "$FACECAST" inspect "$WORK/lossy.mkv" >/dev/null 2>&1 || fail "transcoded archive unreadable"
+# transcode --denoise: the registered archive denoised (DenoiseSequence) before lossy coding.
+"$FACECAST" transcode "$WORK/reg.mkv" -o "$WORK/denoised.mkv" --bitrate 300k --denoise >/dev/null || fail "transcode --denoise"
+"$FACECAST" inspect "$WORK/denoised.mkv" >/dev/null 2>&1 || fail "denoised archive unreadable"
 "$FACECAST" transcode "$WORK/in.mkv" -o "$WORK/in.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "transcode onto itself"
 "$FACECAST" transcode "$WORK/in.mkv" -o "$WORK/x.mkv" --max-error -1 2>/dev/null; [ $? -eq 1 ] || fail "negative bound"
 "$FACECAST" transcode "$WORK/missing.mkv" -o "$WORK/x.mkv" 2>/dev/null; [ $? -eq 1 ] || fail "transcode missing"
