@@ -21,15 +21,24 @@ Report& Report::Add(const std::string& key, double value, const std::string& uni
   return Add(Figure{key, value, unit, label, reference, verdict});
 }
 
+namespace {
+// A bound as printed beside a figure: four significant digits.
+std::string BoundText(const char* relation, double bound, const std::string& unit) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.4g", bound);
+  return std::string(relation) + " " + text + (unit.empty() ? "" : " " + unit);
+}
+}  // namespace
+
 Report& Report::AddAtMost(const std::string& key, double value, double bound,
                           const std::string& unit, const std::string& label) {
-  return Add(key, value, unit, label, "<= " + JsonNumber(bound) + (unit.empty() ? "" : " " + unit),
+  return Add(key, value, unit, label, BoundText("<=", bound, unit),
              value <= bound ? Verdict::kPass : Verdict::kFail);
 }
 
 Report& Report::AddAtLeast(const std::string& key, double value, double bound,
                            const std::string& unit, const std::string& label) {
-  return Add(key, value, unit, label, ">= " + JsonNumber(bound) + (unit.empty() ? "" : " " + unit),
+  return Add(key, value, unit, label, BoundText(">=", bound, unit),
              value >= bound ? Verdict::kPass : Verdict::kFail);
 }
 
