@@ -260,6 +260,11 @@ def main(argv):
             print('FAIL %s: no lossless vector to take the reference frames from' % name)
             failures += 1
             continue
+        if not probe(os.path.join(folder, name), 2, 'codec_name'):
+            # A bi-level mask (codec 6, §3.3) rides on the texture blocks and is no video track
+            # ffmpeg decodes; this checker does not implement that coder yet.
+            print('SKIP %s: bi-level mask (§3.3), not decoded by this checker' % name)
+            continue
         bounds = {key: float(expected[key]) for key in ('max_rms_mm', 'max_peak_mm', 'min_psnr_db')}
         for formula in (False, True):
             got = lossy_figures(os.path.join(folder, name), reference[0], reference[1], formula)

@@ -138,13 +138,14 @@ int OpenCaptureSource(const Args& args, const EncoderOptions& encoder,
         if (!images.ok()) return images.status();
         // As `capture`: the procedural head's known pose stands in for registration unless
         // --register (then only frame 0 starts from it).
-        const bool head = live->scene->is_procedural_head();
+        const bool procedural = live->scene->is_procedural_head();
         const Ellipsoid known = live->scene->head().FrameEllipsoid(index);
-        const bool use_known = head && (!live->register_frames || index == 0);
+        const bool use_known = procedural && (!live->register_frames || index == 0);
         Result<EllipsoidFrame> frame =
             live->session->Process(*images, use_known ? &known : nullptr);
         if (!frame.ok()) return frame.status();
-        if (head && !live->register_frames) frame->pose = live->scene->head().HeadPose(index);
+        if (procedural && !live->register_frames)
+          frame->pose = live->scene->head().HeadPose(index);
         return frame;
       });
   return -1;
