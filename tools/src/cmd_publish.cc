@@ -144,8 +144,7 @@ int OpenCaptureSource(const Args& args, const EncoderOptions& encoder,
         Result<EllipsoidFrame> frame =
             live->session->Process(*images, use_known ? &known : nullptr);
         if (!frame.ok()) return frame.status();
-        if (procedural && !live->register_frames)
-          frame->pose = live->scene->head().HeadPose(index);
+        if (procedural && !live->register_frames) frame->pose = live->scene->head().HeadPose(index);
         return frame;
       });
   return -1;
