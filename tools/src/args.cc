@@ -115,6 +115,22 @@ Result<int> Args::GetInt(const std::string& name, int min, int max) const {
   return static_cast<int>(value);
 }
 
+Status Args::SetIfGiven(const std::string& name, int min, int max, int* field) const {
+  if (!Has(name)) return Status::Ok();
+  Result<int> value = GetInt(name, min, max);
+  if (!value.ok()) return value.status();
+  *field = *value;
+  return Status::Ok();
+}
+
+Status Args::SetIfGiven(const std::string& name, double min, double max, double* field) const {
+  if (!Has(name)) return Status::Ok();
+  Result<double> value = GetDouble(name, min, max);
+  if (!value.ok()) return value.status();
+  *field = *value;
+  return Status::Ok();
+}
+
 Result<double> Args::GetDouble(const std::string& name, double min, double max) const {
   const std::string text = Get(name);
   char* end = nullptr;

@@ -38,6 +38,10 @@ class Args {
   std::string Get(const std::string& name) const;  ///< value or default
   Result<int> GetInt(const std::string& name, int min, int max) const;
   Result<double> GetDouble(const std::string& name, double min, double max) const;
+  /// When the flag was given, its value (checked as GetInt/GetDouble) into `*field`; left as
+  /// it is otherwise (an options struct's default or profile value stays).
+  Status SetIfGiven(const std::string& name, int min, int max, int* field) const;
+  Status SetIfGiven(const std::string& name, double min, double max, double* field) const;
   const std::vector<std::string>& positionals() const { return positionals_; }
 
  private:

@@ -63,26 +63,12 @@ Status RefinementFromArgs(const Args& args, StereoOptions* o) {
       return InvalidArgument("--refine must be none, disparity or slanted");
   }
   // Each numeric flag, when given, replaces the option's default.
-  auto set_int = [&](const char* flag, int lo, int hi, int* field) -> Status {
-    if (!args.Has(flag)) return Status::Ok();
-    Result<int> v = args.GetInt(flag, lo, hi);
-    if (!v.ok()) return v.status();
-    *field = *v;
-    return Status::Ok();
-  };
-  auto set_double = [&](const char* flag, double lo, double hi, double* field) -> Status {
-    if (!args.Has(flag)) return Status::Ok();
-    Result<double> v = args.GetDouble(flag, lo, hi);
-    if (!v.ok()) return v.status();
-    *field = *v;
-    return Status::Ok();
-  };
-  FACECAST_RETURN_IF_ERROR(set_int("refine-window", 1, 15, &o->refine_window));
-  FACECAST_RETURN_IF_ERROR(set_double("refine-gradient", 0, 10, &o->refine_min_gradient));
-  FACECAST_RETURN_IF_ERROR(set_int("refine-iterations", 1, 50, &o->refine_iterations));
-  FACECAST_RETURN_IF_ERROR(set_int("plane-radius", 1, 15, &o->plane_radius));
-  FACECAST_RETURN_IF_ERROR(set_double("outlier", 0, 100, &o->outlier_max_residual));
-  FACECAST_RETURN_IF_ERROR(set_double("outlier-support", 0, 1, &o->outlier_min_support));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("refine-window", 1, 15, &o->refine_window));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("refine-gradient", 0, 10, &o->refine_min_gradient));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("refine-iterations", 1, 50, &o->refine_iterations));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("plane-radius", 1, 15, &o->plane_radius));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("outlier", 0, 100, &o->outlier_max_residual));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("outlier-support", 0, 1, &o->outlier_min_support));
   return o->Validate();
 }
 

@@ -85,24 +85,10 @@ Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args, const EncoderOpt
     if (!codec.ok()) return codec.status().WithContext("--texture-codec");
     options.texture_codec = *codec;
   }
-  // Each numeric flag, when given, replaces the profile's value.
-  auto set_int = [&](const char* flag, int lo, int hi, int* field) -> Status {
-    if (!args.Has(flag)) return Status::Ok();
-    Result<int> v = args.GetInt(flag, lo, hi);
-    if (!v.ok()) return v.status();
-    *field = *v;
-    return Status::Ok();
-  };
-  auto set_double = [&](const char* flag, double lo, double hi, double* field) -> Status {
-    if (!args.Has(flag)) return Status::Ok();
-    Result<double> v = args.GetDouble(flag, lo, hi);
-    if (!v.ok()) return v.status();
-    *field = *v;
-    return Status::Ok();
-  };
-  FACECAST_RETURN_IF_ERROR(set_int("gop", 1, 10000, &options.gop_size));
-  FACECAST_RETURN_IF_ERROR(set_int("threads", 1, 64, &options.threads));
-  FACECAST_RETURN_IF_ERROR(set_double("max-edge", 0.001, 999, &options.mesh_max_edge_mm));
+  // Each numeric flag, when given, replaces the profile's value (Args::SetIfGiven).
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("gop", 1, 10000, &options.gop_size));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("threads", 1, 64, &options.threads));
+  FACECAST_RETURN_IF_ERROR(args.SetIfGiven("max-edge", 0.001, 999, &options.mesh_max_edge_mm));
   if (args.Has("preset")) options.preset = args.Get("preset");
   const bool lossy_flag = args.Has("lossy") || args.Has("bitrate") || args.Has("max-error");
   if (lossy_flag && args.Has("lossless"))
@@ -135,18 +121,19 @@ Result<EncoderOptions> EncoderOptionsFromArgs(const Args& args, const EncoderOpt
       options.max_error_mm = *bound;
       if (!args.Has("bitrate")) options.bitrate_bps = 0;
     }
-    FACECAST_RETURN_IF_ERROR(set_int("displacement-bits", 8, 12, &options.displacement_bits));
+    FACECAST_RETURN_IF_ERROR(
+        args.SetIfGiven("displacement-bits", 8, 12, &options.displacement_bits));
     if (args.Has("displacement-share")) {
       if (args.Get("displacement-share") == "auto") {
         options.displacement_share = 0;
       } else {
         FACECAST_RETURN_IF_ERROR(
-            set_double("displacement-share", 0.01, 0.99, &options.displacement_share));
+            args.SetIfGiven("displacement-share", 0.01, 0.99, &options.displacement_share));
       }
     }
-    FACECAST_RETURN_IF_ERROR(set_double("texture-psnr", 20, 60, &options.texture_psnr_db));
-    FACECAST_RETURN_IF_ERROR(set_double("displacement-crf", 0, 51, &options.displacement_crf));
-    FACECAST_RETURN_IF_ERROR(set_double("texture-crf", 0, 51, &options.texture_crf));
+    FACECAST_RETURN_IF_ERROR(args.SetIfGiven("texture-psnr", 20, 60, &options.texture_psnr_db));
+    FACECAST_RETURN_IF_ERROR(args.SetIfGiven("displacement-crf", 0, 51, &options.displacement_crf));
+    FACECAST_RETURN_IF_ERROR(args.SetIfGiven("texture-crf", 0, 51, &options.texture_crf));
     if (args.Has("mask-codec")) {
       Result<MaskCodec> mask = ParseMaskCodec(args.Get("mask-codec"));
       if (!mask.ok()) return mask.status().WithContext("--mask-codec");
